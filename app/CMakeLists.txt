@@ -1,0 +1,7 @@
+add_executable(sltwin main.cpp)
+target_link_libraries(sltwin PRIVATE sltwin::core sltwin::calib sltwin::recon sltwin::eval CLI11::CLI11)
+if(SLTWIN_WITH_SIM)
+  target_link_libraries(sltwin PRIVATE sltwin::sim sltwin::scenes)
+  target_compile_definitions(sltwin PRIVATE SLTWIN_HAVE_SIM=1)
+endif()
+sltwin_target_defaults(sltwin)

@@ -1,0 +1,154 @@
+#include "sltwin/calib/rig.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "sltwin/core/io.h"
+#include "sltwin/core/yaml.h"
+
+namespace sltwin::calib {
+
+void SensorParams::check() const {
+  auto bad = [](const char* f, const char* m) {
+    throw std::invalid_argument(std::string("sensor.") + f + ": " + m);
+  };
+  if (!(pitch_um > 0)) bad("pitch_um", "must be positive");
+  if (!(qe > 0 && qe <= 1)) bad("qe", "must be in (0, 1]");
+  if (!(full_well_e > 0)) bad("full_well_e", "must be positive");
+  if (!(read_noise_e >= 0)) bad("read_noise_e", "must be >= 0");
+  if (!(dark_current_e_per_s >= 0)) bad("dark_current_e_per_s", "must be >= 0");
+  if (!(gain_dn_per_e > 0)) bad("gain_dn_per_e", "must be positive");
+  if (bit_depth < 8 || bit_depth > 16) bad("bit_depth", "must be 8..16");
+  if (!(black_level_dn >= 0 && black_level_dn < max_dn())) bad("black_level_dn", "out of range");
+  if (!(min_exposure_s > 0 && max_exposure_s >= min_exposure_s)) bad("max_exposure_s", "must be >= min_exposure_s > 0");
+  if (!(autoexposure_fraction > 0 && autoexposure_fraction <= 1)) bad("autoexposure_fraction", "must be in (0, 1]");
+  if (!(autoexposure_percentile > 50 && autoexposure_percentile <= 100)) bad("autoexposure_percentile", "must be in (50, 100]");
+  if (!(fixed_exposure_s >= 0)) bad("fixed_exposure_s", "must be >= 0");
+}
+
+void read_sensor(const YamlReader& s, SensorParams& o) {
+  s.opt("pitch_um", o.pitch_um);
+  s.opt("qe", o.qe);
+  s.opt("full_well_e", o.full_well_e);
+  s.opt("read_noise_e", o.read_noise_e);
+  s.opt("dark_current_e_per_s", o.dark_current_e_per_s);
+  s.opt("gain_dn_per_e", o.gain_dn_per_e);
+  s.opt("black_level_dn", o.black_level_dn);
+  s.opt("bit_depth", o.bit_depth);
+  s.opt("shot_noise", o.shot_noise);
+  s.opt("read_noise", o.read_noise);
+  s.opt("min_exposure_s", o.min_exposure_s);
+  s.opt("max_exposure_s", o.max_exposure_s);
+  s.opt("autoexposure_fraction", o.autoexposure_fraction);
+  s.opt("autoexposure_percentile", o.autoexposure_percentile);
+  s.opt("fixed_exposure_s", o.fixed_exposure_s);
+  s.finish();
+  try {
+    o.check();
+  } catch (const std::invalid_argument& e) {
+    throw_input(s.file(), "", e.what(), s.node().Mark().line + 1);
+  }
+}
+
+void read_projector(const YamlReader& s, ProjectorParams& o) {
+  double nm = o.wavelength_m * 1e9;
+  if (s.opt("wavelength_nm", nm)) o.wavelength_m = nm * 1e-9;
+  s.opt("power_w", o.power_w);
+  s.opt("efficiency", o.efficiency);
+  s.opt("beam_half_angle_deg", o.beam_half_angle_deg);
+  s.opt("visibility", o.visibility);
+  double mm = o.separation_per_tilt_m * 1e3;
+  if (s.opt("separation_per_tilt_mm", mm)) o.separation_per_tilt_m = mm * 1e-3;
+  s.opt("max_tilt_mrad", o.max_tilt_mrad);
+  std::string pf;
+  if (s.opt("patterns", pf)) {
+    o.patterns_file = resolve_relative(s.file(), pf).string();
+    o.patterns = load_patterns(o.patterns_file, o.max_tilt_mrad);
+  }
+  s.finish();
+  try {
+    o.check();
+  } catch (const std::invalid_argument& e) {
+    throw_input(s.file(), "", e.what(), s.node().Mark().line + 1);
+  }
+}
+
+namespace {
+CameraIntrinsics read_camera(const YamlReader& s, int w, int h, double f_nominal) {
+  CameraIntrinsics c;
+  c.width = w;
+  c.height = h;
+  double scale = 1.0;
+  s.opt("focal_scale", scale);
+  if (!(scale > 0.5 && scale < 2)) s.fail("focal_scale", "must be in (0.5, 2)");
+  Eigen::Vector2d off(0, 0);
+  if (s.has("principal_offset_px")) off = s.vec2("principal_offset_px");
+  c.fx = c.fy = f_nominal * scale;
+  // Pixel centres at integers: the optical centre of a perfect sensor is at (w-1)/2.
+  c.cx = 0.5 * (w - 1) + off.x();
+  c.cy = 0.5 * (h - 1) + off.y();
+  if (s.has("distortion")) {
+    const auto d = s.get<std::vector<double>>("distortion");
+    if (d.size() != 5) s.fail("distortion", "expected [k1, k2, p1, p2, k3]");
+    for (int i = 0; i < 5; ++i) c.dist[i] = d[i];
+  }
+  s.finish();
+  return c;
+}
+}  // namespace
+
+RigDefinition load_rig(const std::string& path) {
+  const YamlReader r = YamlReader::load_file(path);
+  RigDefinition rig;
+  rig.file = path;
+  rig.name = r.get<std::string>("name");
+  const Eigen::Vector2d size = r.vec2("image_size");
+  const int w = int(size.x()), h = int(size.y());
+  if (w < 16 || h < 16 || w != size.x() || h != size.y())
+    r.fail("image_size", "expected two integers >= 16");
+  const YamlReader lens = r.child("lens");
+  const double fov_deg = lens.get<double>("fov_deg");
+  if (!(fov_deg > 1 && fov_deg < 120)) lens.fail("fov_deg", "must be in (1, 120)");
+  rig.f_number = lens.get<double>("f_number");
+  if (!(rig.f_number >= 1)) lens.fail("f_number", "must be >= 1");
+  rig.transmission = lens.get<double>("transmission");
+  if (!(rig.transmission > 0 && rig.transmission <= 1)) lens.fail("transmission", "must be in (0, 1]");
+  lens.finish();
+  // The field of view spans the full sensor width, from pixel edge to pixel edge.
+  const double f_nominal = 0.5 * w / std::tan(0.5 * fov_deg * M_PI / 180.0);
+  const YamlReader cams = r.child("cameras");
+  rig.left = read_camera(cams.child("left"), w, h, f_nominal);
+  rig.right = read_camera(cams.child("right"), w, h, f_nominal);
+  cams.finish();
+
+  const YamlReader g = r.child("geometry");
+  rig.baseline_m = g.get<double>("baseline_m");
+  rig.convergence_m = g.get<double>("convergence_m");
+  if (!(rig.baseline_m > 0)) g.fail("baseline_m", "must be positive");
+  if (!(rig.convergence_m > 0)) g.fail("convergence_m", "must be positive");
+  Eigen::Vector3d right_rot_err(0, 0, 0);
+  if (g.has("right_rotation_error_mrad")) right_rot_err = g.vec3("right_rotation_error_mrad");
+  g.finish();
+  // Both cameras toe in so their axes cross at convergence_m on the bisector.
+  const double toe = std::atan2(0.5 * rig.baseline_m, rig.convergence_m);
+  rig.device_from_left = Pose::Identity();
+  rig.device_from_left.translation() = Eigen::Vector3d(-0.5 * rig.baseline_m, 0, 0);
+  rig.device_from_left.linear() = Eigen::AngleAxisd(toe, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  rig.device_from_right = Pose::Identity();
+  rig.device_from_right.translation() = Eigen::Vector3d(0.5 * rig.baseline_m, 0, 0);
+  rig.device_from_right.linear() =
+      Eigen::AngleAxisd(-toe, Eigen::Vector3d::UnitY()).toRotationMatrix() *
+      rotation_from_deg(right_rot_err * (1e-3 * 180.0 / M_PI));
+
+  read_sensor(r.child("sensor"), rig.sensor);
+  read_projector(r.child("projector"), rig.projector);
+  if (rig.projector.patterns.empty()) r.fail("projector", "a 'patterns' file is required");
+  const Eigen::Vector2d wr = r.vec2("working_range_m");
+  rig.z_min_m = wr.x();
+  rig.z_max_m = wr.y();
+  if (!(wr.x() > 0 && wr.y() > wr.x())) r.fail("working_range_m", "expected [near, far] with 0 < near < far");
+  r.finish();
+  return rig;
+}
+
+}  // namespace sltwin::calib

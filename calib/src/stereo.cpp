@@ -1,0 +1,177 @@
+#include "sltwin/calib/stereo.h"
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/core/persistence.hpp>
+
+#include "sltwin/core/error.h"
+
+namespace sltwin::calib {
+
+double Rectification::disparity_at_depth(double z) const {
+  // Q maps (x, y, d, 1) to (X, Y, Z, W) with Z/W = f / (Q32 d + Q33): invert for d.
+  const double f = Q(2, 3), a = Q(3, 2), b = Q(3, 3);
+  return (f / z - b) / a;
+}
+
+StereoCalibration calibration_from_rig(const RigDefinition& rig) {
+  StereoCalibration c;
+  c.left = rig.left;
+  c.right = rig.right;
+  const Pose rl = rig.right_from_left();
+  c.R = rl.linear();
+  c.T = rl.translation();
+  return c;
+}
+
+namespace {
+cv::Mat dist_mat(const CameraIntrinsics& c) {
+  return (cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]);
+}
+cv::Mat k_mat(const CameraIntrinsics& c) {
+  cv::Mat k;
+  cv::eigen2cv(c.K(), k);
+  return k;
+}
+}  // namespace
+
+void write_calibration(const std::filesystem::path& path, const StereoCalibration& c) {
+  const std::string tmp = path.string() + ".tmp.yaml";
+  {
+    cv::FileStorage fs(tmp, cv::FileStorage::WRITE);
+    if (!fs.isOpened()) throw std::runtime_error("cannot write " + tmp);
+    fs << "image_size" << cv::Size(c.left.width, c.left.height);
+    fs << "K1" << k_mat(c.left) << "D1" << dist_mat(c.left);
+    fs << "K2" << k_mat(c.right) << "D2" << dist_mat(c.right);
+    cv::Mat R, T;
+    cv::eigen2cv(c.R, R);
+    cv::eigen2cv(c.T, T);
+    fs << "R" << R << "T" << T;
+    if (c.rect) {
+      cv::Mat R1, R2, P1, P2, Q;
+      cv::eigen2cv(c.rect->R1, R1);
+      cv::eigen2cv(c.rect->R2, R2);
+      cv::eigen2cv(c.rect->P1, P1);
+      cv::eigen2cv(c.rect->P2, P2);
+      cv::eigen2cv(c.rect->Q, Q);
+      fs << "rectified_size" << cv::Size(c.rect->width, c.rect->height);
+      fs << "R1" << R1 << "R2" << R2 << "P1" << P1 << "P2" << P2 << "Q" << Q;
+      fs << "rectify_alpha" << c.rect->alpha;
+      fs << "rectify_zero_disparity" << int(c.rect->zero_disparity);
+    }
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+namespace {
+cv::Mat read_mat(const cv::FileStorage& fs, const std::string& file, const char* name, int rows,
+                 int cols) {
+  cv::FileNode n = fs[name];
+  if (n.empty()) throw_input(file, name, "required matrix is missing");
+  cv::Mat m;
+  try {
+    n >> m;
+  } catch (const cv::Exception&) {
+    throw_input(file, name, "is not an OpenCV matrix");
+  }
+  if (m.rows * m.cols == rows * cols && (m.rows == 1 || m.cols == 1) && (rows == 1 || cols == 1))
+    m = m.reshape(1, rows);
+  if (m.rows != rows || m.cols != cols)
+    throw_input(file, name,
+                "expected a " + std::to_string(rows) + "x" + std::to_string(cols) + " matrix");
+  m.convertTo(m, CV_64F);
+  for (int i = 0; i < m.rows; ++i)
+    for (int j = 0; j < m.cols; ++j)
+      if (!std::isfinite(m.at<double>(i, j))) throw_input(file, name, "contains a non-finite value");
+  return m;
+}
+
+CameraIntrinsics read_camera(const cv::FileStorage& fs, const std::string& file, const char* K,
+                             const char* D, cv::Size size) {
+  const cv::Mat k = read_mat(fs, file, K, 3, 3);
+  cv::FileNode dn = fs[D];
+  if (dn.empty()) throw_input(file, D, "required matrix is missing");
+  cv::Mat d;
+  dn >> d;
+  if (d.total() != 5 && d.total() != 4)
+    throw_input(file, D, "expected 4 or 5 distortion coefficients (k1 k2 p1 p2 [k3])");
+  d.convertTo(d, CV_64F);
+  CameraIntrinsics c;
+  c.width = size.width;
+  c.height = size.height;
+  c.fx = k.at<double>(0, 0);
+  c.fy = k.at<double>(1, 1);
+  c.cx = k.at<double>(0, 2);
+  c.cy = k.at<double>(1, 2);
+  if (!(c.fx > 0 && c.fy > 0)) throw_input(file, K, "focal lengths must be positive");
+  for (std::size_t i = 0; i < d.total(); ++i) c.dist[i] = d.ptr<double>()[i];
+  return c;
+}
+}  // namespace
+
+StereoCalibration read_calibration(const std::filesystem::path& path) {
+  const std::string file = path.string();
+  if (!std::filesystem::exists(path)) throw_input(file, "", "calibration file is missing");
+  cv::FileStorage fs;
+  try {
+    fs.open(file, cv::FileStorage::READ);
+  } catch (const cv::Exception& e) {
+    throw_input(file, "", "not a readable OpenCV FileStorage file: " + e.msg);
+  }
+  if (!fs.isOpened()) throw_input(file, "", "not a readable OpenCV FileStorage file");
+  cv::Size size;
+  if (fs["image_size"].empty()) throw_input(file, "image_size", "required field is missing");
+  fs["image_size"] >> size;
+  if (size.width <= 0 || size.height <= 0) throw_input(file, "image_size", "must be positive");
+  StereoCalibration c;
+  c.left = read_camera(fs, file, "K1", "D1", size);
+  c.right = read_camera(fs, file, "K2", "D2", size);
+  cv::cv2eigen(read_mat(fs, file, "R", 3, 3), c.R);
+  cv::cv2eigen(read_mat(fs, file, "T", 3, 1), c.T);
+  if (std::abs(c.R.determinant() - 1.0) > 1e-6) throw_input(file, "R", "is not a rotation");
+  if (!(c.T.norm() > 0)) throw_input(file, "T", "baseline is zero");
+  if (!fs["R1"].empty()) {
+    Rectification r;
+    cv::Size rs = size;
+    if (!fs["rectified_size"].empty()) fs["rectified_size"] >> rs;
+    r.width = rs.width;
+    r.height = rs.height;
+    cv::cv2eigen(read_mat(fs, file, "R1", 3, 3), r.R1);
+    cv::cv2eigen(read_mat(fs, file, "R2", 3, 3), r.R2);
+    cv::cv2eigen(read_mat(fs, file, "P1", 3, 4), r.P1);
+    cv::cv2eigen(read_mat(fs, file, "P2", 3, 4), r.P2);
+    cv::cv2eigen(read_mat(fs, file, "Q", 4, 4), r.Q);
+    if (!fs["rectify_alpha"].empty()) fs["rectify_alpha"] >> r.alpha;
+    int zd = 0;
+    if (!fs["rectify_zero_disparity"].empty()) fs["rectify_zero_disparity"] >> zd;
+    r.zero_disparity = zd != 0;
+    c.rect = r;
+  }
+  return c;
+}
+
+Rectification rectify(const StereoCalibration& c, const RectifyOptions& opt) {
+  cv::Mat R, T;
+  cv::eigen2cv(c.R, R);
+  cv::eigen2cv(c.T, T);
+  cv::Mat R1, R2, P1, P2, Q;
+  const cv::Size in(c.left.width, c.left.height);
+  const cv::Size out(int(std::lround(in.width * opt.size_scale)),
+                     int(std::lround(in.height * opt.size_scale)));
+  cv::stereoRectify(k_mat(c.left), dist_mat(c.left), k_mat(c.right), dist_mat(c.right), in, R, T,
+                    R1, R2, P1, P2, Q, opt.zero_disparity ? cv::CALIB_ZERO_DISPARITY : 0,
+                    opt.alpha, out);
+  Rectification r;
+  r.width = out.width;
+  r.height = out.height;
+  cv::cv2eigen(R1, r.R1);
+  cv::cv2eigen(R2, r.R2);
+  cv::cv2eigen(P1, r.P1);
+  cv::cv2eigen(P2, r.P2);
+  cv::cv2eigen(Q, r.Q);
+  r.alpha = opt.alpha;
+  r.zero_disparity = opt.zero_disparity;
+  return r;
+}
+
+}  // namespace sltwin::calib

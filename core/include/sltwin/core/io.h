@@ -1,0 +1,70 @@
+// File formats users' tools already read: 16-bit PNG, float EXR, binary PLY, JSON;
+// and atomic writes (temporary name, then rename) for files and directories.
+#pragma once
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "sltwin/core/image.h"
+
+namespace sltwin {
+
+namespace fs = std::filesystem;
+
+void write_png16(const fs::path& path, const ImageU16& img);
+void write_png8(const fs::path& path, const ImageU8& img);
+// Throws InputError naming the file if missing or unreadable, or not 16-bit.
+ImageU16 read_png16(const fs::path& path);
+ImageU8 read_png8(const fs::path& path);
+
+// Float EXR with one channel per plane (e.g. {"Z"} or {"X","Y","Z"}).
+void write_exr(const fs::path& path, const std::vector<const ImageF*>& planes,
+               const std::vector<std::string>& channels);
+inline void write_exr(const fs::path& path, const ImageF& img, const std::string& channel = "Z") {
+  write_exr(path, {&img}, {channel});
+}
+// Reads one named channel (or the first channel if name is empty).
+ImageF read_exr(const fs::path& path, const std::string& channel = "");
+
+struct PlyVertex {
+  float x, y, z;
+  float score;
+  unsigned char valid;
+};
+// Binary little-endian PLY, organised (width x height vertices in row order, invalid ones
+// with NaN coordinates and valid = 0); width and height are recorded in header comments.
+void write_ply_organized(const fs::path& path, int width, int height,
+                         const std::vector<PlyVertex>& vertices);
+
+nlohmann::json read_json(const fs::path& path);
+// Write text to path atomically (temporary name in the same directory, then rename).
+void write_text_atomic(const fs::path& path, const std::string& text);
+inline void write_json(const fs::path& path, const nlohmann::json& j) {
+  write_text_atomic(path, j.dump(2) + "\n");
+}
+
+// A directory written under a temporary name and renamed into place by commit().
+// If commit() is never called (an exception), the temporary directory is removed, so
+// no partial output is ever left behind.
+class OutputDir {
+ public:
+  explicit OutputDir(fs::path final_path);
+  ~OutputDir();
+  OutputDir(const OutputDir&) = delete;
+  OutputDir& operator=(const OutputDir&) = delete;
+  const fs::path& tmp() const { return tmp_; }
+  const fs::path& final_path() const { return final_; }
+  fs::path operator/(const std::string& rel) const { return tmp_ / rel; }
+  void commit();
+
+ private:
+  fs::path final_, tmp_;
+  bool committed_ = false;
+};
+
+// Resolves a path given in a file relative to that file's directory.
+fs::path resolve_relative(const fs::path& base_file, const std::string& rel);
+
+}  // namespace sltwin

@@ -1,0 +1,189 @@
+#include "sltwin/core/io.h"
+
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfInputFile.h>
+#include <ImfOutputFile.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+#include <sstream>
+#include <unistd.h>
+
+#include "sltwin/core/error.h"
+
+namespace sltwin {
+
+namespace {
+std::string unique_suffix() {
+  static std::atomic<unsigned> counter{0};
+  const auto t = std::chrono::steady_clock::now().time_since_epoch().count();
+  std::ostringstream s;
+  s << ".tmp-" << ::getpid() << "-" << std::hex << (std::uint64_t(t) & 0xffffff) << "-"
+    << counter++;
+  return s.str();
+}
+}  // namespace
+
+void write_png16(const fs::path& path, const ImageU16& img) {
+  cv::Mat m(img.height, img.width, CV_16UC1, const_cast<unsigned short*>(img.data.data()));
+  if (!cv::imwrite(path.string(), m)) throw std::runtime_error("cannot write " + path.string());
+}
+
+void write_png8(const fs::path& path, const ImageU8& img) {
+  cv::Mat m(img.height, img.width, CV_8UC1, const_cast<unsigned char*>(img.data.data()));
+  if (!cv::imwrite(path.string(), m)) throw std::runtime_error("cannot write " + path.string());
+}
+
+ImageU16 read_png16(const fs::path& path) {
+  if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
+  cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  if (m.empty()) throw_input(path.string(), "", "not a readable image");
+  if (m.type() != CV_16UC1) throw_input(path.string(), "", "expected a 16-bit single-channel PNG");
+  ImageU16 img(m.cols, m.rows);
+  for (int y = 0; y < m.rows; ++y)
+    std::memcpy(img.row(y), m.ptr<unsigned short>(y), sizeof(unsigned short) * m.cols);
+  return img;
+}
+
+ImageU8 read_png8(const fs::path& path) {
+  if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
+  cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  if (m.empty() || m.type() != CV_8UC1)
+    throw_input(path.string(), "", "expected an 8-bit single-channel PNG");
+  ImageU8 img(m.cols, m.rows);
+  for (int y = 0; y < m.rows; ++y) std::memcpy(img.row(y), m.ptr<unsigned char>(y), m.cols);
+  return img;
+}
+
+void write_exr(const fs::path& path, const std::vector<const ImageF*>& planes,
+               const std::vector<std::string>& channels) {
+  if (planes.empty() || planes.size() != channels.size())
+    throw std::logic_error("write_exr: planes and channel names differ");
+  const int w = planes[0]->width, h = planes[0]->height;
+  Imf::Header header(w, h);
+  Imf::FrameBuffer fb;
+  for (std::size_t i = 0; i < planes.size(); ++i) {
+    header.channels().insert(channels[i], Imf::Channel(Imf::FLOAT));
+    fb.insert(channels[i], Imf::Slice(Imf::FLOAT, (char*)planes[i]->data.data(), sizeof(float),
+                                      sizeof(float) * w));
+  }
+  try {
+    Imf::OutputFile file(path.c_str(), header);
+    file.setFrameBuffer(fb);
+    file.writePixels(h);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("cannot write " + path.string() + ": " + e.what());
+  }
+}
+
+ImageF read_exr(const fs::path& path, const std::string& channel) {
+  if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
+  try {
+    Imf::InputFile file(path.c_str());
+    const auto dw = file.header().dataWindow();
+    const int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
+    std::string ch = channel;
+    if (ch.empty()) ch = file.header().channels().begin().name();
+    if (!file.header().channels().findChannel(ch))
+      throw_input(path.string(), ch, "EXR channel is missing");
+    ImageF img(w, h);
+    Imf::FrameBuffer fb;
+    fb.insert(ch, Imf::Slice(Imf::FLOAT,
+                             (char*)(img.data.data() - dw.min.x - std::size_t(dw.min.y) * w),
+                             sizeof(float), sizeof(float) * w));
+    file.setFrameBuffer(fb);
+    file.readPixels(dw.min.y, dw.max.y);
+    return img;
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw_input(path.string(), "", std::string("not a readable EXR: ") + e.what());
+  }
+}
+
+void write_ply_organized(const fs::path& path, int width, int height,
+                         const std::vector<PlyVertex>& v) {
+  std::ofstream out(path, std::ios::binary);
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+  out << "ply\nformat binary_little_endian 1.0\n"
+      << "comment sltwin organized point cloud, left-camera frame, metres\n"
+      << "comment width " << width << "\ncomment height " << height << "\n"
+      << "obj_info width " << width << " height " << height << "\n"
+      << "element vertex " << v.size() << "\n"
+      << "property float x\nproperty float y\nproperty float z\n"
+      << "property float score\nproperty uchar valid\nend_header\n";
+  for (const auto& p : v) {
+    out.write(reinterpret_cast<const char*>(&p.x), 4);
+    out.write(reinterpret_cast<const char*>(&p.y), 4);
+    out.write(reinterpret_cast<const char*>(&p.z), 4);
+    out.write(reinterpret_cast<const char*>(&p.score), 4);
+    out.write(reinterpret_cast<const char*>(&p.valid), 1);
+  }
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+nlohmann::json read_json(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw_input(path.string(), "", "file is missing or unreadable");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw_input(path.string(), "", std::string("malformed JSON: ") + e.what());
+  }
+}
+
+void write_text_atomic(const fs::path& path, const std::string& text) {
+  fs::path tmp = path;
+  tmp += unique_suffix();
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    if (!out) throw std::runtime_error("cannot write " + tmp.string());
+    out << text;
+    if (!out) throw std::runtime_error("cannot write " + tmp.string());
+  }
+  fs::rename(tmp, path);
+}
+
+OutputDir::OutputDir(fs::path final_path) : final_(std::move(final_path)) {
+  if (final_.has_filename() == false) final_ = final_.parent_path();
+  if (!final_.parent_path().empty()) fs::create_directories(final_.parent_path());
+  tmp_ = final_;
+  tmp_ += unique_suffix();
+  fs::create_directories(tmp_);
+}
+
+OutputDir::~OutputDir() {
+  if (!committed_) {
+    std::error_code ec;
+    fs::remove_all(tmp_, ec);
+  }
+}
+
+void OutputDir::commit() {
+  // Move an existing result aside first, so the final name only ever holds a complete
+  // directory; the old one is removed afterwards.
+  fs::path old;
+  if (fs::exists(final_)) {
+    old = final_;
+    old += unique_suffix();
+    fs::rename(final_, old);
+  }
+  fs::rename(tmp_, final_);
+  committed_ = true;
+  if (!old.empty()) fs::remove_all(old);
+}
+
+fs::path resolve_relative(const fs::path& base_file, const std::string& rel) {
+  fs::path p(rel);
+  if (p.is_absolute()) return p;
+  return base_file.parent_path() / p;
+}
+
+}  // namespace sltwin

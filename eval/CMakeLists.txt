@@ -1,0 +1,5 @@
+add_library(sltwin_eval src/eval.cpp)
+add_library(sltwin::eval ALIAS sltwin_eval)
+target_include_directories(sltwin_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(sltwin_eval PUBLIC sltwin::core sltwin::calib)
+sltwin_target_defaults(sltwin_eval)

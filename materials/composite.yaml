@@ -1,0 +1,4 @@
+name: composite
+description: Carbon-fibre composite, matte face
+model: lambertian
+albedo: 0.35

@@ -1,0 +1,5 @@
+add_library(sltwin_mesh src/primitives.cpp src/gltf.cpp)
+add_library(sltwin::mesh ALIAS sltwin_mesh)
+target_include_directories(sltwin_mesh PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(sltwin_mesh PUBLIC sltwin::core PRIVATE TinyGLTF::TinyGLTF)
+sltwin_target_defaults(sltwin_mesh)

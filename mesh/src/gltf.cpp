@@ -1,0 +1,228 @@
+// glTF 2.0 import and export through tinygltf (linked as a shared library).
+#include <tiny_gltf.h>
+
+#include <Eigen/Geometry>
+#include <cstring>
+#include <filesystem>
+#include <functional>
+
+#include "sltwin/core/error.h"
+#include "sltwin/mesh/mesh.h"
+
+namespace sltwin::mesh {
+
+namespace {
+
+// Reads accessor element i as up to 3 floats or one index.
+struct AccessorView {
+  const tinygltf::Accessor* acc;
+  const unsigned char* base;
+  std::size_t stride;
+};
+
+AccessorView view(const tinygltf::Model& m, int index, const std::string& file, const char* what) {
+  if (index < 0 || index >= int(m.accessors.size()))
+    throw_input(file, what, "accessor index out of range");
+  const auto& acc = m.accessors[index];
+  if (acc.bufferView < 0 || acc.bufferView >= int(m.bufferViews.size()))
+    throw_input(file, what, "accessor has no buffer view (sparse accessors are not supported)");
+  const auto& bv = m.bufferViews[acc.bufferView];
+  const auto& buf = m.buffers.at(bv.buffer);
+  const std::size_t comp = tinygltf::GetComponentSizeInBytes(acc.componentType);
+  const std::size_t ncomp = tinygltf::GetNumComponentsInType(acc.type);
+  const std::size_t stride = bv.byteStride ? bv.byteStride : comp * ncomp;
+  const std::size_t start = bv.byteOffset + acc.byteOffset;
+  if (acc.count > 0 && start + stride * (acc.count - 1) + comp * ncomp > buf.data.size())
+    throw_input(file, what, "accessor runs past the end of its buffer");
+  return {&acc, buf.data.data() + start, stride};
+}
+
+Eigen::Matrix4d node_matrix(const tinygltf::Node& n) {
+  Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
+  if (n.matrix.size() == 16) {
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 4; ++r) M(r, c) = n.matrix[c * 4 + r];  // column-major
+    return M;
+  }
+  Eigen::Affine3d T = Eigen::Affine3d::Identity();
+  if (n.translation.size() == 3) T.translate(Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]));
+  if (n.rotation.size() == 4)
+    T.rotate(Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2]));
+  if (n.scale.size() == 3) T.scale(Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]));
+  return T.matrix();
+}
+
+void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
+                   const Eigen::Matrix4d& M, const std::string& file, TriangleMesh& out) {
+  if (prim.mode != TINYGLTF_MODE_TRIANGLES && prim.mode != -1) return;
+  const auto pos_it = prim.attributes.find("POSITION");
+  if (pos_it == prim.attributes.end()) throw_input(file, "POSITION", "primitive has no positions");
+  const AccessorView pv = view(m, pos_it->second, file, "POSITION");
+  if (pv.acc->componentType != TINYGLTF_COMPONENT_TYPE_FLOAT || pv.acc->type != TINYGLTF_TYPE_VEC3)
+    throw_input(file, "POSITION", "expected float VEC3 positions");
+  const Eigen::Matrix3d L = M.topLeftCorner<3, 3>();
+  const Eigen::Matrix3d Ln = L.inverse().transpose();
+  const int base = int(out.positions.size());
+  for (std::size_t i = 0; i < pv.acc->count; ++i) {
+    float p[3];
+    std::memcpy(p, pv.base + i * pv.stride, sizeof p);
+    const Eigen::Vector3d q = L * Eigen::Vector3d(p[0], p[1], p[2]) + M.topRightCorner<3, 1>();
+    out.positions.push_back(q.cast<float>());
+  }
+  const auto nit = prim.attributes.find("NORMAL");
+  bool have_normals = false;
+  if (nit != prim.attributes.end()) {
+    const AccessorView nv = view(m, nit->second, file, "NORMAL");
+    if (nv.acc->count == pv.acc->count && nv.acc->componentType == TINYGLTF_COMPONENT_TYPE_FLOAT) {
+      for (std::size_t i = 0; i < nv.acc->count; ++i) {
+        float n[3];
+        std::memcpy(n, nv.base + i * nv.stride, sizeof n);
+        out.normals.push_back((Ln * Eigen::Vector3d(n[0], n[1], n[2])).normalized().cast<float>());
+      }
+      have_normals = true;
+    }
+  }
+  if (!have_normals) out.normals.resize(out.positions.size(), Eigen::Vector3f::Zero());
+  std::vector<int> idx;
+  if (prim.indices >= 0) {
+    const AccessorView iv = view(m, prim.indices, file, "indices");
+    for (std::size_t i = 0; i < iv.acc->count; ++i) {
+      const unsigned char* p = iv.base + i * iv.stride;
+      switch (iv.acc->componentType) {
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: idx.push_back(*p); break;
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+          std::uint16_t v;
+          std::memcpy(&v, p, 2);
+          idx.push_back(v);
+          break;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+          std::uint32_t v;
+          std::memcpy(&v, p, 4);
+          idx.push_back(int(v));
+          break;
+        }
+        default: throw_input(file, "indices", "unsupported index type");
+      }
+    }
+  } else {
+    for (std::size_t i = 0; i < pv.acc->count; ++i) idx.push_back(int(i));
+  }
+  if (idx.size() % 3) throw_input(file, "indices", "index count is not a multiple of 3");
+  for (std::size_t i = 0; i < idx.size(); i += 3) {
+    for (int k = 0; k < 3; ++k)
+      if (idx[i + k] < 0 || std::size_t(idx[i + k]) >= pv.acc->count)
+        throw_input(file, "indices", "index out of range");
+    out.triangles.emplace_back(base + idx[i], base + idx[i + 1], base + idx[i + 2]);
+  }
+  if (!have_normals) {
+    // Flat-shading fallback for this primitive: smooth normals from faces.
+    TriangleMesh part;
+    part.positions.assign(out.positions.begin() + base, out.positions.end());
+    for (std::size_t t = out.triangles.size() - idx.size() / 3; t < out.triangles.size(); ++t)
+      part.triangles.push_back(out.triangles[t] - Eigen::Vector3i::Constant(base));
+    compute_vertex_normals(part);
+    std::copy(part.normals.begin(), part.normals.end(), out.normals.begin() + base);
+  }
+}
+
+}  // namespace
+
+TriangleMesh load_gltf(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw_input(path, "", "glTF file is missing");
+  tinygltf::TinyGLTF loader;
+  tinygltf::Model model;
+  std::string err, warn;
+  const bool binary = std::filesystem::path(path).extension() == ".glb";
+  const bool ok = binary ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
+                         : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+  if (!ok) throw_input(path, "", "cannot load glTF: " + err);
+  TriangleMesh out;
+  std::function<void(int, const Eigen::Matrix4d&)> visit = [&](int ni, const Eigen::Matrix4d& parent) {
+    if (ni < 0 || ni >= int(model.nodes.size())) throw_input(path, "nodes", "node index out of range");
+    const auto& node = model.nodes[ni];
+    const Eigen::Matrix4d M = parent * node_matrix(node);
+    if (node.mesh >= 0) {
+      if (node.mesh >= int(model.meshes.size())) throw_input(path, "meshes", "mesh index out of range");
+      for (const auto& prim : model.meshes[node.mesh].primitives) add_primitive(model, prim, M, path, out);
+    }
+    for (int c : node.children) visit(c, M);
+  };
+  if (!model.scenes.empty()) {
+    const int s = model.defaultScene >= 0 ? model.defaultScene : 0;
+    for (int n : model.scenes.at(s).nodes) visit(n, Eigen::Matrix4d::Identity());
+  } else {
+    for (const auto& mesh : model.meshes)
+      for (const auto& prim : mesh.primitives) add_primitive(model, prim, Eigen::Matrix4d::Identity(), path, out);
+  }
+  if (out.triangles.empty()) throw_input(path, "meshes", "the file holds no triangles");
+  return out;
+}
+
+void write_gltf(const std::string& path, const TriangleMesh& mesh) {
+  tinygltf::Model model;
+  tinygltf::Buffer buf;
+  const std::size_t nv = mesh.positions.size(), nt = mesh.triangles.size();
+  buf.data.resize(nv * 12 * 2 + nt * 12);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
+  for (std::size_t i = 0; i < nv; ++i) {
+    std::memcpy(buf.data.data() + i * 12, mesh.positions[i].data(), 12);
+    std::memcpy(buf.data.data() + nv * 12 + i * 12, mesh.normals[i].data(), 12);
+    lo = lo.cwiseMin(mesh.positions[i]);
+    hi = hi.cwiseMax(mesh.positions[i]);
+  }
+  for (std::size_t t = 0; t < nt; ++t) {
+    const std::uint32_t tri[3] = {std::uint32_t(mesh.triangles[t][0]), std::uint32_t(mesh.triangles[t][1]),
+                                  std::uint32_t(mesh.triangles[t][2])};
+    std::memcpy(buf.data.data() + nv * 24 + t * 12, tri, 12);
+  }
+  model.buffers.push_back(buf);
+  auto add_view = [&](std::size_t off, std::size_t len, int target) {
+    tinygltf::BufferView v;
+    v.buffer = 0;
+    v.byteOffset = off;
+    v.byteLength = len;
+    v.target = target;
+    model.bufferViews.push_back(v);
+    return int(model.bufferViews.size() - 1);
+  };
+  const int v_pos = add_view(0, nv * 12, TINYGLTF_TARGET_ARRAY_BUFFER);
+  const int v_nrm = add_view(nv * 12, nv * 12, TINYGLTF_TARGET_ARRAY_BUFFER);
+  const int v_idx = add_view(nv * 24, nt * 12, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+  auto add_acc = [&](int bv, int comp, std::size_t count, int type) {
+    tinygltf::Accessor a;
+    a.bufferView = bv;
+    a.componentType = comp;
+    a.count = count;
+    a.type = type;
+    model.accessors.push_back(a);
+    return int(model.accessors.size() - 1);
+  };
+  const int a_pos = add_acc(v_pos, TINYGLTF_COMPONENT_TYPE_FLOAT, nv, TINYGLTF_TYPE_VEC3);
+  model.accessors[a_pos].minValues = {lo.x(), lo.y(), lo.z()};
+  model.accessors[a_pos].maxValues = {hi.x(), hi.y(), hi.z()};
+  const int a_nrm = add_acc(v_nrm, TINYGLTF_COMPONENT_TYPE_FLOAT, nv, TINYGLTF_TYPE_VEC3);
+  const int a_idx = add_acc(v_idx, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, nt * 3, TINYGLTF_TYPE_SCALAR);
+  tinygltf::Primitive prim;
+  prim.attributes["POSITION"] = a_pos;
+  prim.attributes["NORMAL"] = a_nrm;
+  prim.indices = a_idx;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  tinygltf::Mesh m;
+  m.primitives.push_back(prim);
+  model.meshes.push_back(m);
+  tinygltf::Node node;
+  node.mesh = 0;
+  model.nodes.push_back(node);
+  tinygltf::Scene scene;
+  scene.nodes.push_back(0);
+  model.scenes.push_back(scene);
+  model.defaultScene = 0;
+  model.asset.version = "2.0";
+  model.asset.generator = "sltwin";
+  tinygltf::TinyGLTF writer;
+  if (!writer.WriteGltfSceneToFile(&model, path, true, true, true, false))
+    throw std::runtime_error("cannot write " + path);
+}
+
+}  // namespace sltwin::mesh

@@ -1,0 +1,90 @@
+// Reconstruction: the pipeline that real hardware uses. It reads only a Stack and a stereo
+// calibration: rectify -> temporal normalisation -> full-search ZNCC -> subpixel -> left-right
+// check -> 1D median -> reprojection with Q -> points in the left-camera frame.
+#pragma once
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "sltwin/calib/stereo.h"
+#include "sltwin/core/image.h"
+#include "sltwin/core/stack.h"
+
+namespace sltwin::recon {
+
+struct ReconOptions {
+  double z_min_m = 0.45;          // working range: sets the disparity window
+  double z_max_m = 1.5;
+  int disparity_margin_px = 2;    // added on both sides of the window
+  double min_modulation_dn = 6.0; // temporal std below this (DN) is invalid
+  double min_score = 0.6;         // ZNCC below this is rejected
+  int lr_max_diff_px = 1;         // left-right consistency tolerance (integer disparities)
+  int median_taps = 5;            // 1D horizontal median; 1 disables
+  calib::RectifyOptions rectify;
+  int threads = 0;                // 0: all hardware threads
+  void check() const;             // throws InputError naming the bad option
+};
+
+struct ReconResult {
+  calib::Rectification rect;
+  int d_min = 0, d_max = 0;       // disparity window searched (px)
+  ImageF disparity;               // rectified grid, after LR check and median; NaN invalid
+  ImageF disparity_raw;           // rectified grid, subpixel before the median; NaN invalid
+  ImageF score;                   // rectified grid, ZNCC at the best match; NaN invalid
+  ImageF X, Y, Z;                 // rectified grid, points in the left-camera frame; NaN invalid
+  ImageF depth;                   // raw left grid, z in the left-camera frame; 0 invalid
+  nlohmann::json counts = nlohmann::json::object();
+  nlohmann::json timings_ms = nlohmann::json::object();
+};
+
+// Rectified, temporally normalised stack: per pixel a zero-mean, unit-norm vector of the
+// frames, padded with zeros to `stride` floats, so that a dot product is the ZNCC.
+struct NormalizedStack {
+  int width = 0, height = 0, frames = 0, stride = 0;
+  std::vector<float> data;          // (y * width + x) * stride + t
+  std::vector<unsigned char> valid; // y * width + x
+  const float* at(int x, int y) const { return data.data() + (std::size_t(y) * width + x) * stride; }
+  bool ok(int x, int y) const { return valid[std::size_t(y) * width + x] != 0; }
+};
+
+// Disparity window of the working range for a rectification (from the raw image corners
+// and centre at z_min and z_max), widened by the margin.
+std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const calib::Rectification& r,
+                                     const ReconOptions& opt);
+
+// Rectifies one camera's frames and normalises them (temporal mean and norm per pixel).
+NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
+                                  const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
+                                  const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h,
+                                  double min_modulation_dn);
+
+struct MatchResult {
+  ImageF disparity;  // subpixel, NaN invalid (rectified left grid)
+  ImageF score;
+  ImageU8 lr_ok;
+  long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
+};
+
+// Scalar reference full-search ZNCC with parabola subpixel and the left-right check.
+MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, int d_min,
+                            int d_max, const ReconOptions& opt);
+
+// 1D horizontal median over valid neighbours.
+ImageF median_1d(const ImageF& d, int taps);
+
+ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& calib,
+                        const ReconOptions& opt);
+
+// Writes cloud.ply, depth.exr, disparity.exr, score.exr, rectification.yaml and recon.json
+// into a directory, atomically.
+void write_recon(const std::filesystem::path& dir, const ReconResult& r,
+                 const calib::StereoCalibration& calib, const ReconOptions& opt,
+                 const nlohmann::json& provenance);
+// The same files into an existing directory (the caller owns atomicity).
+void write_recon_files(const std::filesystem::path& dir, const ReconResult& r,
+                       const calib::StereoCalibration& calib, const ReconOptions& opt,
+                       const nlohmann::json& provenance);
+
+}  // namespace sltwin::recon

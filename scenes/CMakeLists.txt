@@ -1,0 +1,5 @@
+add_library(sltwin_scenes src/scene.cpp)
+add_library(sltwin::scenes ALIAS sltwin_scenes)
+target_include_directories(sltwin_scenes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(sltwin_scenes PUBLIC sltwin::core sltwin::calib sltwin::mesh sltwin::materials)
+sltwin_target_defaults(sltwin_scenes)

@@ -1,0 +1,199 @@
+#include "sltwin/scenes/scene.h"
+
+#include <filesystem>
+#include <sstream>
+#include <stdexcept>
+
+#include "sltwin/core/io.h"
+#include "sltwin/core/yaml.h"
+
+namespace sltwin::scenes {
+
+std::string scenes_dir() { return std::string(SLTWIN_DATA_DIR) + "/scenes"; }
+
+void RenderSettings::check() const {
+  if (supersampling < 1 || supersampling > 16)
+    throw std::invalid_argument("render.supersampling: must be 1..16");
+}
+
+namespace {
+
+double positive(const YamlReader& r, const std::string& key) {
+  const double v = r.get<double>(key);
+  if (!(v > 0)) r.fail(key, "must be positive");
+  return v;
+}
+
+SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
+  SceneObject obj;
+  obj.name = o.get<std::string>("name");
+  obj.type = o.get<std::string>("type");
+  obj.material = o.get<std::string>("material");
+  if (auto p = o.opt_child("pose")) obj.world_from_object = read_pose(*p);
+  std::ostringstream d;
+  if (obj.type == "plane") {
+    const Eigen::Vector2d s = o.vec2("size");
+    if (!(s.x() > 0 && s.y() > 0)) o.fail("size", "must be positive");
+    obj.mesh = mesh::make_plane(s.x(), s.y());
+    d << "plane " << s.x() << " x " << s.y() << " m";
+  } else if (obj.type == "box") {
+    const Eigen::Vector3d s = o.vec3("size");
+    if (!(s.minCoeff() > 0)) o.fail("size", "must be positive");
+    obj.mesh = mesh::make_box(s);
+    d << "box " << s.x() << " x " << s.y() << " x " << s.z() << " m";
+  } else if (obj.type == "sphere") {
+    const double r = positive(o, "radius");
+    int seg = 256;
+    o.opt("segments", seg);
+    if (seg < 8 || seg > 4096) o.fail("segments", "must be 8..4096");
+    obj.mesh = mesh::make_sphere(r, seg);
+    d << "sphere r=" << r << " m";
+  } else if (obj.type == "ring") {
+    const double ro = positive(o, "outer_radius"), ri = positive(o, "inner_radius");
+    const double h = positive(o, "height");
+    if (!(ri < ro)) o.fail("inner_radius", "must be smaller than outer_radius");
+    int seg = 512;
+    o.opt("segments", seg);
+    if (seg < 8 || seg > 8192) o.fail("segments", "must be 8..8192");
+    obj.mesh = mesh::make_ring(ro, ri, h, seg);
+    d << "ring r=" << ri << ".." << ro << " m, h=" << h << " m";
+  } else if (obj.type == "pyramid") {
+    const double b = positive(o, "base"), h = positive(o, "height");
+    obj.mesh = mesh::make_pyramid(b, h);
+    d << "pyramid base " << b << " m, height " << h << " m";
+  } else if (obj.type == "mesh") {
+    const std::string f = o.get<std::string>("file");
+    const std::string path = resolve_relative(scene_file, f).string();
+    if (!std::filesystem::exists(path))
+      o.fail("file", "glTF file '" + path + "' does not exist");
+    double scale = 1.0;
+    o.opt("scale", scale);
+    if (!(scale > 0)) o.fail("scale", "must be positive");
+    obj.mesh = mesh::load_gltf(path);
+    if (scale != 1.0)
+      for (auto& p : obj.mesh.positions) p *= float(scale);
+    d << "mesh " << f << " (" << obj.mesh.triangles.size() << " triangles)";
+  } else {
+    o.fail("type", "unknown object type '" + obj.type +
+                       "' (plane, box, sphere, ring, pyramid, mesh)");
+  }
+  obj.description = d.str();
+  o.finish();
+  return obj;
+}
+
+}  // namespace
+
+Scene load_scene(const std::string& path) {
+  const YamlReader r = YamlReader::load_file(path);
+  Scene s;
+  s.file = path;
+  s.seed = r.get<std::uint64_t>("seed");
+  const YamlReader rig = r.child("rig");
+  const std::string cam = rig.get<std::string>("camera");
+  const std::string cam_path = resolve_relative(path, cam).string();
+  if (!std::filesystem::exists(cam_path))
+    rig.fail("camera", "camera definition '" + cam_path + "' does not exist");
+  s.rig = calib::load_rig(cam_path);
+  if (auto p = rig.opt_child("pose")) s.world_from_device = read_pose(*p);
+  rig.finish();
+  if (auto sec = r.opt_child("sensor")) calib::read_sensor(*sec, s.rig.sensor);
+  if (auto sec = r.opt_child("projector")) calib::read_projector(*sec, s.rig.projector);
+  if (r.has("working_range_m")) {
+    const Eigen::Vector2d wr = r.vec2("working_range_m");
+    if (!(wr.x() > 0 && wr.y() > wr.x())) r.fail("working_range_m", "expected [near, far]");
+    s.rig.z_min_m = wr.x();
+    s.rig.z_max_m = wr.y();
+  }
+  if (auto sec = r.opt_child("render")) {
+    sec->opt("supersampling", s.render.supersampling);
+    sec->finish();
+    try {
+      s.render.check();
+    } catch (const std::invalid_argument& e) {
+      sec->fail("supersampling", e.what());
+    }
+  }
+  std::vector<std::string> material_dirs{
+      (std::filesystem::path(path).parent_path() / "materials").string(), materials::library_dir()};
+  const auto objs = r.seq("objects");
+  if (objs.empty()) r.fail("objects", "a scene needs at least one object");
+  for (const auto& o : objs) {
+    SceneObject obj = read_object(o, path);
+    for (const auto& prev : s.objects)
+      if (prev.name == obj.name) o.fail("name", "duplicate object name '" + obj.name + "'");
+    obj.id = int(s.objects.size()) + 1;
+    int mid = 0;
+    for (std::size_t i = 0; i < s.materials.size(); ++i)
+      if (s.materials[i].name == obj.material) mid = int(i) + 1;
+    if (!mid) {
+      s.materials.push_back(materials::find_material(obj.material, material_dirs, path,
+                                                     o.field("material"), o.line("material")));
+      mid = int(s.materials.size());
+    }
+    obj.material_id = mid;
+    s.objects.push_back(std::move(obj));
+  }
+  r.finish();
+  return s;
+}
+
+std::string resolved_yaml(const Scene& s) {
+  YAML::Emitter e;
+  auto vec = [&](const Eigen::Vector3d& v) {
+    e << YAML::Flow << YAML::BeginSeq << v.x() << v.y() << v.z() << YAML::EndSeq;
+  };
+  auto pose = [&](const Pose& p) {
+    e << YAML::BeginMap << YAML::Key << "position" << YAML::Value;
+    vec(p.translation());
+    const Eigen::Vector3d rz = p.linear().eulerAngles(2, 1, 0) * (180.0 / M_PI);
+    e << YAML::Key << "rotation_deg" << YAML::Value;
+    vec(Eigen::Vector3d(rz.z(), rz.y(), rz.x()));
+    e << YAML::EndMap;
+  };
+  const auto& sn = s.rig.sensor;
+  const auto& pr = s.rig.projector;
+  e << YAML::BeginMap;
+  e << YAML::Key << "source_file" << YAML::Value << s.file;
+  e << YAML::Key << "seed" << YAML::Value << s.seed;
+  e << YAML::Key << "rig" << YAML::Value << YAML::BeginMap << YAML::Key << "camera" << YAML::Value
+    << s.rig.file << YAML::Key << "pose" << YAML::Value;
+  pose(s.world_from_device);
+  e << YAML::EndMap;
+  e << YAML::Key << "sensor" << YAML::Value << YAML::BeginMap << YAML::Key << "pitch_um" << YAML::Value
+    << sn.pitch_um << YAML::Key << "qe" << YAML::Value << sn.qe << YAML::Key << "full_well_e"
+    << YAML::Value << sn.full_well_e << YAML::Key << "read_noise_e" << YAML::Value << sn.read_noise_e
+    << YAML::Key << "dark_current_e_per_s" << YAML::Value << sn.dark_current_e_per_s << YAML::Key
+    << "gain_dn_per_e" << YAML::Value << sn.gain_dn_per_e << YAML::Key << "black_level_dn"
+    << YAML::Value << sn.black_level_dn << YAML::Key << "bit_depth" << YAML::Value << sn.bit_depth
+    << YAML::Key << "shot_noise" << YAML::Value << sn.shot_noise << YAML::Key << "read_noise"
+    << YAML::Value << sn.read_noise << YAML::Key << "min_exposure_s" << YAML::Value
+    << sn.min_exposure_s << YAML::Key << "max_exposure_s" << YAML::Value << sn.max_exposure_s
+    << YAML::Key << "autoexposure_fraction" << YAML::Value << sn.autoexposure_fraction << YAML::Key
+    << "autoexposure_percentile" << YAML::Value << sn.autoexposure_percentile << YAML::Key
+    << "fixed_exposure_s" << YAML::Value << sn.fixed_exposure_s << YAML::EndMap;
+  e << YAML::Key << "projector" << YAML::Value << YAML::BeginMap << YAML::Key << "wavelength_nm"
+    << YAML::Value << pr.wavelength_m * 1e9 << YAML::Key << "power_w" << YAML::Value << pr.power_w
+    << YAML::Key << "efficiency" << YAML::Value << pr.efficiency << YAML::Key
+    << "beam_half_angle_deg" << YAML::Value << pr.beam_half_angle_deg << YAML::Key << "visibility"
+    << YAML::Value << pr.visibility << YAML::Key << "separation_per_tilt_mm" << YAML::Value
+    << pr.separation_per_tilt_m * 1e3 << YAML::Key << "max_tilt_mrad" << YAML::Value
+    << pr.max_tilt_mrad << YAML::Key << "patterns" << YAML::Value << pr.patterns_file << YAML::EndMap;
+  e << YAML::Key << "working_range_m" << YAML::Value << YAML::Flow << YAML::BeginSeq << s.rig.z_min_m
+    << s.rig.z_max_m << YAML::EndSeq;
+  e << YAML::Key << "render" << YAML::Value << YAML::BeginMap << YAML::Key << "supersampling"
+    << YAML::Value << s.render.supersampling << YAML::EndMap;
+  e << YAML::Key << "objects" << YAML::Value << YAML::BeginSeq;
+  for (const auto& o : s.objects) {
+    e << YAML::BeginMap << YAML::Key << "name" << YAML::Value << o.name << YAML::Key << "id"
+      << YAML::Value << o.id << YAML::Key << "type" << YAML::Value << o.type << YAML::Key
+      << "geometry" << YAML::Value << o.description << YAML::Key << "material" << YAML::Value
+      << o.material << YAML::Key << "pose" << YAML::Value;
+    pose(o.world_from_object);
+    e << YAML::EndMap;
+  }
+  e << YAML::EndSeq << YAML::EndMap;
+  return std::string(e.c_str()) + "\n";
+}
+
+}  // namespace sltwin::scenes

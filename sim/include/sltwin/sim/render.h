@@ -1,0 +1,49 @@
+// Simulator v1: renders the interferometric fringe stack of a scene with Embree, in physical
+// units, and the ground truth beside it. Static geometry is traced once per stack and shaded
+// for every frame.
+#pragma once
+#include <filesystem>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "sltwin/calib/stereo.h"
+#include "sltwin/core/image.h"
+#include "sltwin/core/stack.h"
+#include "sltwin/scenes/scene.h"
+
+namespace sltwin::sim {
+
+struct RenderOptions {
+  int threads = 0;           // 0: all hardware threads. Output does not depend on it.
+  bool keep_signal = false;  // keep the noise-free signal rates (e-/s) of every frame
+  bool progress = true;
+};
+
+struct CameraTruth {
+  ImageF depth;            // z in this camera's frame (m); 0 where nothing is hit
+  ImageF nx, ny, nz;       // unit normal in this camera's frame, facing the camera
+  ImageU16 object_id;      // Scene object id, 0 = background
+  ImageU16 material_id;    // 1-based material index, 0 = background
+  // 255 where the pixel has one true depth and recon can be held to it: the whole footprint
+  // sees one lit object, the centre point is in the working range and seen by the other camera.
+  ImageU8 valid;
+};
+
+struct RenderResult {
+  StackMeta meta;
+  std::vector<ImageU16> left, right;
+  CameraTruth truth[2];
+  calib::StereoCalibration calib;  // ground-truth calibration of the rig
+  std::vector<ImageF> signal[2];   // e-/s per frame (keep_signal only)
+  double percentile_rate_e_per_s = 0;
+  nlohmann::json timings_ms = nlohmann::json::object();
+};
+
+RenderResult render(const scenes::Scene& scene, const RenderOptions& opt);
+
+// Writes the Stack directory atomically (DIR.tmp-* then rename): stack.json, calib.yaml,
+// left/, right/ and truth/.
+void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r);
+
+}  // namespace sltwin::sim

@@ -1,0 +1,153 @@
+#include "sltwin/sim/ray_scene.h"
+
+#include <embree3/rtcore.h>
+
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace sltwin::sim {
+
+struct RayScene::Impl {
+  RTCDevice device = nullptr;
+  RTCScene scene = nullptr;
+  ~Impl() {
+    if (scene) rtcReleaseScene(scene);
+    if (device) rtcReleaseDevice(device);
+  }
+};
+
+RayScene::RayScene(std::vector<mesh::TriangleMesh> world_meshes)
+    : meshes_(std::move(world_meshes)), impl_(std::make_unique<Impl>()) {
+  impl_->device = rtcNewDevice(nullptr);
+  if (!impl_->device) throw std::runtime_error("Embree: cannot create device");
+  impl_->scene = rtcNewScene(impl_->device);
+  rtcSetSceneBuildQuality(impl_->scene, RTC_BUILD_QUALITY_HIGH);
+  rtcSetSceneFlags(impl_->scene, RTC_SCENE_FLAG_ROBUST);
+  for (std::size_t i = 0; i < meshes_.size(); ++i) {
+    const auto& m = meshes_[i];
+    RTCGeometry g = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
+    auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), m.positions.size()));
+    for (std::size_t k = 0; k < m.positions.size(); ++k)
+      std::memcpy(vb + 3 * k, m.positions[k].data(), 3 * sizeof(float));
+    auto* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), m.triangles.size()));
+    for (std::size_t k = 0; k < m.triangles.size(); ++k)
+      for (int c = 0; c < 3; ++c) ib[3 * k + c] = unsigned(m.triangles[k][c]);
+    rtcCommitGeometry(g);
+    rtcAttachGeometryByID(impl_->scene, g, unsigned(i));
+    rtcReleaseGeometry(g);
+  }
+  rtcCommitScene(impl_->scene);
+  const RTCError err = rtcGetDeviceError(impl_->device);
+  if (err != RTC_ERROR_NONE)
+    throw std::runtime_error("Embree: scene build failed with error " + std::to_string(int(err)));
+}
+
+RayScene::~RayScene() = default;
+
+Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
+                        float tfar) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRayHit rh;
+  rh.ray.org_x = o.x();
+  rh.ray.org_y = o.y();
+  rh.ray.org_z = o.z();
+  rh.ray.dir_x = d.x();
+  rh.ray.dir_y = d.y();
+  rh.ray.dir_z = d.z();
+  rh.ray.tnear = tnear;
+  rh.ray.tfar = tfar;
+  rh.ray.time = 0;
+  rh.ray.mask = ~0u;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(impl_->scene, &ctx, &rh);
+  Hit h;
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
+  h.valid = true;
+  h.t = rh.ray.tfar;
+  h.mesh = int(rh.hit.geomID);
+  h.prim = int(rh.hit.primID);
+  h.u = rh.hit.u;
+  h.v = rh.hit.v;
+  return h;
+}
+
+bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
+                        float tfar) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRay r;
+  r.org_x = o.x();
+  r.org_y = o.y();
+  r.org_z = o.z();
+  r.dir_x = d.x();
+  r.dir_y = d.y();
+  r.dir_z = d.z();
+  r.tnear = tnear;
+  r.tfar = tfar;
+  r.time = 0;
+  r.mask = ~0u;
+  r.id = 0;
+  r.flags = 0;
+  rtcOccluded1(impl_->scene, &ctx, &r);
+  return r.tfar < 0;  // Embree sets tfar to -inf on a hit
+}
+
+Eigen::Vector3f RayScene::shading_normal(const Hit& h) const {
+  const auto& m = meshes_[h.mesh];
+  const auto& t = m.triangles[h.prim];
+  const Eigen::Vector3f n =
+      (1 - h.u - h.v) * m.normals[t[0]] + h.u * m.normals[t[1]] + h.v * m.normals[t[2]];
+  return n.normalized();
+}
+
+Eigen::Vector3f RayScene::geometric_normal(const Hit& h) const {
+  const auto& m = meshes_[h.mesh];
+  const auto& t = m.triangles[h.prim];
+  return (m.positions[t[1]] - m.positions[t[0]]).cross(m.positions[t[2]] - m.positions[t[0]]).normalized();
+}
+
+Hit brute_force_intersect(const std::vector<mesh::TriangleMesh>& meshes, const Eigen::Vector3f& o,
+                          const Eigen::Vector3f& d, float tnear, float tfar) {
+  Hit best;
+  double best_t = tfar;
+  const Eigen::Vector3d od = o.cast<double>(), dd = d.cast<double>();
+  for (std::size_t mi = 0; mi < meshes.size(); ++mi) {
+    const auto& m = meshes[mi];
+    for (std::size_t ti = 0; ti < m.triangles.size(); ++ti) {
+      const auto& tr = m.triangles[ti];
+      const Eigen::Vector3d p0 = m.positions[tr[0]].cast<double>();
+      const Eigen::Vector3d e1 = m.positions[tr[1]].cast<double>() - p0;
+      const Eigen::Vector3d e2 = m.positions[tr[2]].cast<double>() - p0;
+      const Eigen::Vector3d pv = dd.cross(e2);
+      const double det = e1.dot(pv);
+      if (std::abs(det) < 1e-18) continue;
+      const Eigen::Vector3d tv = od - p0;
+      const double u = tv.dot(pv) / det;
+      if (u < 0 || u > 1) continue;
+      const Eigen::Vector3d qv = tv.cross(e1);
+      const double v = dd.dot(qv) / det;
+      if (v < 0 || u + v > 1) continue;
+      const double t = e2.dot(qv) / det;
+      if (t > tnear && t < best_t) {
+        best_t = t;
+        best.valid = true;
+        best.t = float(t);
+        best.mesh = int(mi);
+        best.prim = int(ti);
+        best.u = float(u);
+        best.v = float(v);
+      }
+    }
+  }
+  return best;
+}
+
+}  // namespace sltwin::sim

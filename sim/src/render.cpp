@@ -1,0 +1,335 @@
+#include "sltwin/sim/render.h"
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "sltwin/calib/projector.h"
+#include "sltwin/core/io.h"
+#include "sltwin/core/progress.h"
+#include "sltwin/core/rng.h"
+#include "sltwin/sim/ray_scene.h"
+#include "sltwin/sim/sensor.h"
+
+namespace sltwin::sim {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// One supersample of one pixel: the hit point in the projector frame and its signal rate
+// (e-/s) for a fringe factor of 1. rate == 0 means no light from the projector.
+struct Sample {
+  Eigen::Vector3f xp;
+  float rate;
+};
+
+struct CameraSetup {
+  calib::CameraIntrinsics K;
+  Pose world_from_cam;
+};
+
+struct Shading {
+  const RayScene& rays;
+  const scenes::Scene& scene;
+  Pose projector_from_world;
+  Eigen::Vector3d projector_center_world;
+  double e_per_radiance;
+};
+
+// Is the world point x (with unit normal n facing the viewer) lit by the projector?
+// Returns the mean irradiance (W/m^2, fringe factor 1), 0 when facing away or shadowed.
+double projector_irradiance(const Shading& sh, const Eigen::Vector3d& x, const Eigen::Vector3d& n) {
+  const Eigen::Vector3d xp = sh.projector_from_world * x;
+  const Eigen::Vector3d np = sh.projector_from_world.linear() * n;
+  const double e = calib::mean_irradiance(sh.scene.rig.projector, xp, np);
+  if (e <= 0) return 0;
+  const Eigen::Vector3d to = sh.projector_center_world - x;
+  const double dist = to.norm();
+  const float eps = 1e-5f * float(1.0 + x.norm());
+  if (sh.rays.occluded(x.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps)) return 0;
+  return e;
+}
+
+}  // namespace
+
+RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
+  const auto t_start = Clock::now();
+  RenderResult res;
+  const auto& rig = scene.rig;
+  const auto& proj = rig.projector;
+  const int W = rig.left.width, H = rig.left.height;
+  const int n = scene.render.supersampling;
+  const int nss = n * n;
+  const int F = int(proj.patterns.size());
+
+  std::vector<mesh::TriangleMesh> world;
+  for (const auto& o : scene.objects) {
+    mesh::TriangleMesh m = o.mesh;
+    m.transform(o.world_from_object);
+    world.push_back(std::move(m));
+  }
+  const RayScene rays(std::move(world));
+  res.timings_ms["build_bvh"] = ms_since(t_start);
+
+  const CameraSetup cams[2] = {{rig.left, scene.world_from_left()}, {rig.right, scene.world_from_right()}};
+  const Shading sh{rays, scene, scene.world_from_projector().inverse(),
+                   scene.world_from_projector().translation(),
+                   electrons_per_radiance(rig.sensor, rig.f_number, rig.transmission, proj.wavelength_m)};
+
+  tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
+  Progress progress("render", 2L * H + 2L * F, opt.progress);
+
+  // 1. Geometry pass: trace every supersample once; keep what the frames need.
+  const auto t_trace = Clock::now();
+  std::vector<Sample> samples[2];
+  for (int c = 0; c < 2; ++c) {
+    samples[c].assign(std::size_t(W) * H * nss, Sample{Eigen::Vector3f::Zero(), 0.f});
+    CameraTruth& tr = res.truth[c];
+    tr.depth = ImageF(W, H);
+    tr.nx = ImageF(W, H);
+    tr.ny = ImageF(W, H);
+    tr.nz = ImageF(W, H);
+    tr.object_id = ImageU16(W, H);
+    tr.material_id = ImageU16(W, H);
+    tr.valid = ImageU8(W, H);
+    const CameraSetup& cam = cams[c];
+    const CameraSetup& other = cams[1 - c];
+    const Pose other_from_world = other.world_from_cam.inverse();
+    const Pose cam_from_world = cam.world_from_cam.inverse();
+    const Eigen::Vector3d origin = cam.world_from_cam.translation();
+    const Eigen::Matrix3d R = cam.world_from_cam.linear();
+    ImageU8 pure_px(W, H, 0);
+    Image<int> mesh_px(W, H, -1);
+    arena.execute([&] {
+      tbb::parallel_for(0, H, [&](int y) {
+        for (int x = 0; x < W; ++x) {
+          // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
+          // A pixel is "pure" when every supersample sees the same lit object: only then does
+          // it have one true depth (mixed pixels at occlusion edges do not).
+          int first_mesh = -2;
+          bool pure = true;
+          for (int sy = 0; sy < n; ++sy)
+            for (int sx = 0; sx < n; ++sx) {
+              const Eigen::Vector2d px(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n);
+              const Eigen::Vector3d dc = calib::unproject(cam.K, px).normalized();
+              const Eigen::Vector3d dw = R * dc;
+              Sample& s = samples[c][(std::size_t(y) * W + x) * nss + sy * n + sx];
+              const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>());
+              if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
+              if (!h.valid || h.mesh != first_mesh) pure = false;
+              if (!h.valid) continue;
+              const Eigen::Vector3d X = origin + double(h.t) * dw;
+              Eigen::Vector3d nrm = rays.shading_normal(h).cast<double>();
+              if (nrm.dot(dw) > 0) nrm = -nrm;
+              const double e = projector_irradiance(sh, X, nrm);
+              if (e <= 0) {
+                pure = false;
+                continue;
+              }
+              const auto& mat = scene.materials[scene.objects[h.mesh].material_id - 1];
+              const Eigen::Vector3d wi = (sh.projector_center_world - X).normalized();
+              const double radiance = materials::eval_brdf(mat.bsdf, wi, -dw, nrm) * e;
+              const double cos4 = std::pow(dc.z(), 4);
+              s.xp = (sh.projector_from_world * X).cast<float>();
+              s.rate = float(radiance * sh.e_per_radiance * cos4);
+            }
+          pure_px(x, y) = pure ? 1 : 0;
+          mesh_px(x, y) = first_mesh;
+          // Truth: the ray through the pixel centre.
+          const Eigen::Vector3d dc = calib::unproject(cam.K, Eigen::Vector2d(x, y)).normalized();
+          const Eigen::Vector3d dw = R * dc;
+          const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>());
+          if (!h.valid) continue;
+          const Eigen::Vector3d X = origin + double(h.t) * dw;
+          Eigen::Vector3d nrm = rays.shading_normal(h).cast<double>();
+          if (nrm.dot(dw) > 0) nrm = -nrm;
+          const Eigen::Vector3d Xc = cam_from_world * X;
+          const Eigen::Vector3d nc = cam_from_world.linear() * nrm;
+          tr.depth(x, y) = float(Xc.z());
+          tr.nx(x, y) = float(nc.x());
+          tr.ny(x, y) = float(nc.y());
+          tr.nz(x, y) = float(nc.z());
+          tr.object_id(x, y) = static_cast<unsigned short>(scene.objects[h.mesh].id);
+          tr.material_id(x, y) = static_cast<unsigned short>(scene.objects[h.mesh].material_id);
+          bool ok = Xc.z() >= rig.z_min_m && Xc.z() <= rig.z_max_m && projector_irradiance(sh, X, nrm) > 0;
+          if (ok) {
+            const Eigen::Vector3d Xo = other_from_world * X;
+            ok = Xo.z() > 0;
+            if (ok) {
+              const Eigen::Vector2d po = calib::project<double>(other.K, Xo);
+              ok = po.x() >= 0.5 && po.x() <= other.K.width - 1.5 && po.y() >= 0.5 &&
+                   po.y() <= other.K.height - 1.5;
+            }
+            if (ok) {
+              const Eigen::Vector3d oo = other.world_from_cam.translation();
+              const Eigen::Vector3d to = X - oo;
+              const double dist = to.norm();
+              const float eps = 1e-5f * float(1.0 + dist);
+              ok = !rays.occluded(oo.cast<float>(), (to / dist).cast<float>(), 0.f, float(dist) - eps);
+            }
+          }
+          tr.valid(x, y) = ok ? 255 : 0;
+        }
+        progress.add();
+      });
+    });
+    // Rectification interpolates over 2x2 raw pixels, so a pixel next to a mixed one has no
+    // clean code either: the truth mask keeps pixels whose 3x3 neighbourhood is pure and on
+    // one object.
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        if (!tr.valid(x, y)) continue;
+        bool clean = true;
+        for (int dy = -1; dy <= 1 && clean; ++dy)
+          for (int dx = -1; dx <= 1 && clean; ++dx) {
+            const int xx = std::clamp(x + dx, 0, W - 1), yy = std::clamp(y + dy, 0, H - 1);
+            clean = pure_px(xx, yy) && mesh_px(xx, yy) == mesh_px(x, y);
+          }
+        if (!clean) tr.valid(x, y) = 0;
+      }
+  }
+  res.timings_ms["trace"] = ms_since(t_trace);
+
+  // 2. Shading pass: the noise-free signal rate of every frame, from the exact two-source
+  // path difference. |x-p1| - |x-p2| = 2 x.(p2-p1) / (|x-p1| + |x-p2|) for p1 = -p2, which
+  // keeps full precision in single-precision hit points.
+  const auto t_shade = Clock::now();
+  std::vector<ImageF> rate[2];
+  for (int c = 0; c < 2; ++c) rate[c].assign(F, ImageF(W, H));
+  for (int f = 0; f < F; ++f) {
+    const auto& step = proj.patterns[f];
+    const calib::FringeSources src = calib::fringe_sources(proj, step.tilt_rad, proj.piston_for_phase(step.phase_rad));
+    const Eigen::Vector3d d21 = src.p2 - src.p1;
+    for (int c = 0; c < 2; ++c) {
+      arena.execute([&] {
+        tbb::parallel_for(0, H, [&](int y) {
+          for (int x = 0; x < W; ++x) {
+            double sum = 0;
+            const Sample* s = &samples[c][(std::size_t(y) * W + x) * nss];
+            for (int k = 0; k < nss; ++k) {
+              if (s[k].rate <= 0) continue;
+              const Eigen::Vector3d xp = s[k].xp.cast<double>();
+              const double dpath = 2.0 * xp.dot(d21) / ((xp - src.p1).norm() + (xp - src.p2).norm());
+              sum += double(s[k].rate) * (1.0 + src.visibility * std::cos(src.k * dpath + src.phase0));
+            }
+            rate[c][f](x, y) = float(sum / nss);
+          }
+        });
+      });
+      progress.add();
+    }
+  }
+  res.timings_ms["shade"] = ms_since(t_shade);
+
+  // 3. One exposure for the stack, then the sensor chain with hashed noise streams.
+  const auto t_sensor = Clock::now();
+  {
+    std::vector<float> all;
+    all.reserve(std::size_t(2) * F * W * H);
+    for (int c = 0; c < 2; ++c)
+      for (const auto& im : rate[c]) all.insert(all.end(), im.data.begin(), im.data.end());
+    const std::size_t k = std::min(all.size() - 1,
+        std::size_t(std::floor(rig.sensor.autoexposure_percentile / 100.0 * double(all.size() - 1))));
+    std::nth_element(all.begin(), all.begin() + k, all.end());
+    res.percentile_rate_e_per_s = all[k];
+  }
+  const double exposure = auto_exposure(rig.sensor, res.percentile_rate_e_per_s);
+  const double period = std::max(10e-3, exposure + 2e-3);
+  for (int c = 0; c < 2; ++c) {
+    auto& out = c == 0 ? res.left : res.right;
+    out.assign(F, ImageU16(W, H));
+    arena.execute([&] {
+      tbb::parallel_for(0, F * H, [&](int fy) {
+        const int f = fy / H, y = fy % H;
+        for (int x = 0; x < W; ++x) {
+          Rng rng(hash_coords({scene.seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
+          out[f](x, y) = expose_pixel(rig.sensor, rate[c][f](x, y), exposure, rng);
+        }
+      });
+    });
+  }
+  res.timings_ms["sensor"] = ms_since(t_sensor);
+  if (opt.keep_signal) {
+    res.signal[0] = std::move(rate[0]);
+    res.signal[1] = std::move(rate[1]);
+  }
+  progress.finish();
+
+  StackMeta& m = res.meta;
+  m.source = "sim";
+  m.seed = scene.seed;
+  m.width = W;
+  m.height = H;
+  m.bit_depth = rig.sensor.bit_depth;
+  m.exposure_s = exposure;
+  m.frame_period_s = period;
+  m.wavelength_m = proj.wavelength_m;
+  for (int f = 0; f < F; ++f) {
+    FrameInfo fi;
+    fi.index = f;
+    fi.timestamp_s = f * period;
+    fi.exposure_s = exposure;
+    fi.projector.tilt_rad = proj.patterns[f].tilt_rad;
+    fi.projector.piston_m = proj.piston_for_phase(proj.patterns[f].phase_rad);
+    fi.projector.frequency_cycles_per_rad = proj.frequency_cycles_per_rad(proj.patterns[f].tilt_rad);
+    fi.projector.phase_rad = proj.patterns[f].phase_rad;
+    m.frames.push_back(fi);
+  }
+  m.extra = {{"scene", scene.file},
+             {"rig", rig.name},
+             {"supersampling", n},
+             {"brightest_rate_e_per_s", res.percentile_rate_e_per_s}};
+  res.calib = calib::calibration_from_rig(rig);
+  res.timings_ms["total"] = ms_since(t_start);
+  return res;
+}
+
+void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r) {
+  OutputDir out(dir);
+  write_stack_frames(out.tmp(), r.meta, r.left, r.right);
+  calib::write_calibration(out / "calib.yaml", r.calib);
+  const std::filesystem::path truth = out / "truth";
+  std::filesystem::create_directories(truth);
+  const char* names[2] = {"left", "right"};
+  for (int c = 0; c < 2; ++c) {
+    const CameraTruth& t = r.truth[c];
+    const std::string s = names[c];
+    write_exr(truth / ("depth_" + s + ".exr"), t.depth, "Z");
+    write_exr(truth / ("normals_" + s + ".exr"), {&t.nx, &t.ny, &t.nz}, {"X", "Y", "Z"});
+    write_png16(truth / ("object_id_" + s + ".png"), t.object_id);
+    write_png16(truth / ("material_id_" + s + ".png"), t.material_id);
+    write_png8(truth / ("valid_" + s + ".png"), t.valid);
+  }
+  nlohmann::json poses;
+  poses["frame"] = "world";
+  poses["world_from_rig"] = pose_to_json(scene.world_from_left());
+  poses["world_from_device"] = pose_to_json(scene.world_from_device);
+  poses["left_from_right"] = pose_to_json(scene.world_from_left().inverse() * scene.world_from_right());
+  poses["left_from_projector"] = pose_to_json(scene.world_from_left().inverse() * scene.world_from_projector());
+  nlohmann::json objs = nlohmann::json::array();
+  for (const auto& o : scene.objects)
+    objs.push_back({{"name", o.name}, {"id", o.id}, {"type", o.type}, {"material", o.material},
+                    {"world_from_object", pose_to_json(o.world_from_object)}});
+  poses["objects"] = objs;
+  nlohmann::json frames = nlohmann::json::array();
+  for (const auto& f : r.meta.frames)
+    frames.push_back({{"index", f.index}, {"time_s", f.timestamp_s + 0.5 * f.exposure_s},
+                      {"world_from_rig", pose_to_json(scene.world_from_left())}});
+  poses["frames"] = frames;
+  write_json(truth / "poses.json", poses);
+  nlohmann::json mats = nlohmann::json::array();
+  for (std::size_t i = 0; i < scene.materials.size(); ++i)
+    mats.push_back({{"id", i + 1}, {"name", scene.materials[i].name}});
+  write_json(truth / "materials.json", mats);
+  write_text_atomic(truth / "scene.yaml", scenes::resolved_yaml(scene));
+  out.commit();
+}
+
+}  // namespace sltwin::sim

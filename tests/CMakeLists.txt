@@ -1,0 +1,24 @@
+# Unit tests mirror the modules; closed-loop tests (sim + recon + eval) live in integration/.
+function(sltwin_test name)
+  cmake_parse_arguments(T "" "LABEL" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} Catch2::Catch2WithMain)
+  target_compile_definitions(${name} PRIVATE SLTWIN_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  sltwin_target_defaults(${name})
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES LABELS "${T_LABEL}")
+endfunction()
+
+sltwin_test(test_core LABEL unit SOURCES unit/test_core.cpp LIBS sltwin::core)
+sltwin_test(test_calib LABEL unit SOURCES unit/test_calib.cpp LIBS sltwin::calib opencv_core)
+sltwin_test(test_mesh LABEL unit SOURCES unit/test_mesh.cpp LIBS sltwin::mesh sltwin::scenes)
+sltwin_test(test_recon LABEL unit SOURCES unit/test_recon.cpp LIBS sltwin::recon)
+
+if(SLTWIN_WITH_SIM)
+  sltwin_test(test_sim LABEL unit SOURCES unit/test_sim.cpp LIBS sltwin::sim sltwin::scenes)
+  sltwin_test(test_closed_loop LABEL integration SOURCES integration/test_closed_loop.cpp
+    LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::eval)
+  sltwin_test(test_cli LABEL integration SOURCES integration/test_cli.cpp LIBS sltwin::sim sltwin::scenes)
+  target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
+  add_dependencies(test_cli sltwin)
+endif()

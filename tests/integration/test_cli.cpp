@@ -1,0 +1,135 @@
+// The command line on bad input: exit code 2, a message naming the file and the field, and no
+// output directory (or temporary) left behind.
+#include <catch2/catch.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sys/wait.h>
+
+#include "sltwin/calib/stereo.h"
+#include "sltwin/core/io.h"
+#include "sltwin/core/stack.h"
+
+using namespace sltwin;
+namespace fs = std::filesystem;
+
+namespace {
+const fs::path kTmp = fs::path(SLTWIN_TEST_TMP) / "cli";
+
+struct Run {
+  int code;
+  std::string err;
+};
+
+Run run(const std::string& args) {
+  const fs::path errf = kTmp / "stderr.txt";
+  const std::string cmd = std::string(SLTWIN_EXE) + " -q " + args + " >/dev/null 2>" + errf.string();
+  const int st = std::system(cmd.c_str());
+  std::ifstream in(errf);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, std::string(std::istreambuf_iterator<char>(in), {})};
+}
+
+// Nothing named out or out.tmp-* exists.
+bool no_output(const fs::path& out) {
+  if (fs::exists(out)) return false;
+  for (const auto& e : fs::directory_iterator(out.parent_path()))
+    if (e.path().filename().string().rfind(out.filename().string() + ".tmp-", 0) == 0) return false;
+  return true;
+}
+
+std::string write_scene(const std::string& name, const std::string& body) {
+  const fs::path p = kTmp / name;
+  std::ofstream(p) << body;
+  return p.string();
+}
+
+const std::string kHead = "seed: 1\nrig:\n  camera: " + std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml\n";
+
+// A small valid stack (flat frames) with the prototype calibration.
+fs::path make_stack(const std::string& name) {
+  const fs::path dir = kTmp / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const auto rig = calib::load_rig(std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml");
+  StackMeta m;
+  m.width = rig.left.width;
+  m.height = rig.left.height;
+  m.exposure_s = 1e-3;
+  m.frame_period_s = 1e-2;
+  m.wavelength_m = 810e-9;
+  std::vector<ImageU16> l, r;
+  for (int i = 0; i < 15; ++i) {
+    FrameInfo f;
+    f.index = i;
+    m.frames.push_back(f);
+    l.emplace_back(m.width, m.height, static_cast<unsigned short>(100 + i));
+    r.emplace_back(m.width, m.height, static_cast<unsigned short>(100 + i));
+  }
+  write_stack_frames(dir, m, l, r);
+  calib::write_calibration(dir / "calib.yaml", calib::calibration_from_rig(rig));
+  return dir;
+}
+}  // namespace
+
+TEST_CASE("bad input exits 2, names file and field, leaves no output") {
+  fs::remove_all(kTmp);
+  fs::create_directories(kTmp);
+  const fs::path out = kTmp / "out";
+
+  SECTION("malformed YAML") {
+    const auto s = write_scene("malformed.yaml", kHead + "objects:\n  - {name: a, type: plane\n");
+    const Run r = run("render " + s + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("malformed.yaml") && Catch::Contains("malformed YAML"));
+    CHECK(no_output(out));
+  }
+  SECTION("unknown key") {
+    const auto s = write_scene("unknown.yaml", kHead + "objects:\n  - {name: a, type: plane, size: [1, 1], "
+                                                       "material: white_plastic, albedo: 0.3}\n");
+    const Run r = run("render " + s + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("unknown.yaml") && Catch::Contains("objects[0].albedo") &&
+                          Catch::Contains("unknown key"));
+    CHECK(no_output(out));
+  }
+  SECTION("missing glTF file") {
+    const auto s = write_scene("nogltf.yaml", kHead + "objects:\n  - {name: a, type: mesh, file: gone.gltf, "
+                                                      "material: white_plastic}\n");
+    const Run r = run("render " + s + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("nogltf.yaml") && Catch::Contains("objects[0].file") &&
+                          Catch::Contains("gone.gltf"));
+    CHECK(no_output(out));
+  }
+  SECTION("stack with a missing frame") {
+    const fs::path st = make_stack("stack_missing");
+    fs::remove(st / "right" / "007.png");
+    const Run r = run("reconstruct " + st.string() + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("right/007.png") && Catch::Contains("missing"));
+    CHECK(no_output(out));
+  }
+  SECTION("mismatched image sizes") {
+    const fs::path st = make_stack("stack_size");
+    write_png16(st / "left" / "003.png", ImageU16(320, 240, 100));
+    const Run r = run("reconstruct " + st.string() + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("left/003.png") && Catch::Contains("image_size"));
+    CHECK(no_output(out));
+  }
+  SECTION("calibration for another image size") {
+    const fs::path st = make_stack("stack_calib");
+    auto c = calib::read_calibration(st / "calib.yaml");
+    c.left.width = c.right.width = 640;
+    calib::write_calibration(st / "calib.yaml", c);
+    const Run r = run("reconstruct " + st.string() + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("image_size"));
+    CHECK(no_output(out));
+  }
+  SECTION("unknown option is a usage error") {
+    const Run r = run("reconstruct --frobnicate");
+    CHECK(r.code == 2);
+  }
+}

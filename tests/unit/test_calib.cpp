@@ -1,0 +1,123 @@
+#include <catch2/catch.hpp>
+
+#include <Eigen/Dense>
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <random>
+
+#include "sltwin/calib/camera.h"
+#include "sltwin/calib/rig.h"
+#include "sltwin/calib/stereo.h"
+#include "sltwin/core/error.h"
+
+using namespace sltwin;
+using namespace sltwin::calib;
+namespace fs = std::filesystem;
+
+static const std::string kProto = std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml";
+
+TEST_CASE("project / unproject round trip with distortion to 1e-6 px") {
+  const RigDefinition rig = load_rig(kProto);
+  std::mt19937 gen(3);
+  std::uniform_real_distribution<double> U(-0.5, rig.left.width - 0.5);
+  for (const CameraIntrinsics& c : {rig.left, rig.right}) {
+    REQUIRE(c.dist[0] != 0.0);  // the test must exercise distortion
+    double worst = 0;
+    for (int i = 0; i < 2000; ++i) {
+      const Eigen::Vector2d px(U(gen), U(gen));
+      const Eigen::Vector3d ray = unproject(c, px);
+      const Eigen::Vector2d back = project<double>(c, Eigen::Vector3d(ray * 0.73));
+      worst = std::max(worst, (back - px).norm());
+    }
+    CHECK(worst < 1e-6);
+  }
+}
+
+TEST_CASE("prototype definition follows the paper's numbers") {
+  const RigDefinition rig = load_rig(kProto);
+  // f = (w/2) / tan(fov/2), pixel centres at integers.
+  CHECK(rig.left.fx == Approx(250.0 / std::tan(7.5 * M_PI / 180)).epsilon(1e-9));
+  CHECK(rig.right_from_left().translation().norm() == Approx(rig.baseline_m).epsilon(1e-9));
+  // Axes cross at the convergence distance.
+  const Eigen::Vector3d zl = rig.device_from_left.linear().col(2);
+  const Eigen::Vector3d cl = rig.device_from_left.translation();
+  const double t = -cl.x() / zl.x();
+  CHECK((cl + t * zl).z() == Approx(rig.convergence_m).epsilon(1e-9));
+  // Max tilt -> about 62 um separation and 20 fringes over the 15 deg field.
+  const auto& p = rig.projector;
+  CHECK(p.separation_m(p.max_tilt_mrad * 1e-3) == Approx(62e-6).epsilon(0.01));
+  const double fringes = p.frequency_cycles_per_rad(p.max_tilt_mrad * 1e-3) * 2 * std::tan(7.5 * M_PI / 180);
+  CHECK(fringes == Approx(20).margin(0.5));
+  CHECK(p.patterns.size() == 15);
+}
+
+TEST_CASE("the default pattern code is unique over the disparity window") {
+  const RigDefinition rig = load_rig(kProto);
+  const auto& p = rig.projector;
+  double max_tilt = 0;
+  for (const auto& s : p.patterns) max_tilt = std::max(max_tilt, s.tilt_rad);
+  CHECK(max_tilt == Approx(p.max_tilt_mrad * 1e-3));  // includes the projector's maximum
+  // Window of projection angles that one search row spans: disparity window of the working
+  // range (rectified, convergent rig) in pixels, times the angle per pixel.
+  const double f = rig.left.fx, b = rig.baseline_m;
+  const double n_disp = f * b * (1 / rig.z_min_m - 1 / rig.z_max_m) + 10;
+  const double window = n_disp / f;
+  const int N = int(p.patterns.size());
+  auto code = [&](double a) {
+    Eigen::VectorXd c(N);
+    for (int i = 0; i < N; ++i)
+      c(i) = std::cos(2 * M_PI * p.frequency_cycles_per_rad(p.patterns[i].tilt_rad) * a + p.patterns[i].phase_rad);
+    c.array() -= c.mean();
+    return Eigen::VectorXd(c.normalized());
+  };
+  const double step = 0.05 / f;  // 0.05 px
+  const Eigen::VectorXd c0 = code(0.0);
+  // Main lobe: until the correlation first drops below zero.
+  double a = 0;
+  while (code(a).dot(c0) > 0) a += step;
+  const double lobe = a;
+  double side = -1;
+  for (; a <= window; a += step) side = std::max(side, code(a).dot(c0));
+  INFO("main lobe half-width " << lobe * f << " px, side lobe " << side);
+  CHECK(lobe * f < 20);
+  CHECK(side < 0.5);
+}
+
+TEST_CASE("calibration file is plain OpenCV FileStorage and round-trips") {
+  const RigDefinition rig = load_rig(kProto);
+  StereoCalibration c = calibration_from_rig(rig);
+  c.rect = rectify(c, RectifyOptions{});
+  const fs::path p = fs::path(SLTWIN_TEST_TMP) / "calib_rt.yaml";
+  fs::create_directories(p.parent_path());
+  write_calibration(p, c);
+  cv::FileStorage raw(p.string(), cv::FileStorage::READ);
+  REQUIRE(raw.isOpened());
+  cv::Mat K1, T, Q;
+  raw["K1"] >> K1;
+  raw["T"] >> T;
+  raw["Q"] >> Q;
+  CHECK(K1.at<double>(0, 0) == Approx(rig.left.fx));
+  CHECK(cv::norm(T) == Approx(rig.baseline_m));
+  CHECK(Q.rows == 4);
+  const StereoCalibration d = read_calibration(p);
+  CHECK((d.R - c.R).norm() < 1e-12);
+  CHECK(d.right.dist[1] == Approx(c.right.dist[1]));
+  REQUIRE(d.rect.has_value());
+  CHECK((d.rect->Q - c.rect->Q).norm() < 1e-9);
+  // The disparity of a depth inverts Q.
+  const double disp = c.rect->disparity_at_depth(0.8);
+  const Eigen::Vector4d h = c.rect->Q * Eigen::Vector4d(100, 100, disp, 1);
+  CHECK(h.z() / h.w() == Approx(0.8).epsilon(1e-9));
+}
+
+TEST_CASE("bad calibration files name the field") {
+  const fs::path p = fs::path(SLTWIN_TEST_TMP) / "calib_bad.yaml";
+  fs::create_directories(p.parent_path());
+  {
+    cv::FileStorage fs(p.string(), cv::FileStorage::WRITE);
+    fs << "image_size" << cv::Size(500, 500);
+    fs << "K1" << cv::Mat::eye(3, 3, CV_64F);
+  }
+  CHECK_THROWS_WITH(read_calibration(p), Catch::Contains("D1"));
+  CHECK_THROWS_AS(read_calibration(fs::path(SLTWIN_TEST_TMP) / "nope.yaml"), InputError);
+}

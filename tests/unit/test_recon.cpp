@@ -1,0 +1,75 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "sltwin/recon/recon.h"
+
+using namespace sltwin;
+using namespace sltwin::recon;
+
+namespace {
+// A synthetic normalised stack whose code at column x is a set of fringes at x + shift.
+NormalizedStack synthetic(int W, int H, double shift) {
+  const double f[5] = {0.04, 0.0325, 0.015, 0.0125, 0.01};
+  NormalizedStack s;
+  s.width = W;
+  s.height = H;
+  s.frames = 15;
+  s.stride = 16;
+  s.data.assign(std::size_t(W) * H * 16, 0.f);
+  s.valid.assign(std::size_t(W) * H, 1);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      double v[15], mean = 0, ss = 0;
+      for (int i = 0; i < 15; ++i) {
+        v[i] = std::cos(2 * M_PI * f[i / 3] * (x + shift + 0.01 * y) + (i % 3) * 2 * M_PI / 3);
+        mean += v[i] / 15;
+      }
+      for (double& a : v) ss += (a - mean) * (a - mean);
+      float* o = s.data.data() + (std::size_t(y) * W + x) * 16;
+      for (int i = 0; i < 15; ++i) o[i] = float((v[i] - mean) / std::sqrt(ss));
+    }
+  return s;
+}
+}  // namespace
+
+TEST_CASE("reference ZNCC recovers a known subpixel shift") {
+  for (double d : {12.0, 12.3, -7.75, 40.5}) {
+    INFO("shift " << d);
+    const NormalizedStack L = synthetic(200, 4, 0.0);
+    const NormalizedStack R = synthetic(200, 4, d);  // R(xr) = L(xr + d): disparity d
+    ReconOptions opt;
+    const MatchResult m = match_reference(L, R, -60, 60, opt);
+    double worst = 0;
+    int n = 0;
+    for (int y = 0; y < 4; ++y)
+      for (int x = 0; x < 200; ++x)
+        if (std::isfinite(m.disparity(x, y))) {
+          worst = std::max(worst, std::abs(m.disparity(x, y) - d));
+          ++n;
+        }
+    CHECK(n > 4 * (200 - std::abs(d) - 4));
+    CHECK(worst < 0.01);
+  }
+}
+
+TEST_CASE("the left-right check rejects pixels with no true match") {
+  NormalizedStack L = synthetic(120, 1, 0.0);
+  NormalizedStack R = synthetic(120, 1, 10.0);
+  // Invalidate a block of the right image: left pixels that would match there have no match.
+  for (int x = 40; x < 60; ++x) R.valid[x] = 0;
+  ReconOptions opt;
+  const MatchResult m = match_reference(L, R, -30, 30, opt);
+  for (int x = 52; x < 68; ++x) CHECK(!std::isfinite(m.disparity(x, 0)));
+  CHECK(std::isfinite(m.disparity(90, 0)));
+}
+
+TEST_CASE("1D median ignores invalid neighbours and removes a spike") {
+  ImageF d(7, 1, 1.0f);
+  d(3, 0) = 9.0f;
+  d(5, 0) = std::numeric_limits<float>::quiet_NaN();
+  const ImageF m = median_1d(d, 5);
+  CHECK(m(3, 0) == 1.0f);
+  CHECK(!std::isfinite(m(5, 0)));
+  CHECK(m(0, 0) == 1.0f);
+}
