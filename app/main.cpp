@@ -95,6 +95,7 @@ void print_eval_table(const nlohmann::json& e) {
   std::printf("  %-26s %12.4f px\n", "pixel_locking_max", e["pixel_locking"]["max_abs_bin_mean_px"].get<double>());
 }
 
+#ifdef SLTWIN_HAVE_SIM
 std::string fmt(double v, int prec = 4) {
   std::ostringstream s;
   s.setf(std::ios::fixed);
@@ -102,6 +103,7 @@ std::string fmt(double v, int prec = 4) {
   s << v;
   return s.str();
 }
+#endif
 
 }  // namespace
 
