@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "sltwin/calib/stereo.h"
+#include "bench.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
@@ -44,6 +45,8 @@ void add_recon_options(CLI::App* c, ReconArgs& a) {
       ->capture_default_str();
   c->add_option("--median", a.opt.median_taps, "1D median taps (odd; 1 disables)")->capture_default_str();
   c->add_option("--lr-tolerance", a.opt.lr_max_diff_px, "left-right check tolerance (px)")->capture_default_str();
+  c->add_option("--engine", a.opt.engine, "ZNCC engine: fast | reference")->capture_default_str();
+  c->add_option("--isa", a.opt.isa, "fast engine ISA: auto | avx512 | avx2 | portable")->capture_default_str();
   c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1)")
       ->capture_default_str();
 }
@@ -110,6 +113,7 @@ std::string fmt(double v, int prec = 4) {
 int main(int argc, char** argv) {
   CLI::App app{"sltwin: digital twin of a compact interferometric active-stereo 3D camera"};
   app.require_subcommand(1);
+  app.fallthrough();
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "no progress output");
 
@@ -138,6 +142,18 @@ int main(int argc, char** argv) {
   ev->add_option("recon", eval_recon, "reconstruction directory")->required();
   ev->add_option("--truth", eval_truth, "Stack directory holding truth/")->required();
   ev->add_flag("--json", eval_json, "print one JSON object");
+
+  ReconArgs ba;
+  int bench_repeats = 15;
+  bool bench_json = false;
+  auto* bench = app.add_subcommand("bench", "benchmarks (JSON output)");
+  auto* bench_recon = bench->add_subcommand("recon", "time the reconstruction pipeline on a stack");
+  bench->require_subcommand(1);
+  bench_recon->add_option("--stack", ba.stack, "Stack directory (default: render scenes/plane_600mm.yaml)");
+  bench_recon->add_option("--repeats", bench_repeats, "timed runs after 2 warm-up runs")->capture_default_str();
+  bench_recon->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_recon->add_option("--isa", ba.opt.isa, "auto | avx512 | avx2 | portable")->capture_default_str();
+  bench_recon->add_flag("--json", bench_json, "print JSON only");
 
 #ifdef SLTWIN_HAVE_SIM
   std::string demo_out = "results/demo", demo_scene;
@@ -198,7 +214,7 @@ int main(int argc, char** argv) {
          << "| exposure (auto) | " << fmt(r.meta.exposure_s * 1e3, 3) << " ms, frame period "
          << fmt(r.meta.frame_period_s * 1e3, 1) << " ms |\n"
          << "| render wall time | " << fmt(t_render, 2) << " s |\n"
-         << "| reconstruct wall time | " << fmt(rr.seconds, 2) << " s (reference scalar ZNCC, "
+         << "| reconstruct wall time | " << fmt(rr.seconds, 2) << " s (" << rr.result.engine << ", "
          << rr.result.counts["n_disp"].get<int>() << " disparities) |\n"
          << "| coverage | " << fmt(e["coverage"].get<double>()) << " |\n"
          << "| depth bias | " << fmt(e["depth_bias_mm"].get<double>()) << " mm |\n"
@@ -225,6 +241,32 @@ int main(int argc, char** argv) {
       recon::write_recon(ra.out, r.result, r.calib, ra.opt, provenance(ra.stack, ra.calib));
       std::fprintf(stderr, "reconstructed %ld points in %.2f s -> %s\n", r.result.counts["points"].get<long>(),
                    r.seconds, ra.out.c_str());
+      return 0;
+    }
+    if (bench_recon->parsed()) {
+      finish_recon_options(ba);
+      if (bench_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
+      Stack stack;
+      calib::StereoCalibration cal;
+      if (!ba.stack.empty()) {
+        cal = calib::read_calibration(fs::path(ba.stack) / "calib.yaml");
+        stack = read_stack(ba.stack);
+      } else {
+#ifdef SLTWIN_HAVE_SIM
+        const scenes::Scene scene = scenes::load_scene(scenes::scenes_dir() + "/plane_600mm.yaml");
+        sim::RenderOptions ro;
+        ro.progress = false;
+        sim::RenderResult r = sim::render(scene, ro);
+        stack.meta = r.meta;
+        stack.left = std::move(r.left);
+        stack.right = std::move(r.right);
+        cal = r.calib;
+#else
+        throw InputError("<options>", "stack", "built without the simulator: give --stack DIR");
+#endif
+      }
+      const nlohmann::json j = app::bench_recon(stack, cal, ba.opt, bench_repeats);
+      std::printf("%s\n", j.dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
     if (ev->parsed()) {

@@ -18,6 +18,8 @@ if(SLTWIN_WITH_SIM)
   sltwin_test(test_sim LABEL unit SOURCES unit/test_sim.cpp LIBS sltwin::sim sltwin::scenes)
   sltwin_test(test_closed_loop LABEL integration SOURCES integration/test_closed_loop.cpp
     LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::eval)
+  sltwin_test(test_zncc_equality LABEL integration SOURCES integration/test_zncc_equality.cpp
+    LIBS sltwin::sim sltwin::scenes sltwin::recon)
   sltwin_test(test_cli LABEL integration SOURCES integration/test_cli.cpp LIBS sltwin::sim sltwin::scenes)
   target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_cli sltwin)

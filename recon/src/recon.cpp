@@ -14,6 +14,7 @@
 
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
+#include "sltwin/recon/zncc.h"
 
 namespace sltwin::recon {
 
@@ -43,6 +44,8 @@ void ReconOptions::check() const {
   if (lr_max_diff_px < 0) bad("lr_max_diff_px", "must be >= 0");
   if (median_taps < 1 || median_taps % 2 == 0) bad("median_taps", "must be odd and >= 1");
   if (!(rectify.alpha >= -1 && rectify.alpha <= 1)) bad("rectify_alpha", "must be -1 or in [0, 1]");
+  if (engine != "fast" && engine != "reference") bad("engine", "must be 'fast' or 'reference'");
+  if (engine == "fast") parse_isa(isa);
 }
 
 std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const calib::Rectification& r,
@@ -272,7 +275,15 @@ ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& cali
     res.timings_ms["rectify_normalize"] = ms_since(t);
 
     t = Clock::now();
-    MatchResult m = match_reference(L, R, dmin, dmax, opt);
+    MatchResult m;
+    if (opt.engine == "reference") {
+      m = match_reference(L, R, dmin, dmax, opt);
+      res.engine = "reference-scalar";
+    } else {
+      const Isa isa = parse_isa(opt.isa);
+      m = match_fast(L, R, dmin, dmax, opt, isa);
+      res.engine = std::string("fast-") + isa_name(isa);
+    }
     res.timings_ms["zncc_subpixel_lr"] = ms_since(t);
     res.disparity_raw = m.disparity;
     res.score = m.score;
@@ -396,7 +407,7 @@ void write_recon_files(const std::filesystem::path& out, const ReconResult& r,
                   {"lr_max_diff_px", opt.lr_max_diff_px},
                   {"median_taps", opt.median_taps},
                   {"subpixel", "parabola"},
-                  {"engine", "reference-scalar"}};
+                  {"engine", r.engine}};
   j["counts"] = r.counts;
   j["timings_ms"] = r.timings_ms;
   j["outputs"] = {{"cloud.ply", "organized, rectified grid, left-camera frame (m), valid flag"},

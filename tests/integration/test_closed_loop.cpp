@@ -69,7 +69,7 @@ TEST_CASE("closed loop: plane tilted 30 deg at 900 mm") {
   CHECK(e["coverage"].get<double>() >= 0.98);
   CHECK(std::abs(e["depth_bias_mm"].get<double>()) <= 0.1);
   REQUIRE(e.contains("plane_fit_rms_mm"));
-  CHECK(e["plane_fit_rms_mm"].get<double>() <= 0.15 * std::pow(0.9 / 0.6, 2));
+  CHECK(e["plane_fit_rms_mm"].get<double>() <= 0.15);
   CHECK(e["outlier_fraction"].get<double>() <= 0.001);
   check_locking(e, 10);
 }

@@ -24,6 +24,8 @@ struct ReconOptions {
   int median_taps = 5;            // 1D horizontal median; 1 disables
   calib::RectifyOptions rectify;
   int threads = 0;                // 0: all hardware threads
+  std::string engine = "fast";    // fast (SIMD, runtime ISA dispatch) | reference (scalar)
+  std::string isa = "auto";       // fast engine: auto | avx512 | avx2 | portable
   void check() const;             // throws InputError naming the bad option
 };
 
@@ -35,6 +37,7 @@ struct ReconResult {
   ImageF score;                   // rectified grid, ZNCC at the best match; NaN invalid
   ImageF X, Y, Z;                 // rectified grid, points in the left-camera frame; NaN invalid
   ImageF depth;                   // raw left grid, z in the left-camera frame; 0 invalid
+  std::string engine;             // engine and ISA actually used
   nlohmann::json counts = nlohmann::json::object();
   nlohmann::json timings_ms = nlohmann::json::object();
 };

@@ -1,0 +1,205 @@
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <thread>
+#include <vector>
+
+#include "sltwin/core/error.h"
+#include "sltwin/recon/zncc.h"
+#include "zncc_kernel.h"
+
+namespace sltwin::recon {
+
+const char* isa_name(Isa isa) {
+  switch (isa) {
+    case Isa::Avx512: return "avx512";
+    case Isa::Avx2: return "avx2";
+    default: return "portable";
+  }
+}
+
+bool isa_supported(Isa isa) {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_cpu_init();
+  if (isa == Isa::Avx512) return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("fma");
+  if (isa == Isa::Avx2) return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  if (isa != Isa::Portable) return false;
+#endif
+  return true;
+}
+
+Isa best_isa() {
+  if (isa_supported(Isa::Avx512)) return Isa::Avx512;
+  if (isa_supported(Isa::Avx2)) return Isa::Avx2;
+  return Isa::Portable;
+}
+
+Isa parse_isa(const std::string& name) {
+  Isa isa;
+  if (name == "auto") return best_isa();
+  if (name == "avx512") isa = Isa::Avx512;
+  else if (name == "avx2") isa = Isa::Avx2;
+  else if (name == "portable") isa = Isa::Portable;
+  else throw_input("<options>", "isa", "unknown ISA '" + name + "' (auto, avx512, avx2, portable)");
+  if (!isa_supported(isa)) throw_input("<options>", "isa", std::string("this CPU does not support ") + name);
+  return isa;
+}
+
+namespace {
+using RowFn = void (*)(const kernel::RowArgs&, int);
+RowFn row_fn(Isa isa) {
+  switch (isa) {
+    case Isa::Avx512: return kernel::zncc_row_avx512;
+    case Isa::Avx2: return kernel::zncc_row_avx2;
+    default: return kernel::zncc_row_portable;
+  }
+}
+int lanes(Isa isa) {
+  switch (isa) {
+    case Isa::Avx512: return kernel::lanes_avx512();
+    case Isa::Avx2: return kernel::lanes_avx2();
+    default: return kernel::lanes_portable();
+  }
+}
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+inline float dot(const float* a, const float* b, int n) {
+  float s = 0;
+  for (int i = 0; i < n; ++i) s += a[i] * b[i];
+  return s;
+}
+
+// Per-thread planar buffers for one row.
+struct RowBuffers {
+  std::vector<float> L, Lbias, R, Rbias, best_s, col_s;
+  std::vector<int> best_d, col_d;
+};
+}  // namespace
+
+MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int d_min, int d_max,
+                       const ReconOptions& opt, Isa isa) {
+  if (!isa_supported(isa)) throw std::runtime_error(std::string("ISA not supported: ") + isa_name(isa));
+  const int W = Ls.width, H = Ls.height, T = Ls.frames;
+  if (T > 32) throw std::runtime_error("the fast ZNCC engine supports at most 32 frames");
+  const int nt = T <= 8 ? 8 : T <= 16 ? 16 : 32;
+  const int LN = lanes(isa);
+  const RowFn fn = row_fn(isa);
+  const int w_pad = (W + LN - 1) / LN * LN;
+  // Right rows are padded so that x - d stays inside for every x < w_pad and d in the window.
+  const int r_off = std::max(0, d_max) + LN;
+  const int r_len = r_off + w_pad + std::max(0, -d_min) + LN;
+
+  MatchResult m;
+  m.disparity = ImageF(W, H, kNaN);
+  m.score = ImageF(W, H, kNaN);
+  m.lr_ok = ImageU8(W, H, 0);
+  std::vector<long> cand(H, 0), matched(H, 0), lr_rej(H, 0), low(H, 0), edge(H, 0);
+  tbb::enumerable_thread_specific<RowBuffers> tls;
+  tbb::parallel_for(0, H, [&](int y) {
+    RowBuffers& b = tls.local();
+    b.L.assign(std::size_t(nt) * w_pad, 0.f);
+    b.Lbias.assign(w_pad, -4.f);
+    b.R.assign(std::size_t(nt) * r_len, 0.f);
+    b.Rbias.assign(r_len, -4.f);
+    b.best_s.assign(w_pad, 0.f);
+    b.best_d.assign(w_pad, 0);
+    b.col_s.assign(r_len, -2.f);
+    b.col_d.assign(r_len, 0);
+    for (int x = 0; x < W; ++x) {
+      if (Ls.ok(x, y)) {
+        b.Lbias[x] = 0.f;
+        const float* v = Ls.at(x, y);
+        for (int t = 0; t < T; ++t) b.L[std::size_t(t) * w_pad + x] = v[t];
+      }
+      if (Rs.ok(x, y)) {
+        b.Rbias[r_off + x] = 0.f;
+        const float* v = Rs.at(x, y);
+        for (int t = 0; t < T; ++t) b.R[std::size_t(t) * r_len + r_off + x] = v[t];
+      }
+    }
+    kernel::RowArgs a{b.L.data(), w_pad, b.Lbias.data(), b.R.data(), r_len, r_off, b.Rbias.data(),
+                      w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
+    fn(a, nt);
+    // Score threshold, left-right check and parabola subpixel, exactly as the reference does.
+    for (int x = 0; x < W; ++x) {
+      if (!Ls.ok(x, y)) continue;
+      ++cand[y];
+      const float s = b.best_s[x];
+      if (!(s > -2.f)) continue;
+      const int d = b.best_d[x];
+      if (s < opt.min_score) {
+        ++low[y];
+        continue;
+      }
+      const int xr = x - d;
+      if (!(b.col_s[r_off + xr] > -2.f) || std::abs(b.col_d[r_off + xr] - d) > opt.lr_max_diff_px) {
+        ++lr_rej[y];
+        continue;
+      }
+      float sn[2] = {kNaN, kNaN};
+      for (int k = 0; k < 2; ++k) {
+        const int dd = d + (k ? 1 : -1), xb = x - dd;
+        if (dd < d_min || dd > d_max || xb < 0 || xb >= W || !Rs.ok(xb, y)) continue;
+        sn[k] = dot(Ls.at(x, y), Rs.at(xb, y), Ls.stride);
+      }
+      if (!std::isfinite(sn[0]) || !std::isfinite(sn[1])) {
+        ++edge[y];
+        continue;
+      }
+      const float s0 = dot(Ls.at(x, y), Rs.at(xr, y), Ls.stride);
+      const double den = double(sn[0]) - 2.0 * s0 + sn[1];
+      double delta = den < 0 ? 0.5 * (double(sn[0]) - sn[1]) / den : 0.0;
+      delta = std::clamp(delta, -0.5, 0.5);
+      m.disparity(x, y) = float(d + delta);
+      m.score(x, y) = s0;
+      m.lr_ok(x, y) = 1;
+      ++matched[y];
+    }
+  });
+  for (int y = 0; y < H; ++y) {
+    m.candidates += cand[y];
+    m.matched += matched[y];
+    m.lr_rejected += lr_rej[y];
+    m.low_score += low[y];
+    m.edge += edge[y];
+  }
+  return m;
+}
+
+double measure_peak_gflops(Isa isa, int threads, double seconds) {
+  float (*fn)(long, float) = isa == Isa::Avx512 ? kernel::fma_peak_avx512
+                             : isa == Isa::Avx2 ? kernel::fma_peak_avx2
+                                                : kernel::fma_peak_portable;
+  const int LN = lanes(isa);
+  constexpr int kAcc = 12;
+  // Calibrate the iteration count on one thread, then run all threads at once.
+  long iters = 1 << 16;
+  for (;;) {
+    const auto t0 = std::chrono::steady_clock::now();
+    volatile float sink = fn(iters, 1.0f);
+    (void)sink;
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (dt > 0.05) {
+      iters = long(double(iters) * seconds / dt);
+      break;
+    }
+    iters *= 4;
+  }
+  std::vector<std::thread> pool;
+  std::atomic<float> sink{0};
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < threads; ++i)
+    pool.emplace_back([&, i] { sink = sink + fn(iters, 1.0f + i); });
+  for (auto& t : pool) t.join();
+  const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return 2.0 * LN * kAcc * double(iters) * threads / dt * 1e-9;
+}
+
+}  // namespace sltwin::recon

@@ -1,0 +1,54 @@
+// The fast ZNCC engine against the scalar reference, on a rendered stack with depth edges, on
+// every ISA path this CPU supports (forced by option).
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "sltwin/recon/zncc.h"
+#include "sltwin/scenes/scene.h"
+#include "sltwin/sim/render.h"
+
+using namespace sltwin;
+using namespace sltwin::recon;
+
+TEST_CASE("fast ZNCC equals the reference on every ISA path") {
+  const auto scene = scenes::load_scene(scenes::scenes_dir() + "/satellite_mockup.yaml");
+  sim::RenderOptions ro;
+  ro.progress = false;
+  const sim::RenderResult r = sim::render(scene, ro);
+  ReconOptions opt;
+  const auto rect = calib::rectify(r.calib, opt.rectify);
+  const auto [dmin, dmax] = disparity_window(r.calib, rect, opt);
+  const int max_dn = (1 << r.meta.bit_depth) - 1;
+  const NormalizedStack L = rectify_normalize(r.left, max_dn, r.calib.left, rect.R1, rect.P1, rect.width,
+                                              rect.height, opt.min_modulation_dn);
+  const NormalizedStack R = rectify_normalize(r.right, max_dn, r.calib.right, rect.R2, rect.P2, rect.width,
+                                              rect.height, opt.min_modulation_dn);
+  const MatchResult ref = match_reference(L, R, dmin, dmax, opt);
+  REQUIRE(ref.matched > 100000);
+  int paths = 0;
+  for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+    if (!isa_supported(isa)) {
+      WARN("ISA " << isa_name(isa) << " not supported here: path not tested");
+      continue;
+    }
+    ++paths;
+    INFO("isa " << isa_name(isa));
+    const MatchResult f = match_fast(L, R, dmin, dmax, opt, isa);
+    long either = 0, same = 0;
+    double worst_sub = 0;
+    for (std::size_t i = 0; i < ref.disparity.size(); ++i) {
+      const float a = ref.disparity.data[i], b = f.disparity.data[i];
+      if (!std::isfinite(a) && !std::isfinite(b)) continue;
+      ++either;
+      if (std::isfinite(a) && std::isfinite(b) && std::abs(a - b) < 0.5) {
+        ++same;
+        worst_sub = std::max(worst_sub, double(std::abs(a - b)));
+      }
+    }
+    CHECK(double(same) / double(either) >= 0.999);
+    CHECK(worst_sub <= 1e-3);
+    CHECK(f.candidates == ref.candidates);
+  }
+  CHECK(paths >= 1);
+}
