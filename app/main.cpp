@@ -205,6 +205,17 @@ int main(int argc, char** argv) {
       recon::write_recon_files(out.tmp(), rr.result, rr.calib, da.opt, provenance(demo_out + "/stack", ""));
       const nlohmann::json e = eval::evaluate(out.tmp(), out / "stack");
       write_json(out / "eval.json", e);
+      // Quick looks for a report: a raw frame, the depth map and the signed depth error.
+      write_preview_png(out / "preview_left_000.png", r.left[0], (1 << r.meta.bit_depth) - 1);
+      const ImageF& depth = rr.result.depth;
+      float zlo = 1e9f, zhi = 0.f;
+      for (float z : depth.data)
+        if (z > 0) zlo = std::min(zlo, z), zhi = std::max(zhi, z);
+      write_colormap_png(out / "preview_depth.png", depth, zlo, zhi);
+      ImageF err(depth.width, depth.height, std::nanf(""));
+      for (std::size_t i = 0; i < err.size(); ++i)
+        if (depth.data[i] > 0 && r.truth[0].valid.data[i]) err.data[i] = 1e3f * (depth.data[i] - r.truth[0].depth.data[i]);
+      write_colormap_png(out / "preview_error_pm0.5mm.png", err, -0.5f, 0.5f, std::nanf(""));
       std::ostringstream md;
       md << "# sltwin demo\n\n"
          << "Scene: `" << demo_scene << "` (" << scene.objects.size() << " objects, seed " << scene.seed << ")\n\n"
@@ -227,7 +238,9 @@ int main(int argc, char** argv) {
          << " px |\n\n"
          << "Files: `stack/` (the Stack: stack.json, calib.yaml, left/, right/, truth/), `cloud.ply` "
             "(organized, left-camera frame, m), `depth.exr` (z on the raw left grid, m), `disparity.exr`, "
-            "`score.exr`, `recon.json` (timings, counts, rectification), `eval.json`.\n";
+            "`score.exr`, `recon.json` (timings, counts, rectification), `eval.json`; previews "
+            "`preview_left_000.png`, `preview_depth.png` (turbo, near to far), `preview_error_pm0.5mm.png` "
+            "(depth error, turbo over -0.5..+0.5 mm; black: not covered or no single true depth).\n";
       write_text_atomic(out / "report.md", md.str());
       out.commit();
       std::printf("%s", md.str().c_str());

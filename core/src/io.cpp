@@ -6,12 +6,14 @@
 #include <ImfInputFile.h>
 #include <ImfOutputFile.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <sstream>
 #include <unistd.h>
@@ -127,6 +129,29 @@ void write_ply_organized(const fs::path& path, int width, int height,
     out.write(reinterpret_cast<const char*>(&p.valid), 1);
   }
   if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+void write_colormap_png(const fs::path& path, const ImageF& img, float lo, float hi, float invalid) {
+  cv::Mat g(img.height, img.width, CV_8UC1), mask(img.height, img.width, CV_8UC1);
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      const float v = img(x, y);
+      const bool ok = std::isfinite(v) && v != invalid;
+      const float t = ok ? std::clamp((v - lo) / (hi - lo), 0.f, 1.f) : 0.f;
+      g.at<unsigned char>(y, x) = static_cast<unsigned char>(std::lround(t * 255));
+      mask.at<unsigned char>(y, x) = ok ? 255 : 0;
+    }
+  cv::Mat c;
+  cv::applyColorMap(g, c, cv::COLORMAP_TURBO);
+  c.setTo(cv::Scalar(0, 0, 0), mask == 0);
+  if (!cv::imwrite(path.string(), c)) throw std::runtime_error("cannot write " + path.string());
+}
+
+void write_preview_png(const fs::path& path, const ImageU16& img, int max_value) {
+  ImageU8 out(img.width, img.height);
+  for (std::size_t i = 0; i < img.size(); ++i)
+    out.data[i] = static_cast<unsigned char>(std::min(255L, std::lround(255.0 * img.data[i] / max_value)));
+  write_png8(path, out);
 }
 
 nlohmann::json read_json(const fs::path& path) {

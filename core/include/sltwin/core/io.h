@@ -38,6 +38,12 @@ struct PlyVertex {
 void write_ply_organized(const fs::path& path, int width, int height,
                          const std::vector<PlyVertex>& vertices);
 
+// A false-colour PNG (turbo colormap) of a float image over [lo, hi]; non-finite and
+// `invalid` pixels are black. For quick looks and reports.
+void write_colormap_png(const fs::path& path, const ImageF& img, float lo, float hi, float invalid = 0.f);
+// An 8-bit grey PNG of a 16-bit image scaled by 255 / max_value.
+void write_preview_png(const fs::path& path, const ImageU16& img, int max_value);
+
 nlohmann::json read_json(const fs::path& path);
 // Write text to path atomically (temporary name in the same directory, then rename).
 void write_text_atomic(const fs::path& path, const std::string& text);
