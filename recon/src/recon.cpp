@@ -12,6 +12,7 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "match_common.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/recon/zncc.h"
@@ -175,7 +176,7 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
   m.disparity = ImageF(W, H, kNaN);
   m.score = ImageF(W, H, kNaN);
   m.lr_ok = ImageU8(W, H, 0);
-  std::vector<long> cand(H, 0), matched(H, 0), lr_rej(H, 0), low(H, 0), edge(H, 0);
+  std::vector<detail::RowCounts> rc(H);
   tbb::parallel_for(0, H, [&](int y) {
     // Right-to-left integer matches for the whole row first.
     std::vector<int> dr(W, std::numeric_limits<int>::min());
@@ -186,40 +187,31 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
       }
     for (int x = 0; x < W; ++x) {
       if (!L.ok(x, y)) continue;
-      ++cand[y];
+      ++rc[y].candidates;
       const Best b = search(L, R, x, y, d_min, d_max, -1);
       if (b.s <= -2.f) continue;
       if (b.s < opt.min_score) {
-        ++low[y];
+        ++rc[y].low_score;
         continue;
       }
       const int xr = x - b.d;
       if (dr[xr] == std::numeric_limits<int>::min() || std::abs(dr[xr] - b.d) > opt.lr_max_diff_px) {
-        ++lr_rej[y];
+        ++rc[y].lr_rejected;
         continue;
       }
       // A peak on the window edge, or next to an unusable neighbour, cannot be refined.
       if (!std::isfinite(b.sm) || !std::isfinite(b.sp)) {
-        ++edge[y];
+        ++rc[y].edge;
         continue;
       }
       // Parabola through the three scores around the integer peak.
-      const double den = double(b.sm) - 2.0 * b.s + b.sp;
-      double delta = den < 0 ? 0.5 * (double(b.sm) - b.sp) / den : 0.0;
-      delta = std::clamp(delta, -0.5, 0.5);
-      m.disparity(x, y) = float(b.d + delta);
+      m.disparity(x, y) = float(b.d + detail::parabola_offset(b.sm, b.s, b.sp));
       m.score(x, y) = b.s;
       m.lr_ok(x, y) = 1;
-      ++matched[y];
+      ++rc[y].matched;
     }
   });
-  for (int y = 0; y < H; ++y) {
-    m.candidates += cand[y];
-    m.matched += matched[y];
-    m.lr_rejected += lr_rej[y];
-    m.low_score += low[y];
-    m.edge += edge[y];
-  }
+  detail::add_counts(rc, m);
   return m;
 }
 

@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "match_common.h"
 #include "sltwin/core/error.h"
 #include "sltwin/recon/zncc.h"
 #include "zncc_kernel.h"
@@ -100,7 +101,7 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   m.disparity = ImageF(W, H, kNaN);
   m.score = ImageF(W, H, kNaN);
   m.lr_ok = ImageU8(W, H, 0);
-  std::vector<long> cand(H, 0), matched(H, 0), lr_rej(H, 0), low(H, 0), edge(H, 0);
+  std::vector<detail::RowCounts> rc(H);
   tbb::enumerable_thread_specific<RowBuffers> tls;
   tbb::parallel_for(0, H, [&](int y) {
     RowBuffers& b = tls.local();
@@ -130,17 +131,17 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     // Score threshold, left-right check and parabola subpixel, exactly as the reference does.
     for (int x = 0; x < W; ++x) {
       if (!Ls.ok(x, y)) continue;
-      ++cand[y];
+      ++rc[y].candidates;
       const float s = b.best_s[x];
       if (!(s > -2.f)) continue;
       const int d = b.best_d[x];
       if (s < opt.min_score) {
-        ++low[y];
+        ++rc[y].low_score;
         continue;
       }
       const int xr = x - d;
       if (!(b.col_s[r_off + xr] > -2.f) || std::abs(b.col_d[r_off + xr] - d) > opt.lr_max_diff_px) {
-        ++lr_rej[y];
+        ++rc[y].lr_rejected;
         continue;
       }
       float sn[2] = {kNaN, kNaN};
@@ -150,26 +151,17 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
         sn[k] = dot(Ls.at(x, y), Rs.at(xb, y), Ls.stride);
       }
       if (!std::isfinite(sn[0]) || !std::isfinite(sn[1])) {
-        ++edge[y];
+        ++rc[y].edge;
         continue;
       }
       const float s0 = dot(Ls.at(x, y), Rs.at(xr, y), Ls.stride);
-      const double den = double(sn[0]) - 2.0 * s0 + sn[1];
-      double delta = den < 0 ? 0.5 * (double(sn[0]) - sn[1]) / den : 0.0;
-      delta = std::clamp(delta, -0.5, 0.5);
-      m.disparity(x, y) = float(d + delta);
+      m.disparity(x, y) = float(d + detail::parabola_offset(sn[0], s0, sn[1]));
       m.score(x, y) = s0;
       m.lr_ok(x, y) = 1;
-      ++matched[y];
+      ++rc[y].matched;
     }
   });
-  for (int y = 0; y < H; ++y) {
-    m.candidates += cand[y];
-    m.matched += matched[y];
-    m.lr_rejected += lr_rej[y];
-    m.low_score += low[y];
-    m.edge += edge[y];
-  }
+  detail::add_counts(rc, m);
   return m;
 }
 
