@@ -47,40 +47,51 @@ template <int LANES, int NT>
 inline void zncc_row(const RowArgs& a) {
   typedef typename Vec<LANES>::f vf;
   typedef typename Vec<LANES>::i vi;
-  const int nd = a.d_max - a.d_min + 1;
+  // Local copies: the column stores could otherwise alias the argument struct.
+  const float* const Lp = a.L;
+  const float* const Rp = a.R;
+  const float* const Lb = a.Lbias;
+  const float* const Rb = a.Rbias;
+  float* const col_s = a.col_s;
+  int* const col_d = a.col_d;
+  const int l_stride = a.l_stride, r_stride = a.r_stride, r_off = a.r_off;
+  const int d_min = a.d_min, d_max = a.d_max, nd = d_max - d_min + 1;
   for (int x0 = 0; x0 < a.w_pad; x0 += LANES) {
     vf Lv[NT];
-    for (int t = 0; t < NT; ++t) __builtin_memcpy(&Lv[t], a.L + t * a.l_stride + x0, sizeof(vf));
+    for (int t = 0; t < NT; ++t) __builtin_memcpy(&Lv[t], Lp + t * l_stride + x0, sizeof(vf));
     vf lb;
-    __builtin_memcpy(&lb, a.Lbias + x0, sizeof(vf));
+    __builtin_memcpy(&lb, Lb + x0, sizeof(vf));
     vf bs = lb - 2.0f;  // -2 (valid) or -6 (invalid): nothing scores below -2 otherwise
     vi bd = bs > 1e9f;  // all zero
     for (int phase = 0; phase < LANES && phase < nd; ++phase)
-      for (int d = a.d_min + phase; d <= a.d_max; d += LANES) {
-        const int xr = a.r_off + x0 - d;
-        const float* r = a.R + xr;
-        vf acc, rv;
-        __builtin_memcpy(&rv, r, sizeof(vf));
-        acc = Lv[0] * rv;
-        for (int t = 1; t < NT; ++t) {
-          __builtin_memcpy(&rv, r + t * a.r_stride, sizeof(vf));
-          acc += Lv[t] * rv;
+      for (int d = d_min + phase; d <= d_max; d += LANES) {
+        const int xr = r_off + x0 - d;
+        const float* r = Rp + xr;
+        // Four partial sums keep the FMA dependency chains short.
+        vf acc[4], rv;
+        for (int k = 0; k < 4; ++k) {
+          __builtin_memcpy(&rv, r + k * r_stride, sizeof(vf));
+          acc[k] = Lv[k] * rv;
+        }
+        for (int t = 4; t < NT; ++t) {
+          __builtin_memcpy(&rv, r + t * r_stride, sizeof(vf));
+          acc[t & 3] += Lv[t] * rv;
         }
         vf rb;
-        __builtin_memcpy(&rb, a.Rbias + xr, sizeof(vf));
-        const vf s = acc + rb + lb;
+        __builtin_memcpy(&rb, Rb + xr, sizeof(vf));
+        const vf s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + (rb + lb);
         const vi m = s > bs;
         bs = m ? s : bs;
         bd = m ? (bd - bd + d) : bd;
         vf cs;
         vi cd;
-        __builtin_memcpy(&cs, a.col_s + xr, sizeof(vf));
-        __builtin_memcpy(&cd, a.col_d + xr, sizeof(vi));
+        __builtin_memcpy(&cs, col_s + xr, sizeof(vf));
+        __builtin_memcpy(&cd, col_d + xr, sizeof(vi));
         const vi cm = s > cs;
         cs = cm ? s : cs;
         cd = cm ? (cd - cd + d) : cd;
-        __builtin_memcpy(a.col_s + xr, &cs, sizeof(vf));
-        __builtin_memcpy(a.col_d + xr, &cd, sizeof(vi));
+        __builtin_memcpy(col_s + xr, &cs, sizeof(vf));
+        __builtin_memcpy(col_d + xr, &cd, sizeof(vi));
       }
     __builtin_memcpy(a.best_s + x0, &bs, sizeof(vf));
     __builtin_memcpy(a.best_d + x0, &bd, sizeof(vi));
