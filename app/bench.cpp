@@ -7,6 +7,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <map>
+#include <string>
+#include <vector>
 #include <thread>
 
 #include "sltwin/calib/stereo.h"
