@@ -32,12 +32,13 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   const recon::Isa isa = recon::parse_isa(opt.isa);
   opt.isa = recon::isa_name(isa);
   opt.engine = "fast";
+  const recon::ReconPlan plan = recon::make_plan(cal, opt);  // per calibration, not per stack
   std::vector<double> total;
   std::map<std::string, std::vector<double>> stages;
   recon::ReconResult last;
   for (int i = -2; i < repeats; ++i) {  // two warm-up runs
     const auto t0 = std::chrono::steady_clock::now();
-    last = recon::reconstruct(stack, cal, opt);
+    last = recon::reconstruct(stack, plan, opt);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     if (i < 0) continue;
     total.push_back(ms);
@@ -50,7 +51,7 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   double ref_zncc = 0;
   for (int i = 0; i < 3; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
-    const auto rr = recon::reconstruct(stack, cal, ref);
+    const auto rr = recon::reconstruct(stack, plan, ref);
     ref_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     ref_zncc = rr.timings_ms["zncc_subpixel_lr"].get<double>();
   }

@@ -1,5 +1,6 @@
 // sltwin: the command line. Parsing and orchestration only; the work lives in the libraries.
 #include <CLI/CLI.hpp>
+#include <malloc.h>
 
 #include <chrono>
 #include <cmath>
@@ -111,6 +112,11 @@ std::string fmt(double v, int prec = 4) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Keep freed buffers in the heap instead of returning them to the kernel: the pipeline
+  // reallocates the same sizes for every stack, and first-touch page faults of fresh memory
+  // cost more than the reconstruction itself on some virtual machines (45 ms per 16 MB seen).
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"sltwin: digital twin of a compact interferometric active-stereo 3D camera"};
   app.require_subcommand(1);
   app.fallthrough();

@@ -36,6 +36,16 @@ cv::Mat d_mat(const calib::CameraIntrinsics& c) {
 }
 }  // namespace
 
+namespace {
+void check_stack_size(const Stack& stack, const calib::StereoCalibration& calib) {
+  if (!calib.left.width || calib.left.width != stack.meta.width || calib.left.height != stack.meta.height)
+    throw_input(stack.dir.string(), "image_size",
+                "stack images are " + std::to_string(stack.meta.width) + "x" + std::to_string(stack.meta.height) +
+                    " but the calibration is for " + std::to_string(calib.left.width) + "x" +
+                    std::to_string(calib.left.height));
+}
+}  // namespace
+
 void ReconOptions::check() const {
   auto bad = [](const char* f, const char* m) { throw_input("<options>", f, m); };
   if (!(z_min_m > 0 && z_max_m > z_min_m)) bad("range", "expected 0 < near < far");
@@ -69,66 +79,123 @@ std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const ca
   return {int(std::floor(lo)) - opt.disparity_margin_px, int(std::ceil(hi)) + opt.disparity_margin_px};
 }
 
+RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
+                        const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h) {
+  cv::Mat Rm, Pm, mx, my;
+  cv::eigen2cv(R, Rm);
+  cv::eigen2cv(P, Pm);
+  cv::initUndistortRectifyMap(k_mat(K), d_mat(K), Rm, Pm, cv::Size(out_w, out_h), CV_32FC1, mx, my);
+  RemapLut lut;
+  lut.width = out_w;
+  lut.height = out_h;
+  lut.src_width = K.width;
+  lut.src_height = K.height;
+  lut.index.assign(std::size_t(out_w) * out_h, -1);
+  lut.weight.assign(std::size_t(out_w) * out_h * 4, 0.f);
+  for (int y = 0; y < out_h; ++y)
+    for (int x = 0; x < out_w; ++x) {
+      const double sx = mx.at<float>(y, x), sy = my.at<float>(y, x);
+      const int x0 = int(std::floor(sx)), y0 = int(std::floor(sy));
+      if (x0 < 0 || y0 < 0 || x0 + 1 >= K.width || y0 + 1 >= K.height) continue;
+      const float fx = float(sx - x0), fy = float(sy - y0);
+      const std::size_t i = std::size_t(y) * out_w + x;
+      lut.index[i] = y0 * K.width + x0;
+      float* w = &lut.weight[4 * i];
+      w[0] = (1 - fx) * (1 - fy);
+      w[1] = fx * (1 - fy);
+      w[2] = (1 - fx) * fy;
+      w[3] = fx * fy;
+    }
+  return lut;
+}
+
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
                                   const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
                                   const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h,
                                   double min_modulation_dn) {
-  cv::Mat Rm, Pm, map1, map2;
-  cv::eigen2cv(R, Rm);
-  cv::eigen2cv(P, Pm);
-  cv::initUndistortRectifyMap(k_mat(K), d_mat(K), Rm, Pm, cv::Size(out_w, out_h), CV_32FC1, map1, map2);
+  return rectify_normalize(frames, max_dn, make_remap_lut(K, R, P, out_w, out_h), min_modulation_dn);
+}
+
+NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
+                                  double min_modulation_dn) {
   const int N = int(frames.size());
+  const int sw = lut.src_width, sh = lut.src_height;
   NormalizedStack ns;
-  ns.width = out_w;
-  ns.height = out_h;
+  ns.width = lut.width;
+  ns.height = lut.height;
   ns.frames = N;
   ns.stride = ((N + 15) / 16) * 16;
-  ns.data.assign(std::size_t(out_w) * out_h * ns.stride, 0.f);
-  ns.valid.assign(std::size_t(out_w) * out_h, 1);
-  // Saturation anywhere in the stack invalidates the pixel (and its interpolation support).
-  cv::Mat sat(K.height, K.width, CV_32F, cv::Scalar(0));
-  for (const auto& f : frames)
-    for (int y = 0; y < f.height; ++y)
-      for (int x = 0; x < f.width; ++x)
-        if (f(x, y) >= max_dn) sat.at<float>(y, x) = 1.f;
-  cv::Mat sat_r;
-  cv::remap(sat, sat_r, map1, map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(1));
-  std::vector<cv::Mat> rect(N);
-  for (int t = 0; t < N; ++t) {
-    cv::Mat src(frames[t].height, frames[t].width, CV_16UC1, const_cast<unsigned short*>(frames[t].data.data()));
-    cv::Mat srcf;
-    src.convertTo(srcf, CV_32F);
-    cv::remap(srcf, rect[t], map1, map2, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(kNaN));
-  }
-  for (int y = 0; y < out_h; ++y)
-    for (int x = 0; x < out_w; ++x) {
-      const std::size_t i = std::size_t(y) * out_w + x;
-      float* v = ns.data.data() + i * ns.stride;
-      double mean = 0;
-      bool finite = sat_r.at<float>(y, x) == 0.f;
-      for (int t = 0; t < N && finite; ++t) {
-        v[t] = rect[t].at<float>(y, x);
-        finite = std::isfinite(v[t]);
+  ns.data.assign(std::size_t(ns.width) * ns.height * ns.stride, 0.f);
+  ns.valid.assign(std::size_t(ns.width) * ns.height, 0);
+  // The raw frames, reshuffled to time-major (one stride-long run of DN per raw pixel), with a
+  // saturation flag per raw pixel: saturation in any frame invalidates the pixel.
+  const int ts = ns.stride;
+  std::vector<float> raw(std::size_t(sw) * sh * ts, 0.f);
+  std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
+  tbb::parallel_for(0, sh, [&](int y) {
+    for (int t = 0; t < N; ++t) {
+      const unsigned short* src = frames[t].row(y);
+      for (int x = 0; x < sw; ++x) {
+        const std::size_t i = std::size_t(y) * sw + x;
+        raw[i * ts + t] = float(src[x]);
+        if (src[x] >= max_dn) sat[i] = 1;
+      }
+    }
+  });
+  const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
+  tbb::parallel_for(0, ns.height, [&](int y) {
+    std::vector<float> v(ts);
+    for (int x = 0; x < ns.width; ++x) {
+      const std::size_t i = std::size_t(y) * ns.width + x;
+      const int s = lut.index[i];
+      if (s < 0 || sat[s] || sat[s + 1] || sat[s + sw] || sat[s + sw + 1]) continue;
+      const float* w = &lut.weight[4 * i];
+      const float* p00 = &raw[std::size_t(s) * ts];
+      const float* p01 = p00 + ts;
+      const float* p10 = p00 + std::size_t(sw) * ts;
+      const float* p11 = p10 + ts;
+      float mean = 0;
+      for (int t = 0; t < ts; ++t) {
+        v[t] = w[0] * p00[t] + w[1] * p01[t] + w[2] * p10[t] + w[3] * p11[t];
         mean += v[t];
       }
-      if (!finite) {
-        ns.valid[i] = 0;
-        std::fill(v, v + ns.stride, 0.f);
-        continue;
+      mean /= float(N);
+      float ss = 0;
+      for (int t = 0; t < N; ++t) {
+        v[t] -= mean;
+        ss += v[t] * v[t];
       }
-      mean /= N;
-      double ss = 0;
-      for (int t = 0; t < N; ++t) ss += (v[t] - mean) * (v[t] - mean);
-      const double stddev = std::sqrt(ss / N);
-      if (!(stddev >= min_modulation_dn) || ss <= 0) {
-        ns.valid[i] = 0;
-        std::fill(v, v + ns.stride, 0.f);
-        continue;
-      }
-      const double inv = 1.0 / std::sqrt(ss);
-      for (int t = 0; t < N; ++t) v[t] = float((v[t] - mean) * inv);
+      // Modulation: temporal standard deviation sqrt(ss / N) below the threshold is invalid.
+      if (!(ss >= min_ss) || ss <= 0) continue;
+      const float inv = 1.0f / std::sqrt(ss);
+      float* out = ns.data.data() + i * ts;
+      for (int t = 0; t < N; ++t) out[t] = v[t] * inv;
+      ns.valid[i] = 1;
     }
+  });
   return ns;
+}
+
+ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt) {
+  opt.check();
+  ReconPlan p;
+  p.calib = calib;
+  p.rect = calib::rectify(calib, opt.rectify);
+  std::tie(p.d_min, p.d_max) = disparity_window(calib, p.rect, opt);
+  const int W = p.rect.width, H = p.rect.height;
+  tbb::parallel_invoke([&] { p.lut_left = make_remap_lut(calib.left, p.rect.R1, p.rect.P1, W, H); },
+                       [&] { p.lut_right = make_remap_lut(calib.right, p.rect.R2, p.rect.P2, W, H); });
+  const int rw = calib.left.width, rh = calib.left.height;
+  p.raw_to_rect.assign(std::size_t(rw) * rh * 2, 0.f);
+  const Eigen::Matrix3d H1 = p.rect.P1.leftCols<3>() * p.rect.R1;
+  tbb::parallel_for(0, rh, [&](int v) {
+    for (int u = 0; u < rw; ++u) {
+      const Eigen::Vector3d q = H1 * calib::unproject(calib.left, Eigen::Vector2d(u, v));
+      p.raw_to_rect[2 * (std::size_t(v) * rw + u)] = float(q.x() / q.z());
+      p.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1] = float(q.y() / q.z());
+    }
+  });
+  return p;
 }
 
 namespace {
@@ -243,27 +310,31 @@ ImageF median_1d(const ImageF& d, int taps) {
 }
 
 ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& calib, const ReconOptions& opt) {
+  check_stack_size(stack, calib);
+  tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
+  ReconPlan plan;
+  arena.execute([&] { plan = make_plan(calib, opt); });
+  return reconstruct(stack, plan, opt);
+}
+
+ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt) {
   opt.check();
   const auto t0 = Clock::now();
-  if (!calib.left.width || calib.left.width != stack.meta.width || calib.left.height != stack.meta.height)
-    throw_input(stack.dir.string(), "image_size",
-                "stack images are " + std::to_string(stack.meta.width) + "x" + std::to_string(stack.meta.height) +
-                    " but the calibration is for " + std::to_string(calib.left.width) + "x" +
-                    std::to_string(calib.left.height));
+  const calib::StereoCalibration& calib = plan.calib;
+  check_stack_size(stack, calib);
   tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
   ReconResult res;
   arena.execute([&] {
     auto t = Clock::now();
-    res.rect = calib::rectify(calib, opt.rectify);
-    const auto [dmin, dmax] = disparity_window(calib, res.rect, opt);
+    res.rect = plan.rect;
+    const int dmin = plan.d_min, dmax = plan.d_max;
     res.d_min = dmin;
     res.d_max = dmax;
     const int W = res.rect.width, H = res.rect.height;
     const int max_dn = (1 << stack.meta.bit_depth) - 1;
     NormalizedStack L, R;
-    tbb::parallel_invoke(
-        [&] { L = rectify_normalize(stack.left, max_dn, calib.left, res.rect.R1, res.rect.P1, W, H, opt.min_modulation_dn); },
-        [&] { R = rectify_normalize(stack.right, max_dn, calib.right, res.rect.R2, res.rect.P2, W, H, opt.min_modulation_dn); });
+    tbb::parallel_invoke([&] { L = rectify_normalize(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn); },
+                         [&] { R = rectify_normalize(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn); });
     res.timings_ms["rectify_normalize"] = ms_since(t);
 
     t = Clock::now();
@@ -290,8 +361,8 @@ ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& cali
     res.X = ImageF(W, H, kNaN);
     res.Y = ImageF(W, H, kNaN);
     res.Z = ImageF(W, H, kNaN);
-    long points = 0;
-    for (int y = 0; y < H; ++y)
+    std::vector<long> row_points(H, 0);
+    tbb::parallel_for(0, H, [&](int y) {
       for (int x = 0; x < W; ++x) {
         const float d = res.disparity(x, y);
         if (!std::isfinite(d)) continue;
@@ -302,18 +373,20 @@ ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& cali
         res.X(x, y) = float(p.x());
         res.Y(x, y) = float(p.y());
         res.Z(x, y) = float(p.z());
-        ++points;
+        ++row_points[y];
       }
+    });
+    long points = 0;
+    for (long n : row_points) points += n;
     // Depth on the raw left grid: map each raw pixel into the rectified image, interpolate
     // the disparity bilinearly over valid neighbours (no interpolation across jumps of more
     // than 1 px), and triangulate there.
     const int rw = calib.left.width, rh = calib.left.height;
     res.depth = ImageF(rw, rh, 0.f);
-    const Eigen::Matrix3d H1 = res.rect.P1.leftCols<3>() * res.rect.R1;
     tbb::parallel_for(0, rh, [&](int v) {
       for (int u = 0; u < rw; ++u) {
-        const Eigen::Vector3d q = H1 * calib::unproject(calib.left, Eigen::Vector2d(u, v));
-        const double xr = q.x() / q.z(), yr = q.y() / q.z();
+        const double xr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u)];
+        const double yr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1];
         const int x0 = int(std::floor(xr)), y0 = int(std::floor(yr));
         const double fx = xr - x0, fy = yr - y0;
         double wsum = 0, dsum = 0, dlo = 1e30, dhi = -1e30;

@@ -53,7 +53,7 @@ Isa parse_isa(const std::string& name) {
 }
 
 namespace {
-using RowFn = void (*)(const kernel::RowArgs&, int);
+using RowFn = void (*)(const kernel::RowArgs&, int, int);
 RowFn row_fn(Isa isa) {
   switch (isa) {
     case Isa::Avx512: return kernel::zncc_row_avx512;
@@ -76,10 +76,29 @@ inline float dot(const float* a, const float* b, int n) {
   return s;
 }
 
+// 64-byte aligned storage, so vector loads of the kernel split cache lines only where the
+// disparity shift makes them.
+template <class T>
+struct AlignedAlloc {
+  using value_type = T;
+  AlignedAlloc() = default;
+  template <class U>
+  AlignedAlloc(const AlignedAlloc<U>&) {}
+  T* allocate(std::size_t n) {
+    void* p = ::operator new(n * sizeof(T), std::align_val_t(64));
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
+  template <class U>
+  bool operator==(const AlignedAlloc<U>&) const { return true; }
+};
+template <class T>
+using AlignedVec = std::vector<T, AlignedAlloc<T>>;
+
 // Per-thread planar buffers for one row.
 struct RowBuffers {
-  std::vector<float> L, Lbias, R, Rbias, best_s, col_s;
-  std::vector<int> best_d, col_d;
+  AlignedVec<float> L, Lbias, R, Rbias, best_s, col_s;
+  AlignedVec<int> best_d, col_d;
 };
 }  // namespace
 
@@ -92,41 +111,51 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   const int LN = lanes(isa);
   const RowFn fn = row_fn(isa);
   const int w_pad = (W + LN - 1) / LN * LN;
-  // Right rows are padded so that x - d stays inside for every x < w_pad and d in the window.
+  // Right rows are padded so that x - d stays inside for every x < w_pad and d in the window;
+  // all planes share one compile-time stride.
   const int r_off = std::max(0, d_max) + LN;
   const int r_len = r_off + w_pad + std::max(0, -d_min) + LN;
+  // Strides are a power of two plus one cache line: a plain power of two would put all frame
+  // planes in the same L1 set (4 KiB aliasing) and thrash it.
+  const int rs = r_len <= 1040 ? 1040 : r_len <= 2064 ? 2064 : r_len <= 4112 ? 4112 : 0;
+  if (!rs) throw std::runtime_error("the fast ZNCC engine supports rows plus disparity window up to 4096 px");
 
   MatchResult m;
   m.disparity = ImageF(W, H, kNaN);
   m.score = ImageF(W, H, kNaN);
   m.lr_ok = ImageU8(W, H, 0);
   std::vector<detail::RowCounts> rc(H);
-  tbb::enumerable_thread_specific<RowBuffers> tls;
-  tbb::parallel_for(0, H, [&](int y) {
-    RowBuffers& b = tls.local();
-    b.L.assign(std::size_t(nt) * w_pad, 0.f);
-    b.Lbias.assign(w_pad, -4.f);
-    b.R.assign(std::size_t(nt) * r_len, 0.f);
-    b.Rbias.assign(r_len, -4.f);
+  tbb::enumerable_thread_specific<RowBuffers> tls([&] {
+    RowBuffers b;
+    b.L.assign(std::size_t(nt) * rs, 0.f);
+    b.Lbias.assign(rs, -4.f);
+    b.R.assign(std::size_t(nt) * rs, 0.f);
+    b.Rbias.assign(rs, -4.f);
     b.best_s.assign(w_pad, 0.f);
     b.best_d.assign(w_pad, 0);
-    b.col_s.assign(r_len, -2.f);
-    b.col_d.assign(r_len, 0);
+    b.col_s.assign(rs, -2.f);
+    b.col_d.assign(rs, 0);
+    return b;
+  });
+  tbb::parallel_for(0, H, [&](int y) {
+    RowBuffers& b = tls.local();
+    // Every entry the kernel reads is rewritten for each row: padding stays zero (frames t >= T,
+    // x outside the image) and biased out (-4) from the first use of the buffers.
     for (int x = 0; x < W; ++x) {
-      if (Ls.ok(x, y)) {
-        b.Lbias[x] = 0.f;
-        const float* v = Ls.at(x, y);
-        for (int t = 0; t < T; ++t) b.L[std::size_t(t) * w_pad + x] = v[t];
-      }
-      if (Rs.ok(x, y)) {
-        b.Rbias[r_off + x] = 0.f;
-        const float* v = Rs.at(x, y);
-        for (int t = 0; t < T; ++t) b.R[std::size_t(t) * r_len + r_off + x] = v[t];
+      const bool lok = Ls.ok(x, y), rok = Rs.ok(x, y);
+      b.Lbias[x] = lok ? 0.f : -4.f;
+      b.Rbias[r_off + x] = rok ? 0.f : -4.f;
+      const float* lv = Ls.at(x, y);
+      const float* rv = Rs.at(x, y);
+      for (int t = 0; t < T; ++t) {
+        b.L[std::size_t(t) * rs + x] = lv[t];  // invalid pixels are stored as zeros
+        b.R[std::size_t(t) * rs + r_off + x] = rv[t];
       }
     }
-    kernel::RowArgs a{b.L.data(), w_pad, b.Lbias.data(), b.R.data(), r_len, r_off, b.Rbias.data(),
+    std::fill(b.col_s.begin(), b.col_s.begin() + r_len, -2.f);
+    kernel::RowArgs a{b.L.data(), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
                       w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
-    fn(a, nt);
+    fn(a, nt, rs);
     // Score threshold, left-right check and parabola subpixel, exactly as the reference does.
     for (int x = 0; x < W; ++x) {
       if (!Ls.ok(x, y)) continue;

@@ -28,14 +28,12 @@ template <> struct Vec<16> {
 };
 
 struct RowArgs {
-  const float* L;      // L[t * l_stride + x], x in [0, w_pad)
-  int l_stride;
+  const float* L;      // L[t * RS + x], x in [0, w_pad)
   const float* Lbias;  // [w_pad]: 0 for a valid left pixel, -4 otherwise
-  const float* R;      // R[t * r_stride + r_off + xr]
-  int r_stride;
+  const float* R;      // R[t * RS + r_off + xr]
   int r_off;
   const float* Rbias;  // Rbias[r_off + xr]: 0 valid, -4 invalid or outside the image
-  int w_pad;           // multiple of LANES
+  int w_pad;           // multiple of LANES; the caller picks RS >= r_off + w_pad + margin
   int d_min, d_max;
   float* best_s;       // [w_pad]
   int* best_d;
@@ -43,7 +41,41 @@ struct RowArgs {
   int* col_d;
 };
 
-template <int LANES, int NT>
+// One disparity step for a block: the score of LANES left pixels against the right pixels
+// x - d, with the row stride RS known at compile time so every frame's load is one
+// base+displacement address (no register pressure from T strides).
+template <int LANES, int NT, int RS>
+inline typename Vec<LANES>::f block_score(const typename Vec<LANES>::f* Lv, const float* r) {
+  typedef typename Vec<LANES>::f vf;
+  vf acc[4], rv;
+  for (int k = 0; k < 4; ++k) {
+    __builtin_memcpy(&rv, r + k * RS, sizeof(vf));
+    acc[k] = Lv[k] * rv;
+  }
+  for (int t = 4; t < NT; ++t) {
+    __builtin_memcpy(&rv, r + t * RS, sizeof(vf));
+    acc[t & 3] += Lv[t] * rv;  // four partial sums keep the FMA chains short
+  }
+  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+}
+
+template <int LANES>
+inline void update_column(float* col_s, int* col_d, int xr, typename Vec<LANES>::f s, int d) {
+  typedef typename Vec<LANES>::f vf;
+  typedef typename Vec<LANES>::i vi;
+  vf cs;
+  vi cd;
+  __builtin_memcpy(&cs, col_s + xr, sizeof(vf));
+  __builtin_memcpy(&cd, col_d + xr, sizeof(vi));
+  const vi cm = s > cs;
+  cs = cm ? s : cs;
+  cd = cm ? (cd - cd + d) : cd;
+  __builtin_memcpy(col_s + xr, &cs, sizeof(vf));
+  __builtin_memcpy(col_d + xr, &cd, sizeof(vi));
+}
+
+// Row and column planes of L and R have the compile-time stride RS (floats).
+template <int LANES, int NT, int RS>
 inline void zncc_row(const RowArgs& a) {
   typedef typename Vec<LANES>::f vf;
   typedef typename Vec<LANES>::i vi;
@@ -54,45 +86,47 @@ inline void zncc_row(const RowArgs& a) {
   const float* const Rb = a.Rbias;
   float* const col_s = a.col_s;
   int* const col_d = a.col_d;
-  const int l_stride = a.l_stride, r_stride = a.r_stride, r_off = a.r_off;
+  const int r_off = a.r_off;
   const int d_min = a.d_min, d_max = a.d_max, nd = d_max - d_min + 1;
   for (int x0 = 0; x0 < a.w_pad; x0 += LANES) {
     vf Lv[NT];
-    for (int t = 0; t < NT; ++t) __builtin_memcpy(&Lv[t], Lp + t * l_stride + x0, sizeof(vf));
+    for (int t = 0; t < NT; ++t) __builtin_memcpy(&Lv[t], Lp + t * RS + x0, sizeof(vf));
     vf lb;
     __builtin_memcpy(&lb, Lb + x0, sizeof(vf));
     vf bs = lb - 2.0f;  // -2 (valid) or -6 (invalid): nothing scores below -2 otherwise
     vi bd = bs > 1e9f;  // all zero
-    for (int phase = 0; phase < LANES && phase < nd; ++phase)
-      for (int d = d_min + phase; d <= d_max; d += LANES) {
-        const int xr = r_off + x0 - d;
-        const float* r = Rp + xr;
-        // Four partial sums keep the FMA dependency chains short.
-        vf acc[4], rv;
-        for (int k = 0; k < 4; ++k) {
-          __builtin_memcpy(&rv, r + k * r_stride, sizeof(vf));
-          acc[k] = Lv[k] * rv;
-        }
-        for (int t = 4; t < NT; ++t) {
-          __builtin_memcpy(&rv, r + t * r_stride, sizeof(vf));
-          acc[t & 3] += Lv[t] * rv;
-        }
-        vf rb;
-        __builtin_memcpy(&rb, Rb + xr, sizeof(vf));
-        const vf s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + (rb + lb);
-        const vi m = s > bs;
-        bs = m ? s : bs;
-        bd = m ? (bd - bd + d) : bd;
-        vf cs;
-        vi cd;
-        __builtin_memcpy(&cs, col_s + xr, sizeof(vf));
-        __builtin_memcpy(&cd, col_d + xr, sizeof(vi));
-        const vi cm = s > cs;
-        cs = cm ? s : cs;
-        cd = cm ? (cd - cd + d) : cd;
-        __builtin_memcpy(col_s + xr, &cs, sizeof(vf));
-        __builtin_memcpy(col_d + xr, &cd, sizeof(vi));
+    // Disparities in strides of LANES: consecutive column updates touch disjoint memory, so
+    // there are no store-to-load forwarding stalls. Two strides per step halve the
+    // loop-carried max chain.
+    for (int phase = 0; phase < LANES && phase < nd; ++phase) {
+      int d = d_min + phase;
+      for (; d + LANES <= d_max; d += 2 * LANES) {
+        const int xr0 = r_off + x0 - d, xr1 = xr0 - LANES;
+        vf rb0, rb1;
+        __builtin_memcpy(&rb0, Rb + xr0, sizeof(vf));
+        __builtin_memcpy(&rb1, Rb + xr1, sizeof(vf));
+        const vf s0 = block_score<LANES, NT, RS>(Lv, Rp + xr0) + (rb0 + lb);
+        const vf s1 = block_score<LANES, NT, RS>(Lv, Rp + xr1) + (rb1 + lb);
+        update_column<LANES>(col_s, col_d, xr0, s0, d);
+        update_column<LANES>(col_s, col_d, xr1, s1, d + LANES);
+        const vi m01 = s1 > s0;
+        const vf s01 = m01 ? s1 : s0;
+        const vi d01 = m01 ? (bd - bd + (d + LANES)) : (bd - bd + d);
+        const vi m = s01 > bs;
+        bs = m ? s01 : bs;
+        bd = m ? d01 : bd;
       }
+      if (d <= d_max) {
+        const int xr0 = r_off + x0 - d;
+        vf rb0;
+        __builtin_memcpy(&rb0, Rb + xr0, sizeof(vf));
+        const vf s0 = block_score<LANES, NT, RS>(Lv, Rp + xr0) + (rb0 + lb);
+        update_column<LANES>(col_s, col_d, xr0, s0, d);
+        const vi m = s0 > bs;
+        bs = m ? s0 : bs;
+        bd = m ? (bd - bd + d) : bd;
+      }
+    }
     __builtin_memcpy(a.best_s + x0, &bs, sizeof(vf));
     __builtin_memcpy(a.best_d + x0, &bd, sizeof(vi));
   }
@@ -120,17 +154,23 @@ inline float fma_peak_loop(long iters, float seed) {
 // Each ISA translation unit defines these with its own suffix.
 #define SLTWIN_ZNCC_DECLARE(SUFFIX)                                                        \
   namespace sltwin::recon::kernel {                                                        \
-  void zncc_row_##SUFFIX(const RowArgs& a, int nt);                                        \
+  void zncc_row_##SUFFIX(const RowArgs& a, int nt, int rs);                                \
   float fma_peak_##SUFFIX(long iters, float seed);                                         \
   int lanes_##SUFFIX();                                                                    \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
   namespace sltwin::recon::kernel {                                                        \
-  void zncc_row_##SUFFIX(const RowArgs& a, int nt) {                                       \
-    if (nt == 8) zncc_row<LANES, 8>(a);                                                    \
-    else if (nt == 16) zncc_row<LANES, 16>(a);                                             \
-    else zncc_row<LANES, 32>(a);                                                           \
+  template <int NT>                                                                        \
+  static void row_nt_##SUFFIX(const RowArgs& a, int rs) {                                  \
+    if (rs == 1040) zncc_row<LANES, NT, 1040>(a);                                          \
+    else if (rs == 2064) zncc_row<LANES, NT, 2064>(a);                                     \
+    else zncc_row<LANES, NT, 4112>(a);                                                     \
+  }                                                                                        \
+  void zncc_row_##SUFFIX(const RowArgs& a, int nt, int rs) {                               \
+    if (nt == 8) row_nt_##SUFFIX<8>(a, rs);                                                \
+    else if (nt == 16) row_nt_##SUFFIX<16>(a, rs);                                         \
+    else row_nt_##SUFFIX<32>(a, rs);                                                       \
   }                                                                                        \
   float fma_peak_##SUFFIX(long iters, float seed) { return fma_peak_loop<LANES>(iters, seed); } \
   int lanes_##SUFFIX() { return LANES; }                                                   \

@@ -57,11 +57,38 @@ struct NormalizedStack {
 std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const calib::Rectification& r,
                                      const ReconOptions& opt);
 
-// Rectifies one camera's frames and normalises them (temporal mean and norm per pixel).
+// Bilinear rectification look-up table of one camera: for each rectified pixel, the raw
+// top-left source index (-1 when the 2x2 support leaves the raw image) and its four weights.
+// Float weights: no fixed-point subpixel grid (cv::remap quantises to 1/32 px).
+struct RemapLut {
+  int width = 0, height = 0;          // rectified size
+  int src_width = 0, src_height = 0;  // raw size
+  std::vector<int> index;
+  std::vector<float> weight;  // 4 per pixel: (x0,y0) (x0+1,y0) (x0,y0+1) (x0+1,y0+1)
+};
+RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
+                        const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h);
+
+// Rectifies one camera's frames through the table and normalises them (temporal mean and
+// norm per pixel) in one pass, writing the time-major layout directly.
+NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
+                                  double min_modulation_dn);
+// The same, building the table first.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
                                   const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
                                   const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h,
                                   double min_modulation_dn);
+
+// Everything that depends only on the calibration and the options, computed once and reused
+// for every stack of a camera (as the hardware pipeline keeps its look-up tables).
+struct ReconPlan {
+  calib::StereoCalibration calib;
+  calib::Rectification rect;
+  int d_min = 0, d_max = 0;
+  RemapLut lut_left, lut_right;
+  std::vector<float> raw_to_rect;  // 2 per raw left pixel: rectified (x, y)
+};
+ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt);
 
 struct MatchResult {
   ImageF disparity;  // subpixel, NaN invalid (rectified left grid)
@@ -79,6 +106,7 @@ ImageF median_1d(const ImageF& d, int taps);
 
 ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& calib,
                         const ReconOptions& opt);
+ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt);
 
 // Writes cloud.ply, depth.exr, disparity.exr, score.exr, rectification.yaml and recon.json
 // into a directory, atomically.
