@@ -35,100 +35,109 @@ struct RowArgs {
   const float* Rbias;  // Rbias[r_off + xr]: 0 valid, -4 invalid or outside the image
   int w_pad;           // multiple of LANES; the caller picks RS >= r_off + w_pad + margin
   int d_min, d_max;
-  float* best_s;       // [w_pad]
+  float* best_s;       // [w_pad]; <= -2 where nothing valid was found
   int* best_d;
   float* col_s;        // col_s[r_off + xr], initialised to -2
   int* col_d;
 };
 
-// One disparity step for a block: the score of LANES left pixels against the right pixels
-// x - d, with the row stride RS known at compile time so every frame's load is one
-// base+displacement address (no register pressure from T strides).
-template <int LANES, int NT, int RS>
-inline typename Vec<LANES>::f block_score(const typename Vec<LANES>::f* Lv, const float* r) {
-  typedef typename Vec<LANES>::f vf;
-  vf acc[4], rv;
-  for (int k = 0; k < 4; ++k) {
-    __builtin_memcpy(&rv, r + k * RS, sizeof(vf));
-    acc[k] = Lv[k] * rv;
-  }
-  for (int t = 4; t < NT; ++t) {
-    __builtin_memcpy(&rv, r + t * RS, sizeof(vf));
-    acc[t & 3] += Lv[t] * rv;  // four partial sums keep the FMA chains short
-  }
-  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
-}
-
-template <int LANES>
-inline void update_column(float* col_s, int* col_d, int xr, typename Vec<LANES>::f s, int d) {
-  typedef typename Vec<LANES>::f vf;
-  typedef typename Vec<LANES>::i vi;
-  vf cs;
-  vi cd;
-  __builtin_memcpy(&cs, col_s + xr, sizeof(vf));
-  __builtin_memcpy(&cd, col_d + xr, sizeof(vi));
-  const vi cm = s > cs;
-  cs = cm ? s : cs;
-  cd = cm ? (cd - cd + d) : cd;
-  __builtin_memcpy(col_s + xr, &cs, sizeof(vf));
-  __builtin_memcpy(col_d + xr, &cd, sizeof(vi));
-}
-
-// Row and column planes of L and R have the compile-time stride RS (floats).
+// The row kernel as a banded matrix product. A tile is LANES left pixels x0+i by LANES right
+// pixels xr0+j: acc[i] (a vector over j) += L[t][x0+i] (broadcast) * R[t][xr0..] (one aligned
+// load) for every frame t. Each tile costs LANES*NT fused multiply-adds, NT aligned vector loads
+// and LANES*NT scalar broadcasts; nothing is shuffled. Tiles outside the disparity band are
+// skipped, and the band edges are masked.
+//   - Column maxima (right->left) are the elementwise max over the LANES accumulators, merged
+//     into the row's column state with one aligned load and store per tile.
+//   - Row maxima (left->right) are kept per lane, elementwise, across the tiles of a block and
+//     reduced across lanes once per block.
+// The score matrix is never written: only LANES x LANES scores exist at a time, in registers.
 template <int LANES, int NT, int RS>
 inline void zncc_row(const RowArgs& a) {
   typedef typename Vec<LANES>::f vf;
   typedef typename Vec<LANES>::i vi;
-  // Local copies: the column stores could otherwise alias the argument struct.
   const float* const Lp = a.L;
   const float* const Rp = a.R;
   const float* const Lb = a.Lbias;
   const float* const Rb = a.Rbias;
   float* const col_s = a.col_s;
   int* const col_d = a.col_d;
-  const int r_off = a.r_off;
-  const int d_min = a.d_min, d_max = a.d_max, nd = d_max - d_min + 1;
+  const int r_off = a.r_off;  // multiple of LANES, so right tiles are aligned
+  const int d_min = a.d_min, d_max = a.d_max;
+  vi iota;
+  for (int j = 0; j < LANES; ++j) iota[j] = j;
+  const vf fzero{};
+  const vf neg = fzero - 8.0f;
+  alignas(64) float row_s[LANES][LANES];
+  alignas(64) int row_x[LANES][LANES];
   for (int x0 = 0; x0 < a.w_pad; x0 += LANES) {
-    vf Lv[NT];
-    for (int t = 0; t < NT; ++t) __builtin_memcpy(&Lv[t], Lp + t * RS + x0, sizeof(vf));
-    vf lb;
-    __builtin_memcpy(&lb, Lb + x0, sizeof(vf));
-    vf bs = lb - 2.0f;  // -2 (valid) or -6 (invalid): nothing scores below -2 otherwise
-    vi bd = bs > 1e9f;  // all zero
-    // Disparities in strides of LANES: consecutive column updates touch disjoint memory, so
-    // there are no store-to-load forwarding stalls. Two strides per step halve the
-    // loop-carried max chain.
-    for (int phase = 0; phase < LANES && phase < nd; ++phase) {
-      int d = d_min + phase;
-      for (; d + LANES <= d_max; d += 2 * LANES) {
-        const int xr0 = r_off + x0 - d, xr1 = xr0 - LANES;
-        vf rb0, rb1;
-        __builtin_memcpy(&rb0, Rb + xr0, sizeof(vf));
-        __builtin_memcpy(&rb1, Rb + xr1, sizeof(vf));
-        const vf s0 = block_score<LANES, NT, RS>(Lv, Rp + xr0) + (rb0 + lb);
-        const vf s1 = block_score<LANES, NT, RS>(Lv, Rp + xr1) + (rb1 + lb);
-        update_column<LANES>(col_s, col_d, xr0, s0, d);
-        update_column<LANES>(col_s, col_d, xr1, s1, d + LANES);
-        const vi m01 = s1 > s0;
-        const vf s01 = m01 ? s1 : s0;
-        const vi d01 = m01 ? (bd - bd + (d + LANES)) : (bd - bd + d);
-        const vi m = s01 > bs;
-        bs = m ? s01 : bs;
-        bd = m ? d01 : bd;
-      }
-      if (d <= d_max) {
-        const int xr0 = r_off + x0 - d;
-        vf rb0;
-        __builtin_memcpy(&rb0, Rb + xr0, sizeof(vf));
-        const vf s0 = block_score<LANES, NT, RS>(Lv, Rp + xr0) + (rb0 + lb);
-        update_column<LANES>(col_s, col_d, xr0, s0, d);
-        const vi m = s0 > bs;
-        bs = m ? s0 : bs;
-        bd = m ? (bd - bd + d) : bd;
-      }
+    for (int i = 0; i < LANES; ++i) {
+      const vf init = fzero - 2.0f;
+      __builtin_memcpy(row_s[i], &init, sizeof(vf));
     }
-    __builtin_memcpy(a.best_s + x0, &bs, sizeof(vf));
-    __builtin_memcpy(a.best_d + x0, &bd, sizeof(vi));
+    // Right tiles that meet the band of this block: xr in [x0 - d_max, x0 + LANES-1 - d_min].
+    const int lo = x0 - d_max, hi = x0 + LANES - 1 - d_min;
+    int xr0 = lo >= 0 ? lo / LANES * LANES : -((-lo + LANES - 1) / LANES) * LANES;
+    for (; xr0 <= hi; xr0 += LANES) {
+      const float* r = Rp + r_off + xr0;
+      vf acc[LANES];
+      {
+        vf rv;
+        __builtin_memcpy(&rv, r, sizeof(vf));
+        for (int i = 0; i < LANES; ++i) acc[i] = Lp[x0 + i] * rv;
+      }
+      for (int t = 1; t < NT; ++t) {
+        vf rv;
+        __builtin_memcpy(&rv, r + t * RS, sizeof(vf));
+        const float* l = Lp + t * RS + x0;
+        for (int i = 0; i < LANES; ++i) acc[i] += l[i] * rv;
+      }
+      vf rb;
+      __builtin_memcpy(&rb, Rb + r_off + xr0, sizeof(vf));
+      // Disparity of (i, j) is x0 + i - xr0 - j; tiles entirely inside the band need no mask.
+      const bool inside = x0 - xr0 - (LANES - 1) >= d_min && x0 + (LANES - 1) - xr0 <= d_max;
+      vf cbest = neg;
+      vi ci = iota - iota;
+      for (int i = 0; i < LANES; ++i) {
+        vf s = acc[i] + rb + Lb[x0 + i];
+        if (!inside) {
+          const vi dv = (x0 + i - xr0) - iota;
+          s = (dv >= d_min && dv <= d_max) ? s : neg;
+        }
+        vf rs;
+        vi rx;
+        __builtin_memcpy(&rs, row_s[i], sizeof(vf));
+        __builtin_memcpy(&rx, row_x[i], sizeof(vi));
+        const vi m = s > rs;
+        rs = m ? s : rs;
+        rx = m ? (iota + xr0) : rx;
+        __builtin_memcpy(row_s[i], &rs, sizeof(vf));
+        __builtin_memcpy(row_x[i], &rx, sizeof(vi));
+        const vi cm = s > cbest;
+        cbest = cm ? s : cbest;
+        ci = cm ? (iota - iota + i) : ci;
+      }
+      vf cs;
+      vi cd;
+      __builtin_memcpy(&cs, col_s + r_off + xr0, sizeof(vf));
+      __builtin_memcpy(&cd, col_d + r_off + xr0, sizeof(vi));
+      const vi cm = cbest > cs;
+      cs = cm ? cbest : cs;
+      cd = cm ? (ci + (x0 - xr0) - iota) : cd;
+      __builtin_memcpy(col_s + r_off + xr0, &cs, sizeof(vf));
+      __builtin_memcpy(col_d + r_off + xr0, &cd, sizeof(vi));
+    }
+    // Reduce each left pixel's lanes; ascending xr, so ties keep the largest disparity.
+    for (int i = 0; i < LANES; ++i) {
+      float bs = -2.0f;
+      int bx = 0;
+      for (int j = 0; j < LANES; ++j)
+        if (row_s[i][j] > bs) {
+          bs = row_s[i][j];
+          bx = row_x[i][j];
+        }
+      a.best_s[x0 + i] = bs;
+      a.best_d[x0 + i] = x0 + i - bx;
+    }
   }
 }
 
