@@ -117,7 +117,7 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
 }
 
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                                  double min_modulation_dn) {
+                                  double min_modulation_dn, bool simd) {
   const int N = int(frames.size());
   const int sw = lut.src_width, sh = lut.src_height;
   NormalizedStack ns;
@@ -130,7 +130,7 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
   // The raw frames, reshuffled to time-major (one stride-long run of DN per raw pixel), with a
   // saturation flag per raw pixel: saturation in any frame invalidates the pixel.
   const int ts = ns.stride;
-  std::vector<float> raw(std::size_t(sw) * sh * ts, 0.f);
+  detail::AlignedVec<float> raw(std::size_t(sw) * sh * ts, 0.f);
   std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
   tbb::parallel_for(0, sh, [&](int y) {
     for (int t = 0; t < N; ++t) {
@@ -143,6 +143,16 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
     }
   });
   const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
+  if (simd && ts == 16) {
+    const Isa isa = best_isa();
+    tbb::parallel_for(0, ns.height, [&](int y) {
+      const std::size_t i = std::size_t(y) * ns.width;
+      detail::remap_normalize_dispatch(isa, raw.data(), sw, lut.index.data() + i, lut.weight.data() + 4 * i,
+                                       sat.data(), ns.width, N, min_ss, ns.data.data() + i * ts,
+                                       ns.valid.data() + i);
+    });
+    return ns;
+  }
   tbb::parallel_for(0, ns.height, [&](int y) {
     std::vector<float> v(ts);
     for (int x = 0; x < ns.width; ++x) {

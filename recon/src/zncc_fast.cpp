@@ -76,31 +76,21 @@ inline float dot(const float* a, const float* b, int n) {
   return s;
 }
 
-// 64-byte aligned storage, so vector loads of the kernel split cache lines only where the
-// disparity shift makes them.
-template <class T>
-struct AlignedAlloc {
-  using value_type = T;
-  AlignedAlloc() = default;
-  template <class U>
-  AlignedAlloc(const AlignedAlloc<U>&) {}
-  T* allocate(std::size_t n) {
-    void* p = ::operator new(n * sizeof(T), std::align_val_t(64));
-    return static_cast<T*>(p);
-  }
-  void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
-  template <class U>
-  bool operator==(const AlignedAlloc<U>&) const { return true; }
-};
-template <class T>
-using AlignedVec = std::vector<T, AlignedAlloc<T>>;
-
 // Per-thread planar buffers for one row.
 struct RowBuffers {
-  AlignedVec<float> L, Lbias, R, Rbias, best_s, col_s;
-  AlignedVec<int> best_d, col_d;
+  detail::AlignedVec<float> L, Lbias, R, Rbias, best_s, col_s;
+  detail::AlignedVec<int> best_d, col_d;
 };
 }  // namespace
+
+void detail::remap_normalize_dispatch(Isa isa, const float* raw, int src_width, const int* index,
+                                      const float* weight, const unsigned char* sat, int n, int frames,
+                                      float min_ss, float* out, unsigned char* valid) {
+  auto fn = isa == Isa::Avx512 ? kernel::remap_normalize_avx512
+            : isa == Isa::Avx2 ? kernel::remap_normalize_avx2
+                               : kernel::remap_normalize_portable;
+  fn(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid);
+}
 
 MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int d_min, int d_max,
                        const ReconOptions& opt, Isa isa) {

@@ -141,6 +141,51 @@ inline void zncc_row(const RowArgs& a) {
   }
 }
 
+// Rectification and temporal normalisation of one run of rectified pixels, for stacks of up
+// to 16 frames. raw holds the raw frames time-major (16 floats per raw pixel, zero padded,
+// 64-byte aligned); each output pixel blends its 2x2 source runs with the look-up table's
+// weights, subtracts the temporal mean and divides by the norm, all on 16-lane vectors.
+// Sum of the 16 lanes by halving (a short dependency chain instead of 16 serial adds).
+inline float hsum16(Vec<16>::f v) {
+  typedef float v8 __attribute__((vector_size(32)));
+  typedef float v4 __attribute__((vector_size(16)));
+  const v8 a = __builtin_shufflevector(v, v, 0, 1, 2, 3, 4, 5, 6, 7) +
+               __builtin_shufflevector(v, v, 8, 9, 10, 11, 12, 13, 14, 15);
+  const v4 b = __builtin_shufflevector(a, a, 0, 1, 2, 3) + __builtin_shufflevector(a, a, 4, 5, 6, 7);
+  return (b[0] + b[2]) + (b[1] + b[3]);
+}
+
+inline void remap_normalize_run16(const float* raw, int src_width, const int* index, const float* weight,
+                                  const unsigned char* sat, int n, int frames, float min_ss, float* out,
+                                  unsigned char* valid) {
+  typedef Vec<16>::f v16;
+  typedef Vec<16>::i i16;
+  i16 lane;
+  for (int t = 0; t < 16; ++t) lane[t] = t;
+  const v16 zero{};
+  const v16 mask = (lane < frames) ? zero + 1.0f : zero;
+  const float inv_n = 1.0f / float(frames);
+  for (int k = 0; k < n; ++k) {
+    valid[k] = 0;
+    const int s = index[k];
+    if (s < 0 || sat[s] || sat[s + 1] || sat[s + src_width] || sat[s + src_width + 1]) continue;
+    const float* w = weight + 4 * k;
+    v16 p00, p01, p10, p11;
+    __builtin_memcpy(&p00, raw + 16 * (long)s, sizeof(v16));
+    __builtin_memcpy(&p01, raw + 16 * (long)(s + 1), sizeof(v16));
+    __builtin_memcpy(&p10, raw + 16 * (long)(s + src_width), sizeof(v16));
+    __builtin_memcpy(&p11, raw + 16 * (long)(s + src_width + 1), sizeof(v16));
+    const v16 v = w[0] * p00 + w[1] * p01 + w[2] * p10 + w[3] * p11;
+    const float sum = hsum16(v);
+    const v16 c = (v - sum * inv_n) * mask;
+    const float ss = hsum16(c * c);
+    if (!(ss >= min_ss) || ss <= 0) continue;
+    const v16 o = c * (1.0f / __builtin_sqrtf(ss));
+    __builtin_memcpy(out + 16 * (long)k, &o, sizeof(v16));
+    valid[k] = 1;
+  }
+}
+
 // Register-resident FMA loop for measuring the machine's peak on this ISA: 2*LANES*ACC*iters FLOP.
 template <int LANES>
 inline float fma_peak_loop(long iters, float seed) {
@@ -166,6 +211,9 @@ inline float fma_peak_loop(long iters, float seed) {
   void zncc_row_##SUFFIX(const RowArgs& a, int nt, int rs);                                \
   float fma_peak_##SUFFIX(long iters, float seed);                                         \
   int lanes_##SUFFIX();                                                                    \
+  void remap_normalize_##SUFFIX(const float* raw, int src_width, const int* index, const float* weight, \
+                                const unsigned char* sat, int n, int frames, float min_ss, float* out, \
+                                unsigned char* valid);                                     \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
@@ -183,6 +231,11 @@ inline float fma_peak_loop(long iters, float seed) {
   }                                                                                        \
   float fma_peak_##SUFFIX(long iters, float seed) { return fma_peak_loop<LANES>(iters, seed); } \
   int lanes_##SUFFIX() { return LANES; }                                                   \
+  void remap_normalize_##SUFFIX(const float* raw, int src_width, const int* index, const float* weight, \
+                                const unsigned char* sat, int n, int frames, float min_ss, float* out, \
+                                unsigned char* valid) {                                    \
+    remap_normalize_run16(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid); \
+  }                                                                                        \
   }
 
 SLTWIN_ZNCC_DECLARE(avx512)

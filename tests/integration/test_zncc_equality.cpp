@@ -24,6 +24,20 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
                                               rect.height, opt.min_modulation_dn);
   const NormalizedStack R = rectify_normalize(r.right, max_dn, r.calib.right, rect.R2, rect.P2, rect.width,
                                               rect.height, opt.min_modulation_dn);
+  // The vectorised rectify+normalise equals the plain loop.
+  {
+    const RemapLut lut = make_remap_lut(r.calib.left, rect.R1, rect.P1, rect.width, rect.height);
+    const NormalizedStack a = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, true);
+    const NormalizedStack b = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, false);
+    REQUIRE(a.valid.size() == b.valid.size());
+    long differ = 0;
+    for (std::size_t i = 0; i < a.valid.size(); ++i) differ += a.valid[i] != b.valid[i];
+    CHECK(differ <= long(a.valid.size() / 100000));  // threshold ties only
+    double worst = 0;
+    for (std::size_t i = 0; i < a.data.size(); ++i)
+      if (a.valid[i / a.stride] && b.valid[i / b.stride]) worst = std::max(worst, double(std::abs(a.data[i] - b.data[i])));
+    CHECK(worst < 1e-5);
+  }
   const MatchResult ref = match_reference(L, R, dmin, dmax, opt);
   REQUIRE(ref.matched > 100000);
   int paths = 0;

@@ -70,9 +70,10 @@ RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d&
                         const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h);
 
 // Rectifies one camera's frames through the table and normalises them (temporal mean and
-// norm per pixel) in one pass, writing the time-major layout directly.
+// norm per pixel) in one pass, writing the time-major layout directly. With simd (and at most
+// 16 frames) the per-pixel work runs on 16-lane vectors of the best ISA; otherwise a plain loop.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                                  double min_modulation_dn);
+                                  double min_modulation_dn, bool simd = true);
 // The same, building the table first.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
                                   const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
