@@ -124,8 +124,9 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
   ns.width = lut.width;
   ns.height = lut.height;
   ns.frames = N;
-  ns.stride = ((N + 15) / 16) * 16;
-  ns.data.assign(std::size_t(ns.width) * ns.height * ns.stride, 0.f);
+  ns.stride = N <= 8 ? 8 : ((N + 15) / 16) * 16;
+  // One block of padding pixels past the end: the fast kernel reads whole lane blocks.
+  ns.data.assign((std::size_t(ns.width) * ns.height + 16) * ns.stride, 0.f);
   ns.valid.assign(std::size_t(ns.width) * ns.height, 0);
   // The raw frames, reshuffled to time-major (one stride-long run of DN per raw pixel), with a
   // saturation flag per raw pixel: saturation in any frame invalidates the pixel.

@@ -78,7 +78,7 @@ inline float dot(const float* a, const float* b, int n) {
 
 // Per-thread planar buffers for one row.
 struct RowBuffers {
-  detail::AlignedVec<float> L, Lbias, R, Rbias, best_s, col_s;
+  detail::AlignedVec<float> Lbias, R, Rbias, best_s, col_s;
   detail::AlignedVec<int> best_d, col_d;
 };
 }  // namespace
@@ -97,9 +97,13 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   if (!isa_supported(isa)) throw std::runtime_error(std::string("ISA not supported: ") + isa_name(isa));
   const int W = Ls.width, H = Ls.height, T = Ls.frames;
   if (T > 32) throw std::runtime_error("the fast ZNCC engine supports at most 32 frames");
-  const int nt = T <= 8 ? 8 : T <= 16 ? 16 : 32;
+  const int nt = Ls.stride;  // 8, 16 or 32: the kernel reads the left rows in place
+  if (nt != 8 && nt != 16 && nt != 32) throw std::logic_error("normalised stack stride must be 8, 16 or 32");
   const int LN = lanes(isa);
   const RowFn fn = row_fn(isa);
+  auto tr = isa == Isa::Avx512 ? kernel::transpose16_avx512
+            : isa == Isa::Avx2 ? kernel::transpose16_avx2
+                               : kernel::transpose16_portable;
   const int w_pad = (W + LN - 1) / LN * LN;
   // Right rows are padded so that x - d stays inside for every x < w_pad and d in the window;
   // all planes share one compile-time stride.
@@ -117,7 +121,6 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   std::vector<detail::RowCounts> rc(H);
   tbb::enumerable_thread_specific<RowBuffers> tls([&] {
     RowBuffers b;
-    b.L.assign(std::size_t(nt) * rs, 0.f);
     b.Lbias.assign(rs, -4.f);
     b.R.assign(std::size_t(nt) * rs, 0.f);
     b.Rbias.assign(rs, -4.f);
@@ -130,20 +133,22 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   tbb::parallel_for(0, H, [&](int y) {
     RowBuffers& b = tls.local();
     // Every entry the kernel reads is rewritten for each row: padding stays zero (frames t >= T,
-    // x outside the image) and biased out (-4) from the first use of the buffers.
+    // x outside the image) and biased out (-4) from the first use of the buffers. Invalid
+    // pixels of the normalised stack are stored as zeros.
     for (int x = 0; x < W; ++x) {
-      const bool lok = Ls.ok(x, y), rok = Rs.ok(x, y);
-      b.Lbias[x] = lok ? 0.f : -4.f;
-      b.Rbias[r_off + x] = rok ? 0.f : -4.f;
-      const float* lv = Ls.at(x, y);
+      b.Lbias[x] = Ls.ok(x, y) ? 0.f : -4.f;
+      b.Rbias[r_off + x] = Rs.ok(x, y) ? 0.f : -4.f;
+    }
+    // Right frame planes: 16x16 register transposes where possible, a plain loop for the rest.
+    int x = 0;
+    if (nt == 16)
+      for (; x + 16 <= W; x += 16) tr(Rs.at(x, y), b.R.data() + r_off + x, rs);
+    for (; x < W; ++x) {
       const float* rv = Rs.at(x, y);
-      for (int t = 0; t < T; ++t) {
-        b.L[std::size_t(t) * rs + x] = lv[t];  // invalid pixels are stored as zeros
-        b.R[std::size_t(t) * rs + r_off + x] = rv[t];
-      }
+      for (int t = 0; t < T; ++t) b.R[std::size_t(t) * rs + r_off + x] = rv[t];
     }
     std::fill(b.col_s.begin(), b.col_s.begin() + r_len, -2.f);
-    kernel::RowArgs a{b.L.data(), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
+    kernel::RowArgs a{Ls.at(0, y), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
                       w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
     fn(a, nt, rs);
     // Score threshold, left-right check and parabola subpixel, exactly as the reference does.

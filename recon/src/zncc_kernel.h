@@ -11,6 +11,8 @@
 // that consecutive column updates touch disjoint memory (no store-to-load forwarding stalls).
 #pragma once
 
+#define SLTWIN_ARGS(...) __VA_ARGS__
+
 namespace sltwin::recon::kernel {
 
 template <int N> struct Vec;
@@ -28,7 +30,7 @@ template <> struct Vec<16> {
 };
 
 struct RowArgs {
-  const float* L;      // L[t * RS + x], x in [0, w_pad)
+  const float* L;      // L[x * NT + t], pixel-major (the normalised stack's own row), x in [0, w_pad)
   const float* Lbias;  // [w_pad]: 0 for a valid left pixel, -4 otherwise
   const float* R;      // R[t * RS + r_off + xr]
   int r_off;
@@ -83,13 +85,13 @@ inline void zncc_row(const RowArgs& a) {
       {
         vf rv;
         __builtin_memcpy(&rv, r, sizeof(vf));
-        for (int i = 0; i < LANES; ++i) acc[i] = Lp[x0 + i] * rv;
+        for (int i = 0; i < LANES; ++i) acc[i] = Lp[(x0 + i) * NT] * rv;
       }
       for (int t = 1; t < NT; ++t) {
         vf rv;
         __builtin_memcpy(&rv, r + t * RS, sizeof(vf));
-        const float* l = Lp + t * RS + x0;
-        for (int i = 0; i < LANES; ++i) acc[i] += l[i] * rv;
+        const float* l = Lp + x0 * NT + t;
+        for (int i = 0; i < LANES; ++i) acc[i] += l[i * NT] * rv;
       }
       vf rb;
       __builtin_memcpy(&rb, Rb + r_off + xr0, sizeof(vf));
@@ -139,6 +141,31 @@ inline void zncc_row(const RowArgs& a) {
       a.best_d[x0 + i] = x0 + i - bx;
     }
   }
+}
+
+// Transposes 16 pixel vectors of 16 frames (src, pixel-major) into 16 frame planes (dst, row t
+// at dst + t * dst_stride): four stages of block swaps, 64 two-source shuffles.
+inline void transpose16(const float* src, float* dst, long dst_stride) {
+  typedef Vec<16>::f v;
+  v r[16];
+  for (int i = 0; i < 16; ++i) __builtin_memcpy(&r[i], src + 16 * i, sizeof(v));
+#define SLTWIN_T_STAGE(S, LO, HI)                                    \
+  for (int i = 0; i < 16; ++i)                                       \
+    if (!(i & S)) {                                                  \
+      const v a = r[i], b = r[i + S];                                \
+      r[i] = __builtin_shufflevector(a, b, LO);                      \
+      r[i + S] = __builtin_shufflevector(a, b, HI);                  \
+    }
+  SLTWIN_T_STAGE(8, SLTWIN_ARGS(0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23),
+                 SLTWIN_ARGS(8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31))
+  SLTWIN_T_STAGE(4, SLTWIN_ARGS(0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27),
+                 SLTWIN_ARGS(4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31))
+  SLTWIN_T_STAGE(2, SLTWIN_ARGS(0, 1, 16, 17, 4, 5, 20, 21, 8, 9, 24, 25, 12, 13, 28, 29),
+                 SLTWIN_ARGS(2, 3, 18, 19, 6, 7, 22, 23, 10, 11, 26, 27, 14, 15, 30, 31))
+  SLTWIN_T_STAGE(1, SLTWIN_ARGS(0, 16, 2, 18, 4, 20, 6, 22, 8, 24, 10, 26, 12, 28, 14, 30),
+                 SLTWIN_ARGS(1, 17, 3, 19, 5, 21, 7, 23, 9, 25, 11, 27, 13, 29, 15, 31))
+#undef SLTWIN_T_STAGE
+  for (int t = 0; t < 16; ++t) __builtin_memcpy(dst + t * dst_stride, &r[t], sizeof(v));
 }
 
 // Rectification and temporal normalisation of one run of rectified pixels, for stacks of up
@@ -214,6 +241,7 @@ inline float fma_peak_loop(long iters, float seed) {
   void remap_normalize_##SUFFIX(const float* raw, int src_width, const int* index, const float* weight, \
                                 const unsigned char* sat, int n, int frames, float min_ss, float* out, \
                                 unsigned char* valid);                                     \
+  void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride);               \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
@@ -235,6 +263,9 @@ inline float fma_peak_loop(long iters, float seed) {
                                 const unsigned char* sat, int n, int frames, float min_ss, float* out, \
                                 unsigned char* valid) {                                    \
     remap_normalize_run16(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid); \
+  }                                                                                        \
+  void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride) {              \
+    transpose16(src, dst, dst_stride);                                                     \
   }                                                                                        \
   }
 

@@ -16,7 +16,7 @@ NormalizedStack synthetic(int W, int H, double shift) {
   s.height = H;
   s.frames = 15;
   s.stride = 16;
-  s.data.assign(std::size_t(W) * H * 16, 0.f);
+  s.data.assign((std::size_t(W) * H + 16) * 16, 0.f);  // one lane block of padding, as rectify_normalize leaves
   s.valid.assign(std::size_t(W) * H, 1);
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {

@@ -43,10 +43,10 @@ struct ReconResult {
 };
 
 // Rectified, temporally normalised stack: per pixel a zero-mean, unit-norm vector of the
-// frames, padded with zeros to `stride` floats, so that a dot product is the ZNCC.
+// frames, padded with zeros to `stride` floats (8, 16 or 32), so that a dot product is the ZNCC.
 struct NormalizedStack {
   int width = 0, height = 0, frames = 0, stride = 0;
-  std::vector<float> data;          // (y * width + x) * stride + t
+  std::vector<float> data;          // (y * width + x) * stride + t, plus 16 pixels of zero padding
   std::vector<unsigned char> valid; // y * width + x
   const float* at(int x, int y) const { return data.data() + (std::size_t(y) * width + x) * stride; }
   bool ok(int x, int y) const { return valid[std::size_t(y) * width + x] != 0; }
