@@ -108,7 +108,7 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   // Right rows are padded so that x - d stays inside for every x < w_pad and d in the window;
   // all planes share one compile-time stride.
   const int r_off = (std::max(0, d_max) + 2 * LN) / LN * LN;
-  const int r_len = r_off + w_pad + std::max(0, -d_min) + 2 * LN;
+  const int r_len = r_off + w_pad + std::max(0, -d_min) + 3 * LN;
   // Strides are a power of two plus one cache line: a plain power of two would put all frame
   // planes in the same L1 set (4 KiB aliasing) and thrash it.
   const int rs = r_len <= 1040 ? 1040 : r_len <= 2064 ? 2064 : r_len <= 4112 ? 4112 : 0;

@@ -57,6 +57,7 @@ template <int LANES, int NT, int RS>
 inline void zncc_row(const RowArgs& a) {
   typedef typename Vec<LANES>::f vf;
   typedef typename Vec<LANES>::i vi;
+  constexpr int TL = LANES / 2;  // left rows per tile; a tile is TL x (2 LANES) scores
   const float* const Lp = a.L;
   const float* const Rp = a.R;
   const float* const Lb = a.Lbias;
@@ -71,64 +72,95 @@ inline void zncc_row(const RowArgs& a) {
   const vf neg = fzero - 8.0f;
   alignas(64) float row_s[LANES][LANES];
   alignas(64) int row_x[LANES][LANES];
+  // Merges one score vector (right pixels xr .. xr+LANES-1, left rows x .. by row) into the
+  // column state.
+  auto merge_column = [&](int xr, vf cbest, vi ci_left) {
+    vf cs;
+    vi cd;
+    __builtin_memcpy(&cs, col_s + r_off + xr, sizeof(vf));
+    __builtin_memcpy(&cd, col_d + r_off + xr, sizeof(vi));
+    const vi cm = cbest > cs;
+    cs = cm ? cbest : cs;
+    cd = cm ? (ci_left - xr - iota) : cd;
+    __builtin_memcpy(col_s + r_off + xr, &cs, sizeof(vf));
+    __builtin_memcpy(col_d + r_off + xr, &cd, sizeof(vi));
+  };
   for (int x0 = 0; x0 < a.w_pad; x0 += LANES) {
     for (int i = 0; i < LANES; ++i) {
       const vf init = fzero - 2.0f;
       __builtin_memcpy(row_s[i], &init, sizeof(vf));
     }
-    // Right tiles that meet the band of this block: xr in [x0 - d_max, x0 + LANES-1 - d_min].
-    const int lo = x0 - d_max, hi = x0 + LANES - 1 - d_min;
-    int xr0 = lo >= 0 ? lo / LANES * LANES : -((-lo + LANES - 1) / LANES) * LANES;
-    for (; xr0 <= hi; xr0 += LANES) {
-      const float* r = Rp + r_off + xr0;
-      vf acc[LANES];
-      {
-        vf rv;
-        __builtin_memcpy(&rv, r, sizeof(vf));
-        for (int i = 0; i < LANES; ++i) acc[i] = Lp[(x0 + i) * NT] * rv;
-      }
-      for (int t = 1; t < NT; ++t) {
-        vf rv;
-        __builtin_memcpy(&rv, r + t * RS, sizeof(vf));
-        const float* l = Lp + x0 * NT + t;
-        for (int i = 0; i < LANES; ++i) acc[i] += l[i * NT] * rv;
-      }
-      vf rb;
-      __builtin_memcpy(&rb, Rb + r_off + xr0, sizeof(vf));
-      // Disparity of (i, j) is x0 + i - xr0 - j; tiles entirely inside the band need no mask.
-      const bool inside = x0 - xr0 - (LANES - 1) >= d_min && x0 + (LANES - 1) - xr0 <= d_max;
-      vf cbest = neg;
-      vi ci = iota - iota;
-      for (int i = 0; i < LANES; ++i) {
-        vf s = acc[i] + rb + Lb[x0 + i];
-        if (!inside) {
-          const vi dv = (x0 + i - xr0) - iota;
-          s = (dv >= d_min && dv <= d_max) ? s : neg;
+    for (int h = 0; h < 2; ++h) {
+      const int xl = x0 + h * TL;  // first left pixel of this half block
+      // Right tiles meeting the band: xr in [xl - d_max, xl + TL-1 - d_min].
+      const int lo = xl - d_max, hi = xl + TL - 1 - d_min;
+      int xr0 = lo >= 0 ? lo / LANES * LANES : -((-lo + LANES - 1) / LANES) * LANES;
+      for (; xr0 <= hi; xr0 += 2 * LANES) {
+        const float* r = Rp + r_off + xr0;
+        vf acc0[TL], acc1[TL];
+        {
+          vf r0, r1;
+          __builtin_memcpy(&r0, r, sizeof(vf));
+          __builtin_memcpy(&r1, r + LANES, sizeof(vf));
+          for (int i = 0; i < TL; ++i) {
+            const float l = Lp[(xl + i) * NT];
+            acc0[i] = l * r0;
+            acc1[i] = l * r1;
+          }
         }
-        vf rs;
-        vi rx;
-        __builtin_memcpy(&rs, row_s[i], sizeof(vf));
-        __builtin_memcpy(&rx, row_x[i], sizeof(vi));
-        const vi m = s > rs;
-        rs = m ? s : rs;
-        rx = m ? (iota + xr0) : rx;
-        __builtin_memcpy(row_s[i], &rs, sizeof(vf));
-        __builtin_memcpy(row_x[i], &rx, sizeof(vi));
-        const vi cm = s > cbest;
-        cbest = cm ? s : cbest;
-        ci = cm ? (iota - iota + i) : ci;
+        for (int t = 1; t < NT; ++t) {
+          vf r0, r1;
+          __builtin_memcpy(&r0, r + t * RS, sizeof(vf));
+          __builtin_memcpy(&r1, r + t * RS + LANES, sizeof(vf));
+          const float* l = Lp + xl * NT + t;
+          for (int i = 0; i < TL; ++i) {
+            const float li = l[i * NT];
+            acc0[i] += li * r0;
+            acc1[i] += li * r1;
+          }
+        }
+        vf rb0, rb1;
+        __builtin_memcpy(&rb0, Rb + r_off + xr0, sizeof(vf));
+        __builtin_memcpy(&rb1, Rb + r_off + xr0 + LANES, sizeof(vf));
+        // Disparity of (i, j) is xl + i - xr - j; tiles inside the band need no mask.
+        const bool inside = xl - xr0 - (2 * LANES - 1) >= d_min && xl + (TL - 1) - xr0 <= d_max;
+        vf c0 = neg, c1 = neg;
+        vi i0 = iota - iota, i1 = iota - iota;
+        for (int i = 0; i < TL; ++i) {
+          vf s0 = acc0[i] + (rb0 + Lb[xl + i]);
+          vf s1 = acc1[i] + (rb1 + Lb[xl + i]);
+          if (!inside) {
+            const vi dv = (xl + i - xr0) - iota;
+            s0 = (dv >= d_min && dv <= d_max) ? s0 : neg;
+            const vi dv1 = dv - LANES;
+            s1 = (dv1 >= d_min && dv1 <= d_max) ? s1 : neg;
+          }
+          // Columns: best left row per right pixel.
+          const vi m0 = s0 > c0, m1 = s1 > c1;
+          c0 = m0 ? s0 : c0;
+          i0 = m0 ? (iota - iota + (xl + i)) : i0;
+          c1 = m1 ? s1 : c1;
+          i1 = m1 ? (iota - iota + (xl + i)) : i1;
+          // Rows: the better of the two right vectors, then the running best per lane.
+          const vi m01 = s1 > s0;
+          const vf s = m01 ? s1 : s0;
+          const vi sx = m01 ? (iota + (xr0 + LANES)) : (iota + xr0);
+          const int row = h * TL + i;
+          vf rs;
+          vi rx;
+          __builtin_memcpy(&rs, row_s[row], sizeof(vf));
+          __builtin_memcpy(&rx, row_x[row], sizeof(vi));
+          const vi m = s > rs;
+          rs = m ? s : rs;
+          rx = m ? sx : rx;
+          __builtin_memcpy(row_s[row], &rs, sizeof(vf));
+          __builtin_memcpy(row_x[row], &rx, sizeof(vi));
+        }
+        merge_column(xr0, c0, i0);
+        merge_column(xr0 + LANES, c1, i1);
       }
-      vf cs;
-      vi cd;
-      __builtin_memcpy(&cs, col_s + r_off + xr0, sizeof(vf));
-      __builtin_memcpy(&cd, col_d + r_off + xr0, sizeof(vi));
-      const vi cm = cbest > cs;
-      cs = cm ? cbest : cs;
-      cd = cm ? (ci + (x0 - xr0) - iota) : cd;
-      __builtin_memcpy(col_s + r_off + xr0, &cs, sizeof(vf));
-      __builtin_memcpy(col_d + r_off + xr0, &cd, sizeof(vi));
     }
-    // Reduce each left pixel's lanes; ascending xr, so ties keep the largest disparity.
+    // Reduce each left pixel's lanes.
     for (int i = 0; i < LANES; ++i) {
       float bs = -2.0f;
       int bx = 0;
