@@ -9,30 +9,17 @@
 
 namespace sltwin::recon::detail {
 
-// 64-byte aligned storage, so vector loads of the kernel split cache lines only where the
-// disparity shift makes them.
 template <class T>
-struct AlignedAlloc {
-  using value_type = T;
-  AlignedAlloc() = default;
-  template <class U>
-  AlignedAlloc(const AlignedAlloc<U>&) {}
-  T* allocate(std::size_t n) {
-    void* p = ::operator new(n * sizeof(T), std::align_val_t(64));
-    return static_cast<T*>(p);
-  }
-  void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
-  template <class U>
-  bool operator==(const AlignedAlloc<U>&) const { return true; }
-};
-template <class T>
-using AlignedVec = std::vector<T, AlignedAlloc<T>>;
+using AlignedVec = AlignedVector<T>;
 
 
 // Rectify + normalise a run of pixels with the ISA's vector kernel (stacks of <= 16 frames).
 void remap_normalize_dispatch(Isa isa, const float* raw, int src_width, const int* index,
                               const float* weight, const unsigned char* sat, int n, int frames,
                               float min_ss, float* out, unsigned char* valid);
+// Raw row to time-major floats (16 per pixel) and saturation flags, with the ISA's kernel.
+void time_major_row_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int width, int max_dn,
+                             float* out, unsigned char* sat);
 
 struct RowCounts {
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;

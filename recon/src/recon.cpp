@@ -126,13 +126,40 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
   ns.frames = N;
   ns.stride = N <= 8 ? 8 : ((N + 15) / 16) * 16;
   // One block of padding pixels past the end: the fast kernel reads whole lane blocks.
-  ns.data.assign((std::size_t(ns.width) * ns.height + 16) * ns.stride, 0.f);
-  ns.valid.assign(std::size_t(ns.width) * ns.height, 0);
+  const bool vec = simd && ns.stride == 16;
+  const std::size_t n_px = std::size_t(ns.width) * ns.height;
+  // The vector path writes every pixel (zeros where invalid); the plain loop needs zeros first.
+  if (vec) {
+    ns.data.resize((n_px + 16) * ns.stride);
+    std::fill(ns.data.begin() + n_px * ns.stride, ns.data.end(), 0.f);
+  } else {
+    ns.data.assign((n_px + 16) * ns.stride, 0.f);
+  }
+  ns.valid.assign(n_px, 0);
   // The raw frames, reshuffled to time-major (one stride-long run of DN per raw pixel), with a
   // saturation flag per raw pixel: saturation in any frame invalidates the pixel.
   const int ts = ns.stride;
-  detail::AlignedVec<float> raw(std::size_t(sw) * sh * ts, 0.f);
+  AlignedVector<float> raw;
   std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
+  const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
+  if (vec) {
+    raw.resize(std::size_t(sw) * sh * ts);
+    const Isa isa = best_isa();
+    tbb::parallel_for(0, sh, [&](int y) {
+      const unsigned short* rows[16];
+      for (int t = 0; t < N; ++t) rows[t] = frames[t].row(y);
+      detail::time_major_row_dispatch(isa, rows, N, sw, max_dn, raw.data() + std::size_t(y) * sw * ts,
+                                      sat.data() + std::size_t(y) * sw);
+    });
+    tbb::parallel_for(0, ns.height, [&](int y) {
+      const std::size_t i = std::size_t(y) * ns.width;
+      detail::remap_normalize_dispatch(isa, raw.data(), sw, lut.index.data() + i, lut.weight.data() + 4 * i,
+                                       sat.data(), ns.width, N, min_ss, ns.data.data() + i * ts,
+                                       ns.valid.data() + i);
+    });
+    return ns;
+  }
+  raw.assign(std::size_t(sw) * sh * ts, 0.f);
   tbb::parallel_for(0, sh, [&](int y) {
     for (int t = 0; t < N; ++t) {
       const unsigned short* src = frames[t].row(y);
@@ -143,17 +170,6 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
       }
     }
   });
-  const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
-  if (simd && ts == 16) {
-    const Isa isa = best_isa();
-    tbb::parallel_for(0, ns.height, [&](int y) {
-      const std::size_t i = std::size_t(y) * ns.width;
-      detail::remap_normalize_dispatch(isa, raw.data(), sw, lut.index.data() + i, lut.weight.data() + 4 * i,
-                                       sat.data(), ns.width, N, min_ss, ns.data.data() + i * ts,
-                                       ns.valid.data() + i);
-    });
-    return ns;
-  }
   tbb::parallel_for(0, ns.height, [&](int y) {
     std::vector<float> v(ts);
     for (int x = 0; x < ns.width; ++x) {

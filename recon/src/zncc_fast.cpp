@@ -92,6 +92,14 @@ void detail::remap_normalize_dispatch(Isa isa, const float* raw, int src_width, 
   fn(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid);
 }
 
+void detail::time_major_row_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int width,
+                                     int max_dn, float* out, unsigned char* sat) {
+  auto fn = isa == Isa::Avx512 ? kernel::time_major_row16_avx512
+            : isa == Isa::Avx2 ? kernel::time_major_row16_avx2
+                               : kernel::time_major_row16_portable;
+  fn(frames, n_frames, width, max_dn, out, sat);
+}
+
 MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int d_min, int d_max,
                        const ReconOptions& opt, Isa isa) {
   if (!isa_supported(isa)) throw std::runtime_error(std::string("ISA not supported: ") + isa_name(isa));

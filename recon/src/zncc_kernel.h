@@ -200,6 +200,41 @@ inline void transpose16(const float* src, float* dst, long dst_stride) {
   for (int t = 0; t < 16; ++t) __builtin_memcpy(dst + t * dst_stride, &r[t], sizeof(v));
 }
 
+// Reshuffles one raw row of up to 16 frames to time-major floats (16 per pixel, zero padded):
+// 16 pixels at a time, loaded as 16 frame vectors, converted and transposed in registers.
+// sat[x] is set where any frame reaches max_dn. The tail (width % 16) is done per pixel.
+inline void time_major_row16(const unsigned short* const* frames, int n_frames, int width, int max_dn,
+                             float* out, unsigned char* sat) {
+  typedef Vec<16>::f v16;
+  typedef unsigned short u16v __attribute__((vector_size(32)));
+  int x = 0;
+  alignas(64) float block[256];
+  for (; x + 16 <= width; x += 16) {
+    u16v mx{};
+    for (int t = 0; t < 16; ++t) {
+      v16 f{};
+      if (t < n_frames) {
+        u16v u;
+        __builtin_memcpy(&u, frames[t] + x, sizeof(u));
+        mx = u > mx ? u : mx;
+        f = __builtin_convertvector(u, v16);
+      }
+      __builtin_memcpy(block + 16 * t, &f, sizeof(f));
+    }
+    transpose16(block, out + 16 * (long)x, 16);
+    for (int j = 0; j < 16; ++j) sat[x + j] = mx[j] >= max_dn;
+  }
+  for (; x < width; ++x) {
+    bool s = false;
+    for (int t = 0; t < 16; ++t) {
+      const unsigned short v = t < n_frames ? frames[t][x] : 0;
+      out[16 * (long)x + t] = float(v);
+      s = s || (t < n_frames && v >= max_dn);
+    }
+    sat[x] = s;
+  }
+}
+
 // Rectification and temporal normalisation of one run of rectified pixels, for stacks of up
 // to 16 frames. raw holds the raw frames time-major (16 floats per raw pixel, zero padded,
 // 64-byte aligned); each output pixel blends its 2x2 source runs with the look-up table's
@@ -226,6 +261,7 @@ inline void remap_normalize_run16(const float* raw, int src_width, const int* in
   const float inv_n = 1.0f / float(frames);
   for (int k = 0; k < n; ++k) {
     valid[k] = 0;
+    __builtin_memcpy(out + 16 * (long)k, &zero, sizeof(v16));  // invalid pixels read as zeros
     const int s = index[k];
     if (s < 0 || sat[s] || sat[s + 1] || sat[s + src_width] || sat[s + src_width + 1]) continue;
     const float* w = weight + 4 * k;
@@ -274,6 +310,8 @@ inline float fma_peak_loop(long iters, float seed) {
                                 const unsigned char* sat, int n, int frames, float min_ss, float* out, \
                                 unsigned char* valid);                                     \
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride);               \
+  void time_major_row16_##SUFFIX(const unsigned short* const* frames, int n_frames, int width, int max_dn, \
+                                 float* out, unsigned char* sat);                          \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
@@ -298,6 +336,10 @@ inline float fma_peak_loop(long iters, float seed) {
   }                                                                                        \
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride) {              \
     transpose16(src, dst, dst_stride);                                                     \
+  }                                                                                        \
+  void time_major_row16_##SUFFIX(const unsigned short* const* frames, int n_frames, int width, int max_dn, \
+                                 float* out, unsigned char* sat) {                         \
+    time_major_row16(frames, n_frames, width, max_dn, out, sat);                           \
   }                                                                                        \
   }
 

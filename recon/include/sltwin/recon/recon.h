@@ -3,6 +3,7 @@
 // check -> 1D median -> reprojection with Q -> points in the left-camera frame.
 #pragma once
 #include <filesystem>
+#include <new>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,30 @@
 #include "sltwin/core/stack.h"
 
 namespace sltwin::recon {
+
+// 64-byte aligned storage for vector kernels. resize() leaves new elements uninitialised
+// (default construction), so large buffers that a pass overwrites completely are not
+// zero-filled first; assign() and value-taking constructors initialise as usual.
+template <class T>
+struct AlignedAlloc {
+  using value_type = T;
+  AlignedAlloc() = default;
+  template <class U>
+  AlignedAlloc(const AlignedAlloc<U>&) {}
+  T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
+  void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    if constexpr (sizeof...(Args) == 0)
+      ::new (static_cast<void*>(p)) U;
+    else
+      ::new (static_cast<void*>(p)) U(static_cast<Args&&>(args)...);
+  }
+  template <class U>
+  bool operator==(const AlignedAlloc<U>&) const { return true; }
+};
+template <class T>
+using AlignedVector = std::vector<T, AlignedAlloc<T>>;
 
 struct ReconOptions {
   double z_min_m = 0.45;          // working range: sets the disparity window
@@ -46,7 +71,7 @@ struct ReconResult {
 // frames, padded with zeros to `stride` floats (8, 16 or 32), so that a dot product is the ZNCC.
 struct NormalizedStack {
   int width = 0, height = 0, frames = 0, stride = 0;
-  std::vector<float> data;          // (y * width + x) * stride + t, plus 16 pixels of zero padding
+  AlignedVector<float> data;        // (y * width + x) * stride + t, plus 16 pixels of zero padding
   std::vector<unsigned char> valid; // y * width + x
   const float* at(int x, int y) const { return data.data() + (std::size_t(y) * width + x) * stride; }
   bool ok(int x, int y) const { return valid[std::size_t(y) * width + x] != 0; }
