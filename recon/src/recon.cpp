@@ -309,6 +309,14 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
   return m;
 }
 
+namespace {
+inline float median3(float x, float y, float z) { return std::max(std::min(x, y), std::min(std::max(x, y), z)); }
+// Median of five: the median of e and the middle two of the pair extremes.
+inline float median5(float a, float b, float c, float d, float e) {
+  return median3(e, std::max(std::min(a, b), std::min(c, d)), std::min(std::max(a, b), std::max(c, d)));
+}
+}  // namespace
+
 ImageF median_1d(const ImageF& d, int taps) {
   if (taps <= 1) return d;
   ImageF out(d.width, d.height, kNaN);
@@ -316,12 +324,19 @@ ImageF median_1d(const ImageF& d, int taps) {
   tbb::parallel_for(0, d.height, [&](int y) {
     std::vector<float> win;
     win.reserve(taps);
+    const float* r = d.row(y);
     for (int x = 0; x < d.width; ++x) {
-      if (!std::isfinite(d(x, y))) continue;
+      if (!std::isfinite(r[x])) continue;
+      // Five taps, all valid: a branch-free network (the common case).
+      if (taps == 5 && x >= 2 && x + 2 < d.width && std::isfinite(r[x - 2]) && std::isfinite(r[x - 1]) &&
+          std::isfinite(r[x + 1]) && std::isfinite(r[x + 2])) {
+        out(x, y) = median5(r[x - 2], r[x - 1], r[x + 1], r[x + 2], r[x]);
+        continue;
+      }
       win.clear();
       for (int k = -h; k <= h; ++k) {
         const int xx = x + k;
-        if (xx >= 0 && xx < d.width && std::isfinite(d(xx, y))) win.push_back(d(xx, y));
+        if (xx >= 0 && xx < d.width && std::isfinite(r[xx])) win.push_back(r[xx]);
       }
       const std::size_t mid = win.size() / 2;
       std::nth_element(win.begin(), win.begin() + mid, win.end());

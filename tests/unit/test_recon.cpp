@@ -1,6 +1,9 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 #include "sltwin/recon/recon.h"
 
@@ -72,4 +75,19 @@ TEST_CASE("1D median ignores invalid neighbours and removes a spike") {
   CHECK(m(3, 0) == 1.0f);
   CHECK(!std::isfinite(m(5, 0)));
   CHECK(m(0, 0) == 1.0f);
+}
+
+TEST_CASE("5-tap median network equals the sorted median") {
+  ImageF d(64, 1);
+  std::uint32_t st = 12345;
+  for (auto& v : d.data) {
+    st = st * 1664525u + 1013904223u;
+    v = float(st >> 8) / float(1 << 24);
+  }
+  const ImageF m = median_1d(d, 5);
+  for (int x = 2; x < 62; ++x) {
+    std::vector<float> w(d.data.begin() + x - 2, d.data.begin() + x + 3);
+    std::sort(w.begin(), w.end());
+    CHECK(m(x, 0) == w[2]);
+  }
 }
