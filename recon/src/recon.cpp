@@ -398,20 +398,28 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     res.timings_ms["median"] = ms_since(t);
 
     t = Clock::now();
-    const Eigen::Matrix4d Q = res.rect.Q;
+    // With Q = [1 0 0 -cx; 0 1 0 -cy; 0 0 0 f; 0 0 a b], a rectified pixel (x, y, d) is the point
+    // (x - cx, y - cy, f) / (a d + b); R1^T takes it to the left-camera frame. Written out so
+    // the per-pixel work is a handful of multiply-adds.
+    const Eigen::Matrix4d& Q = res.rect.Q;
     const Eigen::Matrix3d R1t = res.rect.R1.transpose();
+    const double qx = Q(0, 3), qy = Q(1, 3), qf = Q(2, 3), qa = Q(3, 2), qb = Q(3, 3);
+    auto to_left = [&](double x, double y, double d, Eigen::Vector3d& p) {
+      const double w = qa * d + qb;
+      if (!(w != 0)) return false;
+      p = R1t * (Eigen::Vector3d(x + qx, y + qy, qf) / w);
+      return p.z() > 0;
+    };
     res.X = ImageF(W, H, kNaN);
     res.Y = ImageF(W, H, kNaN);
     res.Z = ImageF(W, H, kNaN);
     std::vector<long> row_points(H, 0);
     tbb::parallel_for(0, H, [&](int y) {
+      const float* drow = res.disparity.row(y);
       for (int x = 0; x < W; ++x) {
-        const float d = res.disparity(x, y);
-        if (!std::isfinite(d)) continue;
-        const Eigen::Vector4d h = Q * Eigen::Vector4d(x, y, d, 1.0);
-        if (!(h.w() != 0)) continue;
-        const Eigen::Vector3d p = R1t * (h.head<3>() / h.w());
-        if (!(p.z() > 0)) continue;
+        const float d = drow[x];
+        Eigen::Vector3d p;
+        if (!std::isfinite(d) || !to_left(x, y, d, p)) continue;
         res.X(x, y) = float(p.x());
         res.Y(x, y) = float(p.y());
         res.Z(x, y) = float(p.z());
@@ -420,34 +428,42 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     });
     long points = 0;
     for (long n : row_points) points += n;
-    // Depth on the raw left grid: map each raw pixel into the rectified image, interpolate
-    // the disparity bilinearly over valid neighbours (no interpolation across jumps of more
-    // than 1 px), and triangulate there.
+    // Depth on the raw left grid: map each raw pixel into the rectified image (precomputed),
+    // interpolate the disparity bilinearly over valid neighbours (no interpolation across jumps
+    // of more than 1 px), and triangulate there.
     const int rw = calib.left.width, rh = calib.left.height;
     res.depth = ImageF(rw, rh, 0.f);
     tbb::parallel_for(0, rh, [&](int v) {
       for (int u = 0; u < rw; ++u) {
-        const double xr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u)];
-        const double yr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1];
+        const float xr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u)];
+        const float yr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1];
         const int x0 = int(std::floor(xr)), y0 = int(std::floor(yr));
-        const double fx = xr - x0, fy = yr - y0;
-        double wsum = 0, dsum = 0, dlo = 1e30, dhi = -1e30;
-        for (int j = 0; j < 2; ++j)
+        if (x0 < -1 || y0 < -1 || x0 >= W || y0 >= H) continue;
+        const float fx = xr - x0, fy = yr - y0;
+        float wsum = 0, dsum = 0, dlo = 1e30f, dhi = -1e30f;
+        for (int j = 0; j < 2; ++j) {
+          const int yy = y0 + j;
+          if (yy < 0 || yy >= H) continue;
+          const float wy = j ? fy : 1 - fy;
+          const float* drow = res.disparity.row(yy);
           for (int i = 0; i < 2; ++i) {
-            const int xx = x0 + i, yy = y0 + j;
-            if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
-            const float d = res.disparity(xx, yy);
+            const int xx = x0 + i;
+            if (xx < 0 || xx >= W) continue;
+            const float d = drow[xx];
             if (!std::isfinite(d)) continue;
-            const double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
+            const float w = (i ? fx : 1 - fx) * wy;
             wsum += w;
             dsum += w * d;
-            dlo = std::min(dlo, double(d));
-            dhi = std::max(dhi, double(d));
+            dlo = std::min(dlo, d);
+            dhi = std::max(dhi, d);
           }
-        if (wsum < 0.5 || dhi - dlo > 1.0) continue;
-        const Eigen::Vector4d h = Q * Eigen::Vector4d(xr, yr, dsum / wsum, 1.0);
-        const Eigen::Vector3d p = R1t * (h.head<3>() / h.w());
-        if (p.z() > 0) res.depth(u, v) = float(p.z());
+        }
+        if (wsum < 0.5f || dhi - dlo > 1.0f) continue;
+        // Only z is needed here: the third row of R1^T applied to the rectified point.
+        const double w = qa * (dsum / wsum) + qb;
+        if (!(w != 0)) continue;
+        const double z = (R1t(2, 0) * (xr + qx) + R1t(2, 1) * (yr + qy) + R1t(2, 2) * qf) / w;
+        if (z > 0) res.depth(u, v) = float(z);
       }
     });
     res.timings_ms["reproject"] = ms_since(t);
