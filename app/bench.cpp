@@ -10,10 +10,18 @@
 #include <map>
 #include <string>
 #include <vector>
+#include <filesystem>
 #include <thread>
+#include <unistd.h>
 
 #include "sltwin/calib/stereo.h"
+#include "sltwin/core/io.h"
+#include "sltwin/eval/eval.h"
 #include "sltwin/recon/zncc.h"
+#ifdef SLTWIN_HAVE_SIM
+#include "sltwin/scenes/scene.h"
+#include "sltwin/sim/render.h"
+#endif
 
 namespace sltwin::app {
 
@@ -88,5 +96,51 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   j["note"] = "zncc stage includes subpixel and LR check; FLOP counted as 2*16*n_disp*pixels";
   return j;
 }
+
+#ifdef SLTWIN_HAVE_SIM
+nlohmann::json bench_subpixel() {
+  namespace fs = std::filesystem;
+  const fs::path tmp = fs::temp_directory_path() / ("sltwin-subpixel-" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+  nlohmann::json out = nlohmann::json::array();
+  try {
+    for (const char* name : {"plane_tilted_30deg_900mm", "plane_600mm"})
+      for (bool noise : {false, true}) {
+        scenes::Scene scene = scenes::load_scene(scenes::scenes_dir() + "/" + name + ".yaml");
+        scene.rig.sensor.shot_noise = scene.rig.sensor.read_noise = noise;
+        sim::RenderOptions ro;
+        ro.progress = false;
+        const sim::RenderResult r = sim::render(scene, ro);
+        const fs::path sdir = tmp / "stack";
+        sim::write_stack(sdir, scene, r);
+        const Stack stack = read_stack(sdir);
+        for (recon::Subpixel m : {recon::Subpixel::Parabola, recon::Subpixel::Equiangular, recon::Subpixel::Cosine}) {
+          recon::ReconOptions opt;
+          opt.subpixel = m;
+          const auto rr = recon::reconstruct(stack, r.calib, opt);
+          recon::write_recon(tmp / "recon", rr, r.calib, opt, {});
+          const nlohmann::json e = eval::evaluate(tmp / "recon", sdir);
+          nlohmann::json bins = nlohmann::json::array();
+          for (const auto& b : e["pixel_locking"]["bins"]) bins.push_back(b["mean_error_px"]);
+          out.push_back({{"scene", name},
+                         {"noise", noise ? "shot+read" : "none"},
+                         {"method", recon::subpixel_name(m)},
+                         {"pixel_locking_max_px", e["pixel_locking"]["max_abs_bin_mean_px"]},
+                         {"pixel_locking_bins_px", bins},
+                         {"disparity_bias_px", e["disparity_bias_px"]},
+                         {"disparity_rms_px", e["disparity_rms_px"]},
+                         {"depth_rmse_mm", e["depth_rmse_mm"]},
+                         {"plane_fit_rms_mm", e.value("plane_fit_rms_mm", -1.0)},
+                         {"coverage", e["coverage"]}});
+        }
+      }
+  } catch (...) {
+    fs::remove_all(tmp);
+    throw;
+  }
+  fs::remove_all(tmp);
+  return {{"benchmark", "subpixel"}, {"results", out}};
+}
+#endif
 
 }  // namespace sltwin::app

@@ -8,4 +8,9 @@
 namespace sltwin::app {
 nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& cal, recon::ReconOptions opt,
                            int repeats);
+#ifdef SLTWIN_HAVE_SIM
+// Renders the shipped plane scenes with and without sensor noise, reconstructs each with every
+// subpixel method and evaluates against the rendered truth.
+nlohmann::json bench_subpixel();
+#endif
 }

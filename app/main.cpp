@@ -32,7 +32,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }
 
 struct ReconArgs {
-  std::string stack, out, calib;
+  std::string stack, out, calib, subpixel = "cosine";
   std::vector<double> range;
   int threads = 0;
   recon::ReconOptions opt;
@@ -46,6 +46,7 @@ void add_recon_options(CLI::App* c, ReconArgs& a) {
       ->capture_default_str();
   c->add_option("--median", a.opt.median_taps, "1D median taps (odd; 1 disables)")->capture_default_str();
   c->add_option("--lr-tolerance", a.opt.lr_max_diff_px, "left-right check tolerance (px)")->capture_default_str();
+  c->add_option("--subpixel", a.subpixel, "peak refinement: parabola | equiangular | cosine")->capture_default_str();
   c->add_option("--engine", a.opt.engine, "ZNCC engine: fast | reference")->capture_default_str();
   c->add_option("--isa", a.opt.isa, "fast engine ISA: auto | avx512 | avx2 | portable")->capture_default_str();
   c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1)")
@@ -58,6 +59,7 @@ void finish_recon_options(ReconArgs& a) {
     a.opt.z_max_m = a.range[1];
   }
   a.opt.threads = a.threads;
+  a.opt.subpixel = recon::parse_subpixel(a.subpixel);
   a.opt.check();
 }
 
@@ -160,6 +162,8 @@ int main(int argc, char** argv) {
   bench_recon->add_option("--threads", ba.threads, "worker threads (0 = all)");
   bench_recon->add_option("--isa", ba.opt.isa, "auto | avx512 | avx2 | portable")->capture_default_str();
   bench_recon->add_flag("--json", bench_json, "print JSON only");
+  auto* bench_sub = bench->add_subcommand("subpixel", "compare subpixel methods on rendered ground truth");
+  bench_sub->add_flag("--json", bench_json, "print JSON only");
 
 #ifdef SLTWIN_HAVE_SIM
   std::string demo_out = "results/demo", demo_scene;
@@ -288,6 +292,12 @@ int main(int argc, char** argv) {
       std::printf("%s\n", j.dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
+#ifdef SLTWIN_HAVE_SIM
+    if (bench_sub->parsed()) {
+      std::printf("%s\n", app::bench_subpixel().dump(bench_json ? -1 : 2).c_str());
+      return 0;
+    }
+#endif
     if (ev->parsed()) {
       const nlohmann::json e = eval::evaluate(eval_recon, eval_truth);
       if (eval_json) {

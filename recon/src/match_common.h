@@ -1,6 +1,7 @@
 // Pieces shared by the reference and the fast ZNCC engines, so both apply the same rules.
 #pragma once
 #include <algorithm>
+#include <cmath>
 #include <new>
 #include <vector>
 
@@ -35,10 +36,36 @@ inline void add_counts(const std::vector<RowCounts>& rows, MatchResult& m) {
   }
 }
 
-// Vertex of the parabola through the scores at d-1, d, d+1, as an offset from d in [-0.5, 0.5].
-inline double parabola_offset(double sm, double s0, double sp) {
-  const double den = sm - 2.0 * s0 + sp;
-  const double delta = den < 0 ? 0.5 * (sm - sp) / den : 0.0;
+// Subpixel offset from the integer peak d, in [-0.5, 0.5], from the scores at d-1, d, d+1.
+//   parabola:    vertex of the parabola through the three scores;
+//   equiangular: apex of two lines of equal and opposite slope (a symmetric V);
+//   cosine:      phase of A cos(w (k - delta)) through the three scores, the shape of the code's
+//                own autocorrelation near its peak (a sum of cosines of the projected frequencies).
+inline double subpixel_offset(Subpixel method, double sm, double s0, double sp) {
+  double delta = 0;
+  switch (method) {
+    case Subpixel::Parabola: {
+      const double den = sm - 2.0 * s0 + sp;
+      delta = den < 0 ? 0.5 * (sm - sp) / den : 0.0;
+      break;
+    }
+    case Subpixel::Equiangular: {
+      const double den = sp > sm ? s0 - sm : s0 - sp;
+      delta = den > 0 ? 0.5 * (sp - sm) / den : 0.0;
+      break;
+    }
+    case Subpixel::Cosine: {
+      const double c = (sm + sp) / (2.0 * s0);
+      if (s0 > 0 && c > -1 && c < 1) {
+        const double w = std::acos(c);
+        delta = std::atan2(sp - sm, 2.0 * s0 * std::sin(w)) / w;
+      } else {
+        const double den = sm - 2.0 * s0 + sp;
+        delta = den < 0 ? 0.5 * (sm - sp) / den : 0.0;
+      }
+      break;
+    }
+  }
   return std::clamp(delta, -0.5, 0.5);
 }
 

@@ -46,6 +46,21 @@ void check_stack_size(const Stack& stack, const calib::StereoCalibration& calib)
 }
 }  // namespace
 
+const char* subpixel_name(Subpixel s) {
+  switch (s) {
+    case Subpixel::Equiangular: return "equiangular";
+    case Subpixel::Cosine: return "cosine";
+    default: return "parabola";
+  }
+}
+
+Subpixel parse_subpixel(const std::string& name) {
+  if (name == "parabola") return Subpixel::Parabola;
+  if (name == "equiangular") return Subpixel::Equiangular;
+  if (name == "cosine") return Subpixel::Cosine;
+  throw_input("<options>", "subpixel", "unknown method '" + name + "' (parabola, equiangular, cosine)");
+}
+
 void ReconOptions::check() const {
   auto bad = [](const char* f, const char* m) { throw_input("<options>", f, m); };
   if (!(z_min_m > 0 && z_max_m > z_min_m)) bad("range", "expected 0 < near < far");
@@ -299,7 +314,7 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
         continue;
       }
       // Parabola through the three scores around the integer peak.
-      m.disparity(x, y) = float(b.d + detail::parabola_offset(b.sm, b.s, b.sp));
+      m.disparity(x, y) = float(b.d + detail::subpixel_offset(opt.subpixel, b.sm, b.s, b.sp));
       m.score(x, y) = b.s;
       m.lr_ok(x, y) = 1;
       ++rc[y].matched;
@@ -529,7 +544,7 @@ void write_recon_files(const std::filesystem::path& out, const ReconResult& r,
                   {"min_score", opt.min_score},
                   {"lr_max_diff_px", opt.lr_max_diff_px},
                   {"median_taps", opt.median_taps},
-                  {"subpixel", "parabola"},
+                  {"subpixel", subpixel_name(opt.subpixel)},
                   {"engine", r.engine}};
   j["counts"] = r.counts;
   j["timings_ms"] = r.timings_ms;

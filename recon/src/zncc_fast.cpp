@@ -159,7 +159,7 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     kernel::RowArgs a{Ls.at(0, y), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
                       w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
     fn(a, nt, rs);
-    // Score threshold, left-right check and parabola subpixel, exactly as the reference does.
+    // Score threshold, left-right check and subpixel fit, exactly as the reference does.
     for (int x = 0; x < W; ++x) {
       if (!Ls.ok(x, y)) continue;
       ++rc[y].candidates;
@@ -186,7 +186,7 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
         continue;
       }
       const float s0 = dot(Ls.at(x, y), Rs.at(xr, y), Ls.stride);
-      m.disparity(x, y) = float(d + detail::parabola_offset(sn[0], s0, sn[1]));
+      m.disparity(x, y) = float(d + detail::subpixel_offset(opt.subpixel, sn[0], s0, sn[1]));
       m.score(x, y) = s0;
       m.lr_ok(x, y) = 1;
       ++rc[y].matched;

@@ -39,6 +39,10 @@ struct AlignedAlloc {
 template <class T>
 using AlignedVector = std::vector<T, AlignedAlloc<T>>;
 
+enum class Subpixel { Parabola, Equiangular, Cosine };
+const char* subpixel_name(Subpixel s);
+Subpixel parse_subpixel(const std::string& name);  // throws InputError naming "subpixel"
+
 struct ReconOptions {
   double z_min_m = 0.45;          // working range: sets the disparity window
   double z_max_m = 1.5;
@@ -47,6 +51,9 @@ struct ReconOptions {
   double min_score = 0.6;         // ZNCC below this is rejected
   int lr_max_diff_px = 1;         // left-right consistency tolerance (integer disparities)
   int median_taps = 5;            // 1D horizontal median; 1 disables
+  // Peak refinement. Cosine: measured with `sltwin bench subpixel` (noise-free pixel-locking
+  // 0.0019 / 0.0008 px against parabola 0.0022 / 0.0012 px, equal under noise; equiangular 0.08 px).
+  Subpixel subpixel = Subpixel::Cosine;
   calib::RectifyOptions rectify;
   int threads = 0;                // 0: all hardware threads
   std::string engine = "fast";    // fast (SIMD, runtime ISA dispatch) | reference (scalar)
@@ -123,7 +130,7 @@ struct MatchResult {
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
 };
 
-// Scalar reference full-search ZNCC with parabola subpixel and the left-right check.
+// Scalar reference full-search ZNCC with subpixel refinement and the left-right check.
 MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, int d_min,
                             int d_max, const ReconOptions& opt);
 
