@@ -7,10 +7,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <map>
 #include <string>
 #include <vector>
+#include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 #include <unistd.h>
 
@@ -26,6 +29,15 @@
 namespace sltwin::app {
 
 namespace {
+// A field of /proc/self/status in KiB (VmHWM: peak resident set, VmRSS: current); -1 if absent.
+double status_kb(const char* key) {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key, 0) == 0) return std::stod(line.substr(std::strlen(key)));
+  return -1;
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const std::size_t n = v.size();
@@ -41,6 +53,9 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   opt.isa = recon::isa_name(isa);
   opt.engine = "fast";
   const recon::ReconPlan plan = recon::make_plan(cal, opt);  // per calibration, not per stack
+  // Reset the peak resident set, so what follows measures the pipeline and the stack it reads.
+  { std::ofstream("/proc/self/clear_refs") << "5"; }
+  const double rss_before_mb = status_kb("VmRSS:") / 1024.0;
   std::vector<double> total;
   std::map<std::string, std::vector<double>> stages;
   recon::ReconResult last;
@@ -63,6 +78,7 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
     ref_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     ref_zncc = rr.timings_ms["zncc_subpixel_lr"].get<double>();
   }
+  const double peak_rss_mb = status_kb("VmHWM:") / 1024.0;
   double peak = 0;
   {
     tbb::task_arena arena(threads);
@@ -93,8 +109,82 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   j["reference_zncc_ms"] = ref_zncc;
   j["speedup_vs_reference"] = median(ref_ms) / median(total);
   j["zncc_speedup_vs_reference"] = ref_zncc / zncc_ms;
+  j["peak_rss_mb"] = peak_rss_mb;                  // whole process, after the reset below
+  j["rss_before_mb"] = rss_before_mb;              // libraries, the stack in memory, the plan
+  j["pipeline_peak_mb"] = peak_rss_mb - rss_before_mb;
   j["note"] = "zncc stage includes subpixel and LR check; FLOP counted as 2*16*n_disp*pixels";
   return j;
+}
+
+namespace {
+// A normalised stack of random unit vectors (every pixel valid), as the ZNCC stage sees it.
+recon::NormalizedStack random_stack(int w, int h, int frames, std::uint64_t seed) {
+  recon::NormalizedStack s;
+  s.width = w;
+  s.height = h;
+  s.frames = frames;
+  s.stride = frames <= 8 ? 8 : (frames + 15) / 16 * 16;
+  s.data.assign((std::size_t(w) * h + 16) * s.stride, 0.f);
+  s.valid.assign(std::size_t(w) * h, 1);
+  std::uint64_t st = seed;
+  for (std::size_t i = 0; i < std::size_t(w) * h; ++i) {
+    float* v = s.data.data() + i * s.stride;
+    double mean = 0, ss = 0;
+    for (int t = 0; t < frames; ++t) {
+      st = st * 6364136223846793005ull + 1442695040888963407ull;
+      v[t] = float(double(st >> 11) * 0x1.0p-53 - 0.5);
+      mean += v[t];
+    }
+    mean /= frames;
+    for (int t = 0; t < frames; ++t) ss += (v[t] - mean) * (v[t] - mean);
+    for (int t = 0; t < frames; ++t) v[t] = float((v[t] - mean) / std::sqrt(ss));
+  }
+  return s;
+}
+}  // namespace
+
+nlohmann::json bench_scaling(const std::string& isa_name, int threads, int repeats) {
+  const recon::Isa isa = recon::parse_isa(isa_name);
+  if (threads <= 0) threads = int(std::thread::hardware_concurrency());
+  tbb::task_arena arena(threads);
+  recon::ReconOptions opt;
+  nlohmann::json rows = nlohmann::json::array();
+  struct Case {
+    const char* vary;
+    int side, n_disp, frames;
+  };
+  const std::vector<Case> cases = {
+      {"resolution", 250, 256, 15}, {"resolution", 500, 256, 15}, {"resolution", 1000, 256, 15},
+      {"disparities", 500, 64, 15}, {"disparities", 500, 128, 15}, {"disparities", 500, 256, 15},
+      {"disparities", 500, 512, 15}, {"frames", 500, 256, 6},     {"frames", 500, 256, 9},
+      {"frames", 500, 256, 15},     {"frames", 500, 256, 30}};
+  double base_ns = 0;
+  for (const Case& c : cases) {
+    const int n_disp = std::min(c.n_disp, c.side);
+    const recon::NormalizedStack L = random_stack(c.side, c.side, c.frames, 1), R = random_stack(c.side, c.side, c.frames, 2);
+    const int d_min = -n_disp / 2, d_max = d_min + n_disp - 1;
+    std::vector<double> ms;
+    arena.execute([&] {
+      for (int i = -1; i < repeats; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto m = recon::match_fast(L, R, d_min, d_max, opt, isa);
+        const double dt = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        if (i >= 0) ms.push_back(dt);
+      }
+    });
+    const double med = median(ms);
+    const double work = double(c.side) * c.side * n_disp * L.stride;  // pixels x disparities x padded frames
+    const double ns = med * 1e6 / work;
+    if (c.side == 500 && n_disp == 256 && c.frames == 15) base_ns = ns;
+    rows.push_back({{"vary", c.vary}, {"resolution", c.side}, {"n_disp", n_disp}, {"frames", c.frames},
+                    {"padded_frames", L.stride}, {"ms_median", med},
+                    {"ns_per_pixel_disparity_frame", ns},
+                    {"gflops", 2.0 * work / (med * 1e-3) * 1e-9}});
+  }
+  for (auto& r : rows) r["relative_to_500_256_15"] = r["ns_per_pixel_disparity_frame"].get<double>() / base_ns;
+  return {{"benchmark", "zncc-scaling"}, {"isa", recon::isa_name(isa)}, {"threads", threads},
+          {"repeats", repeats}, {"stage", "match_fast: ZNCC, subpixel and LR check, random codes, all valid"},
+          {"rows", rows}};
 }
 
 #ifdef SLTWIN_HAVE_SIM

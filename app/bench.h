@@ -1,5 +1,6 @@
 #pragma once
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "sltwin/calib/stereo.h"
 #include "sltwin/core/stack.h"
@@ -8,6 +9,8 @@
 namespace sltwin::app {
 nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& cal, recon::ReconOptions opt,
                            int repeats);
+// Time of the ZNCC stage against resolution, disparities and frames (synthetic codes).
+nlohmann::json bench_scaling(const std::string& isa, int threads, int repeats);
 #ifdef SLTWIN_HAVE_SIM
 // Renders the shipped plane scenes with and without sensor noise, reconstructs each with every
 // subpixel method and evaluates against the rendered truth.

@@ -32,7 +32,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }
 
 struct ReconArgs {
-  std::string stack, out, calib, subpixel = "cosine";
+  std::string stack, out, calib, subpixel = "parabola";
   std::vector<double> range;
   int threads = 0;
   recon::ReconOptions opt;
@@ -162,6 +162,11 @@ int main(int argc, char** argv) {
   bench_recon->add_option("--threads", ba.threads, "worker threads (0 = all)");
   bench_recon->add_option("--isa", ba.opt.isa, "auto | avx512 | avx2 | portable")->capture_default_str();
   bench_recon->add_flag("--json", bench_json, "print JSON only");
+  auto* bench_scale = bench->add_subcommand("scaling", "ZNCC time against resolution, disparities and frames");
+  bench_scale->add_option("--isa", ba.opt.isa, "auto | avx512 | avx2 | portable")->capture_default_str();
+  bench_scale->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_scale->add_option("--repeats", bench_repeats, "timed runs per case")->capture_default_str();
+  bench_scale->add_flag("--json", bench_json, "print JSON only");
   auto* bench_sub = bench->add_subcommand("subpixel", "compare subpixel methods on rendered ground truth");
   bench_sub->add_flag("--json", bench_json, "print JSON only");
 
@@ -290,6 +295,11 @@ int main(int argc, char** argv) {
       }
       const nlohmann::json j = app::bench_recon(stack, cal, ba.opt, bench_repeats);
       std::printf("%s\n", j.dump(bench_json ? -1 : 2).c_str());
+      return 0;
+    }
+    if (bench_scale->parsed()) {
+      if (bench_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
+      std::printf("%s\n", app::bench_scaling(ba.opt.isa, ba.threads, bench_repeats).dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
 #ifdef SLTWIN_HAVE_SIM

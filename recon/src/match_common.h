@@ -15,12 +15,12 @@ using AlignedVec = AlignedVector<T>;
 
 
 // Rectify + normalise a run of pixels with the ISA's vector kernel (stacks of <= 16 frames).
-void remap_normalize_dispatch(Isa isa, const float* raw, int src_width, const int* index,
+void remap_normalize_dispatch(Isa isa, const unsigned short* raw, int src_width, const int* index,
                               const float* weight, const unsigned char* sat, int n, int frames,
                               float min_ss, float* out, unsigned char* valid);
 // Raw row to time-major floats (16 per pixel) and saturation flags, with the ISA's kernel.
 void time_major_row_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int width, int max_dn,
-                             float* out, unsigned char* sat);
+                             unsigned short* out, unsigned char* sat);
 
 struct RowCounts {
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
@@ -55,10 +55,25 @@ inline double subpixel_offset(Subpixel method, double sm, double s0, double sp) 
       break;
     }
     case Subpixel::Cosine: {
+      // Runs once per matched pixel, so the usual case (a narrow arc: w < 0.6 rad, |ratio| < 0.3)
+      // uses short series instead of acos/atan2: acos(c) = 2 asin(sqrt((1 - c) / 2)) and atan(r),
+      // each to better than 1e-7; other cases use the library functions.
       const double c = (sm + sp) / (2.0 * s0);
       if (s0 > 0 && c > -1 && c < 1) {
-        const double w = std::acos(c);
-        delta = std::atan2(sp - sm, 2.0 * s0 * std::sin(w)) / w;
+        const double u2 = 0.5 * (1.0 - c);
+        double w;
+        if (u2 < 0.09) {
+          const double u = std::sqrt(u2);
+          w = 2.0 * u * (1.0 + u2 * (1.0 / 6 + u2 * (3.0 / 40 + u2 * (15.0 / 336 + u2 * (105.0 / 3456)))));
+        } else {
+          w = std::acos(c);
+        }
+        const double r = (sp - sm) / (2.0 * s0 * std::sqrt(1.0 - c * c));
+        const double r2 = r * r;
+        const double at = std::abs(r) < 0.3
+                              ? r * (1.0 - r2 * (1.0 / 3 - r2 * (1.0 / 5 - r2 * (1.0 / 7 - r2 * (1.0 / 9)))))
+                              : std::atan(r);
+        delta = at / w;
       } else {
         const double den = sm - 2.0 * s0 + sp;
         delta = den < 0 ? 0.5 * (sm - sp) / den : 0.0;

@@ -158,17 +158,18 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
   std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
   const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
   if (vec) {
-    raw.resize(std::size_t(sw) * sh * ts);
+    AlignedVector<unsigned short> rawu;
+    rawu.resize(std::size_t(sw) * sh * ts);
     const Isa isa = best_isa();
     tbb::parallel_for(0, sh, [&](int y) {
       const unsigned short* rows[16];
       for (int t = 0; t < N; ++t) rows[t] = frames[t].row(y);
-      detail::time_major_row_dispatch(isa, rows, N, sw, max_dn, raw.data() + std::size_t(y) * sw * ts,
+      detail::time_major_row_dispatch(isa, rows, N, sw, max_dn, rawu.data() + std::size_t(y) * sw * ts,
                                       sat.data() + std::size_t(y) * sw);
     });
     tbb::parallel_for(0, ns.height, [&](int y) {
       const std::size_t i = std::size_t(y) * ns.width;
-      detail::remap_normalize_dispatch(isa, raw.data(), sw, lut.index.data() + i, lut.weight.data() + 4 * i,
+      detail::remap_normalize_dispatch(isa, rawu.data(), sw, lut.index.data() + i, lut.weight.data() + 4 * i,
                                        sat.data(), ns.width, N, min_ss, ns.data.data() + i * ts,
                                        ns.valid.data() + i);
     });

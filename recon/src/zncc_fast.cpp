@@ -83,7 +83,7 @@ struct RowBuffers {
 };
 }  // namespace
 
-void detail::remap_normalize_dispatch(Isa isa, const float* raw, int src_width, const int* index,
+void detail::remap_normalize_dispatch(Isa isa, const unsigned short* raw, int src_width, const int* index,
                                       const float* weight, const unsigned char* sat, int n, int frames,
                                       float min_ss, float* out, unsigned char* valid) {
   auto fn = isa == Isa::Avx512 ? kernel::remap_normalize_avx512
@@ -93,7 +93,7 @@ void detail::remap_normalize_dispatch(Isa isa, const float* raw, int src_width, 
 }
 
 void detail::time_major_row_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int width,
-                                     int max_dn, float* out, unsigned char* sat) {
+                                     int max_dn, unsigned short* out, unsigned char* sat) {
   auto fn = isa == Isa::Avx512 ? kernel::time_major_row16_avx512
             : isa == Isa::Avx2 ? kernel::time_major_row16_avx2
                                : kernel::time_major_row16_portable;

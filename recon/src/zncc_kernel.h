@@ -43,6 +43,55 @@ struct RowArgs {
   int* col_d;
 };
 
+inline void transpose16(const float* src, float* dst, long dst_stride);
+
+// Per left pixel of a block: the best of its LANES per-lane maxima (first lane wins ties).
+// With 16 lanes the two LANES x LANES tables are transposed in registers and reduced
+// elementwise; otherwise a plain loop.
+template <int LANES>
+inline void reduce_rows(const float (&row_s)[LANES][LANES], const int (&row_x)[LANES][LANES], int x0,
+                        float* best_s, int* best_d) {
+  if constexpr (LANES == 16) {
+    typedef Vec<16>::f vf;
+    typedef Vec<16>::i vi;
+    alignas(64) float ts[16][16];
+    alignas(64) float tx[16][16];
+    transpose16(&row_s[0][0], &ts[0][0], 16);
+    transpose16(reinterpret_cast<const float*>(&row_x[0][0]), &tx[0][0], 16);  // bit patterns
+    vf bs;
+    vi bx;
+    __builtin_memcpy(&bs, ts[0], sizeof(vf));
+    __builtin_memcpy(&bx, tx[0], sizeof(vi));
+    for (int j = 1; j < 16; ++j) {
+      vf s;
+      vi x;
+      __builtin_memcpy(&s, ts[j], sizeof(vf));
+      __builtin_memcpy(&x, tx[j], sizeof(vi));
+      const vi m = s > bs;
+      bs = m ? s : bs;
+      bx = m ? x : bx;
+    }
+    vi i;
+    for (int k = 0; k < 16; ++k) i[k] = x0 + k;
+    const vi d = i - bx;
+    // Where nothing beat the initial -2, the disparity is meaningless and best_s says so.
+    __builtin_memcpy(best_s + x0, &bs, sizeof(vf));
+    __builtin_memcpy(best_d + x0, &d, sizeof(vi));
+  } else {
+    for (int i = 0; i < LANES; ++i) {
+      float bs = -2.0f;
+      int bx = 0;
+      for (int j = 0; j < LANES; ++j)
+        if (row_s[i][j] > bs) {
+          bs = row_s[i][j];
+          bx = row_x[i][j];
+        }
+      best_s[x0 + i] = bs;
+      best_d[x0 + i] = x0 + i - bx;
+    }
+  }
+}
+
 // The row kernel as a banded matrix product. A tile is LANES left pixels x0+i by LANES right
 // pixels xr0+j: acc[i] (a vector over j) += L[t][x0+i] (broadcast) * R[t][xr0..] (one aligned
 // load) for every frame t. Each tile costs LANES*NT fused multiply-adds, NT aligned vector loads
@@ -68,6 +117,7 @@ inline void zncc_row(const RowArgs& a) {
   const int d_min = a.d_min, d_max = a.d_max;
   vi iota;
   for (int j = 0; j < LANES; ++j) iota[j] = j;
+  const vi izero = iota - iota;
   const vf fzero{};
   const vf neg = fzero - 8.0f;
   alignas(64) float row_s[LANES][LANES];
@@ -89,6 +139,7 @@ inline void zncc_row(const RowArgs& a) {
     for (int i = 0; i < LANES; ++i) {
       const vf init = fzero - 2.0f;
       __builtin_memcpy(row_s[i], &init, sizeof(vf));
+      __builtin_memcpy(row_x[i], &izero, sizeof(vi));
     }
     for (int h = 0; h < 2; ++h) {
       const int xl = x0 + h * TL;  // first left pixel of this half block
@@ -160,18 +211,7 @@ inline void zncc_row(const RowArgs& a) {
         merge_column(xr0 + LANES, c1, i1);
       }
     }
-    // Reduce each left pixel's lanes.
-    for (int i = 0; i < LANES; ++i) {
-      float bs = -2.0f;
-      int bx = 0;
-      for (int j = 0; j < LANES; ++j)
-        if (row_s[i][j] > bs) {
-          bs = row_s[i][j];
-          bx = row_x[i][j];
-        }
-      a.best_s[x0 + i] = bs;
-      a.best_d[x0 + i] = x0 + i - bx;
-    }
+    reduce_rows<LANES>(row_s, row_x, x0, a.best_s, a.best_d);
   }
 }
 
@@ -200,15 +240,16 @@ inline void transpose16(const float* src, float* dst, long dst_stride) {
   for (int t = 0; t < 16; ++t) __builtin_memcpy(dst + t * dst_stride, &r[t], sizeof(v));
 }
 
-// Reshuffles one raw row of up to 16 frames to time-major floats (16 per pixel, zero padded):
-// 16 pixels at a time, loaded as 16 frame vectors, converted and transposed in registers.
+// Reshuffles one raw row of up to 16 frames to time-major DN (16 per pixel, zero padded):
+// 16 pixels at a time, loaded as 16 frame vectors and transposed in registers.
 // sat[x] is set where any frame reaches max_dn. The tail (width % 16) is done per pixel.
 inline void time_major_row16(const unsigned short* const* frames, int n_frames, int width, int max_dn,
-                             float* out, unsigned char* sat) {
+                             unsigned short* out, unsigned char* sat) {
   typedef Vec<16>::f v16;
   typedef unsigned short u16v __attribute__((vector_size(32)));
   int x = 0;
   alignas(64) float block[256];
+  alignas(64) float tblock[256];
   for (; x + 16 <= width; x += 16) {
     u16v mx{};
     for (int t = 0; t < 16; ++t) {
@@ -221,14 +262,20 @@ inline void time_major_row16(const unsigned short* const* frames, int n_frames, 
       }
       __builtin_memcpy(block + 16 * t, &f, sizeof(f));
     }
-    transpose16(block, out + 16 * (long)x, 16);
-    for (int j = 0; j < 16; ++j) sat[x + j] = mx[j] >= max_dn;
+    transpose16(block, tblock, 16);
+    for (int j = 0; j < 16; ++j) {
+      v16 f;
+      __builtin_memcpy(&f, tblock + 16 * j, sizeof(f));
+      const u16v u = __builtin_convertvector(f, u16v);
+      __builtin_memcpy(out + 16 * (long)(x + j), &u, sizeof(u));
+      sat[x + j] = mx[j] >= max_dn;
+    }
   }
   for (; x < width; ++x) {
     bool s = false;
     for (int t = 0; t < 16; ++t) {
       const unsigned short v = t < n_frames ? frames[t][x] : 0;
-      out[16 * (long)x + t] = float(v);
+      out[16 * (long)x + t] = v;
       s = s || (t < n_frames && v >= max_dn);
     }
     sat[x] = s;
@@ -236,8 +283,7 @@ inline void time_major_row16(const unsigned short* const* frames, int n_frames, 
 }
 
 // Rectification and temporal normalisation of one run of rectified pixels, for stacks of up
-// to 16 frames. raw holds the raw frames time-major (16 floats per raw pixel, zero padded,
-// 64-byte aligned); each output pixel blends its 2x2 source runs with the look-up table's
+// to 16 frames. raw holds the raw frames time-major (16 DN per raw pixel, zero padded); each output pixel blends its 2x2 source runs with the look-up table's
 // weights, subtracts the temporal mean and divides by the norm, all on 16-lane vectors.
 // Sum of the 16 lanes by halving (a short dependency chain instead of 16 serial adds).
 inline float hsum16(Vec<16>::f v) {
@@ -249,7 +295,7 @@ inline float hsum16(Vec<16>::f v) {
   return (b[0] + b[2]) + (b[1] + b[3]);
 }
 
-inline void remap_normalize_run16(const float* raw, int src_width, const int* index, const float* weight,
+inline void remap_normalize_run16(const unsigned short* raw, int src_width, const int* index, const float* weight,
                                   const unsigned char* sat, int n, int frames, float min_ss, float* out,
                                   unsigned char* valid) {
   typedef Vec<16>::f v16;
@@ -265,11 +311,14 @@ inline void remap_normalize_run16(const float* raw, int src_width, const int* in
     const int s = index[k];
     if (s < 0 || sat[s] || sat[s + 1] || sat[s + src_width] || sat[s + src_width + 1]) continue;
     const float* w = weight + 4 * k;
-    v16 p00, p01, p10, p11;
-    __builtin_memcpy(&p00, raw + 16 * (long)s, sizeof(v16));
-    __builtin_memcpy(&p01, raw + 16 * (long)(s + 1), sizeof(v16));
-    __builtin_memcpy(&p10, raw + 16 * (long)(s + src_width), sizeof(v16));
-    __builtin_memcpy(&p11, raw + 16 * (long)(s + src_width + 1), sizeof(v16));
+    typedef unsigned short u16v __attribute__((vector_size(32)));
+    u16v q00, q01, q10, q11;
+    __builtin_memcpy(&q00, raw + 16 * (long)s, sizeof(u16v));
+    __builtin_memcpy(&q01, raw + 16 * (long)(s + 1), sizeof(u16v));
+    __builtin_memcpy(&q10, raw + 16 * (long)(s + src_width), sizeof(u16v));
+    __builtin_memcpy(&q11, raw + 16 * (long)(s + src_width + 1), sizeof(u16v));
+    const v16 p00 = __builtin_convertvector(q00, v16), p01 = __builtin_convertvector(q01, v16);
+    const v16 p10 = __builtin_convertvector(q10, v16), p11 = __builtin_convertvector(q11, v16);
     const v16 v = w[0] * p00 + w[1] * p01 + w[2] * p10 + w[3] * p11;
     const float sum = hsum16(v);
     const v16 c = (v - sum * inv_n) * mask;
@@ -306,12 +355,12 @@ inline float fma_peak_loop(long iters, float seed) {
   void zncc_row_##SUFFIX(const RowArgs& a, int nt, int rs);                                \
   float fma_peak_##SUFFIX(long iters, float seed);                                         \
   int lanes_##SUFFIX();                                                                    \
-  void remap_normalize_##SUFFIX(const float* raw, int src_width, const int* index, const float* weight, \
+  void remap_normalize_##SUFFIX(const unsigned short* raw, int src_width, const int* index, const float* weight, \
                                 const unsigned char* sat, int n, int frames, float min_ss, float* out, \
                                 unsigned char* valid);                                     \
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride);               \
   void time_major_row16_##SUFFIX(const unsigned short* const* frames, int n_frames, int width, int max_dn, \
-                                 float* out, unsigned char* sat);                          \
+                                 unsigned short* out, unsigned char* sat);                          \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
@@ -329,7 +378,7 @@ inline float fma_peak_loop(long iters, float seed) {
   }                                                                                        \
   float fma_peak_##SUFFIX(long iters, float seed) { return fma_peak_loop<LANES>(iters, seed); } \
   int lanes_##SUFFIX() { return LANES; }                                                   \
-  void remap_normalize_##SUFFIX(const float* raw, int src_width, const int* index, const float* weight, \
+  void remap_normalize_##SUFFIX(const unsigned short* raw, int src_width, const int* index, const float* weight, \
                                 const unsigned char* sat, int n, int frames, float min_ss, float* out, \
                                 unsigned char* valid) {                                    \
     remap_normalize_run16(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid); \
@@ -338,7 +387,7 @@ inline float fma_peak_loop(long iters, float seed) {
     transpose16(src, dst, dst_stride);                                                     \
   }                                                                                        \
   void time_major_row16_##SUFFIX(const unsigned short* const* frames, int n_frames, int width, int max_dn, \
-                                 float* out, unsigned char* sat) {                         \
+                                 unsigned short* out, unsigned char* sat) {                         \
     time_major_row16(frames, n_frames, width, max_dn, out, sat);                           \
   }                                                                                        \
   }

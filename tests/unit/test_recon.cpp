@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "../../recon/src/match_common.h"
 #include "sltwin/recon/recon.h"
 
 using namespace sltwin;
@@ -90,4 +91,16 @@ TEST_CASE("5-tap median network equals the sorted median") {
     std::sort(w.begin(), w.end());
     CHECK(m(x, 0) == w[2]);
   }
+}
+
+TEST_CASE("cosine subpixel fit recovers the phase of a sampled cosine") {
+  // Scores A cos(w (k - delta)) at k = -1, 0, 1 for several arc widths and offsets: the fit is
+  // exact for this shape (series and library branches alike).
+  for (double w : {0.05, 0.2, 0.5, 0.9, 1.4})
+    for (double delta : {-0.45, -0.2, 0.0, 0.13, 0.37}) {
+      const double A = 0.93;
+      const double sm = A * std::cos(w * (-1 - delta)), s0 = A * std::cos(w * -delta), sp = A * std::cos(w * (1 - delta));
+      ReconOptions opt;
+      CHECK(sltwin::recon::detail::subpixel_offset(Subpixel::Cosine, sm, s0, sp) == Approx(delta).margin(1e-6));
+    }
 }

@@ -51,9 +51,12 @@ struct ReconOptions {
   double min_score = 0.6;         // ZNCC below this is rejected
   int lr_max_diff_px = 1;         // left-right consistency tolerance (integer disparities)
   int median_taps = 5;            // 1D horizontal median; 1 disables
-  // Peak refinement. Cosine: measured with `sltwin bench subpixel` (noise-free pixel-locking
-  // 0.0019 / 0.0008 px against parabola 0.0022 / 0.0012 px, equal under noise; equiangular 0.08 px).
-  Subpixel subpixel = Subpixel::Cosine;
+  // Peak refinement, compared by `sltwin bench subpixel` on rendered planes: pixel-locking
+  // (worst bin) noise-free 0.0022 / 0.0012 px for parabola, 0.0019 / 0.0008 px for the cosine
+  // fit, equal under shot and read noise (0.0019 / 0.0012 px, disparity RMS 0.034 / 0.025 px
+  // for both); equiangular 0.08 px. Parabola stays the default: the cosine fit's 0.0003 px is
+  // far below the noise and costs about 1.7 ms of the 2-core budget.
+  Subpixel subpixel = Subpixel::Parabola;
   calib::RectifyOptions rectify;
   int threads = 0;                // 0: all hardware threads
   std::string engine = "fast";    // fast (SIMD, runtime ISA dispatch) | reference (scalar)
