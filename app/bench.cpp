@@ -53,6 +53,7 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   opt.isa = recon::isa_name(isa);
   opt.engine = "fast";
   const recon::ReconPlan plan = recon::make_plan(cal, opt);  // per calibration, not per stack
+  recon::ReconWorkspace ws;                                  // buffers reused stack to stack
   // Reset the peak resident set, so what follows measures the pipeline and the stack it reads.
   { std::ofstream("/proc/self/clear_refs") << "5"; }
   const double rss_before_mb = status_kb("VmRSS:") / 1024.0;
@@ -61,7 +62,7 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   recon::ReconResult last;
   for (int i = -2; i < repeats; ++i) {  // two warm-up runs
     const auto t0 = std::chrono::steady_clock::now();
-    last = recon::reconstruct(stack, plan, opt);
+    last = recon::reconstruct(stack, plan, opt, &ws);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     if (i < 0) continue;
     total.push_back(ms);
@@ -74,7 +75,7 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   double ref_zncc = 0;
   for (int i = 0; i < 3; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
-    const auto rr = recon::reconstruct(stack, plan, ref);
+    const auto rr = recon::reconstruct(stack, plan, ref, &ws);
     ref_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     ref_zncc = rr.timings_ms["zncc_subpixel_lr"].get<double>();
   }

@@ -133,9 +133,17 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
 
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
                                   double min_modulation_dn, bool simd) {
+  NormalizedStack ns;
+  AlignedVector<unsigned short> scratch;
+  rectify_normalize_into(frames, max_dn, lut, min_modulation_dn, simd, ns, scratch);
+  return ns;
+}
+
+void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
+                            double min_modulation_dn, bool simd, NormalizedStack& ns,
+                            AlignedVector<unsigned short>& rawu) {
   const int N = int(frames.size());
   const int sw = lut.src_width, sh = lut.src_height;
-  NormalizedStack ns;
   ns.width = lut.width;
   ns.height = lut.height;
   ns.frames = N;
@@ -158,7 +166,6 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
   std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
   const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
   if (vec) {
-    AlignedVector<unsigned short> rawu;
     rawu.resize(std::size_t(sw) * sh * ts);
     const Isa isa = best_isa();
     tbb::parallel_for(0, sh, [&](int y) {
@@ -173,7 +180,7 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
                                        sat.data(), ns.width, N, min_ss, ns.data.data() + i * ts,
                                        ns.valid.data() + i);
     });
-    return ns;
+    return;
   }
   raw.assign(std::size_t(sw) * sh * ts, 0.f);
   tbb::parallel_for(0, sh, [&](int y) {
@@ -216,7 +223,6 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
       ns.valid[i] = 1;
     }
   });
-  return ns;
 }
 
 ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt) {
@@ -375,7 +381,7 @@ ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& cali
   return reconstruct(stack, plan, opt);
 }
 
-ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt) {
+ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt, ReconWorkspace* ws) {
   opt.check();
   const auto t0 = Clock::now();
   const calib::StereoCalibration& calib = plan.calib;
@@ -390,9 +396,14 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     res.d_max = dmax;
     const int W = res.rect.width, H = res.rect.height;
     const int max_dn = (1 << stack.meta.bit_depth) - 1;
-    NormalizedStack L, R;
-    tbb::parallel_invoke([&] { L = rectify_normalize(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn); },
-                         [&] { R = rectify_normalize(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn); });
+    // Buffers persist in the workspace from one stack to the next: fresh pages cost a fault each.
+    ReconWorkspace local;
+    ReconWorkspace& w = ws ? *ws : local;
+    NormalizedStack& L = w.left;
+    NormalizedStack& R = w.right;
+    tbb::parallel_invoke(
+        [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, L, w.raw_left); },
+        [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, R, w.raw_right); });
     res.timings_ms["rectify_normalize"] = ms_since(t);
 
     t = Clock::now();

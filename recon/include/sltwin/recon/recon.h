@@ -109,6 +109,10 @@ RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d&
 // 16 frames) the per-pixel work runs on 16-lane vectors of the best ISA; otherwise a plain loop.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
                                   double min_modulation_dn, bool simd = true);
+// The same into existing storage (capacity is reused: no allocation for a stack of the same size).
+void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
+                            double min_modulation_dn, bool simd, NormalizedStack& out,
+                            AlignedVector<unsigned short>& scratch);
 // The same, building the table first.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
                                   const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
@@ -142,7 +146,13 @@ ImageF median_1d(const ImageF& d, int taps);
 
 ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& calib,
                         const ReconOptions& opt);
-ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt);
+// Buffers of the pipeline kept between stacks of one camera (a live or replay loop holds one).
+struct ReconWorkspace {
+  NormalizedStack left, right;
+  AlignedVector<unsigned short> raw_left, raw_right;
+};
+ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt,
+                        ReconWorkspace* workspace = nullptr);
 
 // Writes cloud.ply, depth.exr, disparity.exr, score.exr, rectification.yaml and recon.json
 // into a directory, atomically.
