@@ -45,6 +45,14 @@ struct RowArgs {
 
 inline void transpose16(const float* src, float* dst, long dst_stride);
 
+// Elementwise running maximum with its argument: where s beats best, take s and x.
+template <class VF, class VI>
+inline void keep_max(VF& best, VI& arg, VF s, VI x) {
+  const VI m = s > best;
+  best = m ? s : best;
+  arg = m ? x : arg;
+}
+
 // Per left pixel of a block: the best of its LANES per-lane maxima (first lane wins ties).
 // With 16 lanes the two LANES x LANES tables are transposed in registers and reduced
 // elementwise; otherwise a plain loop.
@@ -67,9 +75,7 @@ inline void reduce_rows(const float (&row_s)[LANES][LANES], const int (&row_x)[L
       vi x;
       __builtin_memcpy(&s, ts[j], sizeof(vf));
       __builtin_memcpy(&x, tx[j], sizeof(vi));
-      const vi m = s > bs;
-      bs = m ? s : bs;
-      bx = m ? x : bx;
+      keep_max(bs, bx, s, x);
     }
     vi i;
     for (int k = 0; k < 16; ++k) i[k] = x0 + k;
@@ -129,9 +135,7 @@ inline void zncc_row(const RowArgs& a) {
     vi cd;
     __builtin_memcpy(&cs, col_s + r_off + xr, sizeof(vf));
     __builtin_memcpy(&cd, col_d + r_off + xr, sizeof(vi));
-    const vi cm = cbest > cs;
-    cs = cm ? cbest : cs;
-    cd = cm ? (ci_left - xr - iota) : cd;
+    keep_max(cs, cd, cbest, ci_left - xr - iota);
     __builtin_memcpy(col_s + r_off + xr, &cs, sizeof(vf));
     __builtin_memcpy(col_d + r_off + xr, &cd, sizeof(vi));
   };
@@ -187,11 +191,8 @@ inline void zncc_row(const RowArgs& a) {
             s1 = (dv1 >= d_min && dv1 <= d_max) ? s1 : neg;
           }
           // Columns: best left row per right pixel.
-          const vi m0 = s0 > c0, m1 = s1 > c1;
-          c0 = m0 ? s0 : c0;
-          i0 = m0 ? (iota - iota + (xl + i)) : i0;
-          c1 = m1 ? s1 : c1;
-          i1 = m1 ? (iota - iota + (xl + i)) : i1;
+          keep_max(c0, i0, s0, izero + (xl + i));
+          keep_max(c1, i1, s1, izero + (xl + i));
           // Rows: the better of the two right vectors, then the running best per lane.
           const vi m01 = s1 > s0;
           const vf s = m01 ? s1 : s0;
@@ -201,9 +202,7 @@ inline void zncc_row(const RowArgs& a) {
           vi rx;
           __builtin_memcpy(&rs, row_s[row], sizeof(vf));
           __builtin_memcpy(&rx, row_x[row], sizeof(vi));
-          const vi m = s > rs;
-          rs = m ? s : rs;
-          rx = m ? sx : rx;
+          keep_max(rs, rx, s, sx);
           __builtin_memcpy(row_s[row], &rs, sizeof(vf));
           __builtin_memcpy(row_x[row], &rx, sizeof(vi));
         }
