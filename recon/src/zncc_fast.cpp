@@ -70,10 +70,18 @@ int lanes(Isa isa) {
 }
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
+// Dot product of two padded temporal vectors (n a multiple of 4), in four-lane partial sums:
+// a short dependency chain instead of n serial adds (the reference sums serially).
 inline float dot(const float* a, const float* b, int n) {
-  float s = 0;
-  for (int i = 0; i < n; ++i) s += a[i] * b[i];
-  return s;
+  typedef float v4 __attribute__((vector_size(16)));
+  v4 acc{};
+  for (int i = 0; i < n; i += 4) {
+    v4 x, y;
+    __builtin_memcpy(&x, a + i, sizeof x);
+    __builtin_memcpy(&y, b + i, sizeof y);
+    acc += x * y;
+  }
+  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
 }
 
 // Per-thread planar buffers for one row.
