@@ -24,3 +24,11 @@ if(SLTWIN_WITH_SIM)
   target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_cli sltwin)
 endif()
+
+# The per-ISA kernel objects must export only their suffixed entry points: a weak (inline or
+# template) symbol could be merged by the linker with another ISA's copy and run AVX-512 code on
+# a CPU without it.
+add_test(NAME kernel_symbols_isolated
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/check_kernel_symbols.sh $<TARGET_OBJECTS:sltwin_recon_kernels>
+  COMMAND_EXPAND_LISTS)
+set_property(TEST kernel_symbols_isolated PROPERTY LABELS unit)

@@ -156,12 +156,12 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
       b.Rbias[r_off + x] = Rs.ok(x, y) ? 0.f : -4.f;
     }
     // Right frame planes: 16x16 register transposes where possible, a plain loop for the rest.
-    int x = 0;
+    int xt = 0;
     if (nt == 16)
-      for (; x + 16 <= W; x += 16) tr(Rs.at(x, y), b.R.data() + r_off + x, rs);
-    for (; x < W; ++x) {
-      const float* rv = Rs.at(x, y);
-      for (int t = 0; t < T; ++t) b.R[std::size_t(t) * rs + r_off + x] = rv[t];
+      for (; xt + 16 <= W; xt += 16) tr(Rs.at(xt, y), b.R.data() + r_off + xt, rs);
+    for (; xt < W; ++xt) {
+      const float* rv = Rs.at(xt, y);
+      for (int t = 0; t < T; ++t) b.R[std::size_t(t) * rs + r_off + xt] = rv[t];
     }
     std::fill(b.col_s.begin(), b.col_s.begin() + r_len, -2.f);
     kernel::RowArgs a{Ls.at(0, y), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),

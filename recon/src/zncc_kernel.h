@@ -43,6 +43,10 @@ struct RowArgs {
   int* col_d;
 };
 
+// Everything below has internal linkage: each ISA's translation unit keeps its own copy, so
+// the linker can never pick an AVX-512 build of a helper for the portable path.
+namespace {
+
 inline void transpose16(const float* src, float* dst, long dst_stride);
 
 // Elementwise running maximum with its argument: where s beats best, take s and x.
@@ -345,6 +349,8 @@ inline float fma_peak_loop(long iters, float seed) {
     for (int l = 0; l < LANES; ++l) s += acc[k][l];
   return s;
 }
+
+}  // namespace
 
 }  // namespace sltwin::recon::kernel
 
