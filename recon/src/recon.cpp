@@ -464,8 +464,9 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
       for (int u = 0; u < rw; ++u) {
         const float xr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u)];
         const float yr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1];
-        const int x0 = int(std::floor(xr)), y0 = int(std::floor(yr));
-        if (x0 < -1 || y0 < -1 || x0 >= W || y0 >= H) continue;
+        if (!(xr > -1.f && yr > -1.f && xr < float(W) && yr < float(H))) continue;
+        // floor() by truncation (inputs > -1): the baseline x86-64 ISA would call libm for it.
+        const int x0 = int(xr + 1.f) - 1, y0 = int(yr + 1.f) - 1;
         const float fx = xr - x0, fy = yr - y0;
         float wsum = 0, dsum = 0, dlo = 1e30f, dhi = -1e30f;
         for (int j = 0; j < 2; ++j) {
