@@ -235,13 +235,29 @@ ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& o
   tbb::parallel_invoke([&] { p.lut_left = make_remap_lut(calib.left, p.rect.R1, p.rect.P1, W, H); },
                        [&] { p.lut_right = make_remap_lut(calib.right, p.rect.R2, p.rect.P2, W, H); });
   const int rw = calib.left.width, rh = calib.left.height;
-  p.raw_to_rect.assign(std::size_t(rw) * rh * 2, 0.f);
+  const std::size_t n = std::size_t(rw) * rh;
+  p.raw_x0.assign(n, ReconPlan::kOutside);
+  p.raw_y0.assign(n, 0);
+  p.raw_fx.assign(n, 0.f);
+  p.raw_fy.assign(n, 0.f);
+  p.raw_znum.assign(n, 0.f);
   const Eigen::Matrix3d H1 = p.rect.P1.leftCols<3>() * p.rect.R1;
+  const Eigen::Matrix4d& Q = p.rect.Q;
+  const Eigen::Matrix3d R1t = p.rect.R1.transpose();
   tbb::parallel_for(0, rh, [&](int v) {
     for (int u = 0; u < rw; ++u) {
       const Eigen::Vector3d q = H1 * calib::unproject(calib.left, Eigen::Vector2d(u, v));
-      p.raw_to_rect[2 * (std::size_t(v) * rw + u)] = float(q.x() / q.z());
-      p.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1] = float(q.y() / q.z());
+      const double xr = q.x() / q.z(), yr = q.y() / q.z();
+      const int x0 = int(std::floor(xr)), y0 = int(std::floor(yr));
+      const std::size_t i = std::size_t(v) * rw + u;
+      // Keep pixels whose 2x2 support touches the rectified image (partial support is fine:
+      // the interpolation renormalises over valid neighbours).
+      if (x0 < -1 || y0 < -1 || x0 >= W || y0 >= H) continue;
+      p.raw_x0[i] = x0;
+      p.raw_y0[i] = y0;
+      p.raw_fx[i] = float(xr - x0);
+      p.raw_fy[i] = float(yr - y0);
+      p.raw_znum[i] = float(R1t(2, 0) * (xr + Q(0, 3)) + R1t(2, 1) * (yr + Q(1, 3)) + R1t(2, 2) * Q(2, 3));
     }
   });
   return p;
@@ -398,12 +414,12 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     const int max_dn = (1 << stack.meta.bit_depth) - 1;
     // Buffers persist in the workspace from one stack to the next: fresh pages cost a fault each.
     ReconWorkspace local;
-    ReconWorkspace& w = ws ? *ws : local;
-    NormalizedStack& L = w.left;
-    NormalizedStack& R = w.right;
+    ReconWorkspace& work = ws ? *ws : local;
+    NormalizedStack& L = work.left;
+    NormalizedStack& R = work.right;
     tbb::parallel_invoke(
-        [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, L, w.raw_left); },
-        [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, R, w.raw_right); });
+        [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, L, work.raw_left); },
+        [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, R, work.raw_right); });
     res.timings_ms["rectify_normalize"] = ms_since(t);
 
     t = Clock::now();
@@ -460,26 +476,26 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     // of more than 1 px), and triangulate there.
     const int rw = calib.left.width, rh = calib.left.height;
     res.depth = ImageF(rw, rh, 0.f);
+    const float fa = float(qa), fb = float(qb);
     tbb::parallel_for(0, rh, [&](int v) {
       for (int u = 0; u < rw; ++u) {
-        const float xr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u)];
-        const float yr = plan.raw_to_rect[2 * (std::size_t(v) * rw + u) + 1];
-        if (!(xr > -1.f && yr > -1.f && xr < float(W) && yr < float(H))) continue;
-        // floor() by truncation (inputs > -1): the baseline x86-64 ISA would call libm for it.
-        const int x0 = int(xr + 1.f) - 1, y0 = int(yr + 1.f) - 1;
-        const float fx = xr - x0, fy = yr - y0;
+        const std::size_t i = std::size_t(v) * rw + u;
+        const int x0 = plan.raw_x0[i];
+        if (x0 == ReconPlan::kOutside) continue;
+        const int y0 = plan.raw_y0[i];
+        const float fx = plan.raw_fx[i], fy = plan.raw_fy[i];
         float wsum = 0, dsum = 0, dlo = 1e30f, dhi = -1e30f;
         for (int j = 0; j < 2; ++j) {
           const int yy = y0 + j;
           if (yy < 0 || yy >= H) continue;
           const float wy = j ? fy : 1 - fy;
           const float* drow = res.disparity.row(yy);
-          for (int i = 0; i < 2; ++i) {
-            const int xx = x0 + i;
+          for (int k = 0; k < 2; ++k) {
+            const int xx = x0 + k;
             if (xx < 0 || xx >= W) continue;
             const float d = drow[xx];
             if (!std::isfinite(d)) continue;
-            const float w = (i ? fx : 1 - fx) * wy;
+            const float w = (k ? fx : 1 - fx) * wy;
             wsum += w;
             dsum += w * d;
             dlo = std::min(dlo, d);
@@ -487,11 +503,8 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
           }
         }
         if (wsum < 0.5f || dhi - dlo > 1.0f) continue;
-        // Only z is needed here: the third row of R1^T applied to the rectified point.
-        const double w = qa * (dsum / wsum) + qb;
-        if (!(w != 0)) continue;
-        const double z = (R1t(2, 0) * (xr + qx) + R1t(2, 1) * (yr + qy) + R1t(2, 2) * qf) / w;
-        if (z > 0) res.depth(u, v) = float(z);
+        const float z = plan.raw_znum[i] / (fa * (dsum / wsum) + fb);
+        if (z > 0) res.depth(u, v) = z;
       }
     });
     res.timings_ms["reproject"] = ms_since(t);

@@ -126,7 +126,12 @@ struct ReconPlan {
   calib::Rectification rect;
   int d_min = 0, d_max = 0;
   RemapLut lut_left, lut_right;
-  std::vector<float> raw_to_rect;  // 2 per raw left pixel: rectified (x, y)
+  // Per raw left pixel, where it lands on the rectified grid: the top-left neighbour (x0 is
+  // kOutside when the 2x2 support misses the image), the bilinear fractions, and z_num, with
+  // z = z_num / (Q32 d + Q33) the depth in the left-camera frame for a rectified disparity d.
+  static constexpr int kOutside = -0x40000000;
+  std::vector<int> raw_x0, raw_y0;
+  std::vector<float> raw_fx, raw_fy, raw_znum;
 };
 ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt);
 
