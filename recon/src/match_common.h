@@ -10,8 +10,6 @@
 
 namespace sltwin::recon::detail {
 
-template <class T>
-using AlignedVec = AlignedVector<T>;
 
 
 // Rectify + normalise a run of pixels with the ISA's vector kernel (stacks of <= 16 frames).

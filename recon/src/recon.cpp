@@ -307,7 +307,6 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
   MatchResult m;
   m.disparity = ImageF(W, H, kNaN);
   m.score = ImageF(W, H, kNaN);
-  m.lr_ok = ImageU8(W, H, 0);
   std::vector<detail::RowCounts> rc(H);
   tbb::parallel_for(0, H, [&](int y) {
     // Right-to-left integer matches for the whole row first.
@@ -339,7 +338,6 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
       // Parabola through the three scores around the integer peak.
       m.disparity(x, y) = float(b.d + detail::subpixel_offset(opt.subpixel, b.sm, b.s, b.sp));
       m.score(x, y) = b.s;
-      m.lr_ok(x, y) = 1;
       ++rc[y].matched;
     }
   });

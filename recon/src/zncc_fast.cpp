@@ -86,8 +86,8 @@ inline float dot(const float* a, const float* b, int n) {
 
 // Per-thread planar buffers for one row.
 struct RowBuffers {
-  detail::AlignedVec<float> Lbias, R, Rbias, best_s, col_s;
-  detail::AlignedVec<int> best_d, col_d;
+  AlignedVector<float> Lbias, R, Rbias, best_s, col_s;
+  AlignedVector<int> best_d, col_d;
 };
 }  // namespace
 
@@ -133,7 +133,6 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   MatchResult m;
   m.disparity = ImageF(W, H, kNaN);
   m.score = ImageF(W, H, kNaN);
-  m.lr_ok = ImageU8(W, H, 0);
   std::vector<detail::RowCounts> rc(H);
   tbb::enumerable_thread_specific<RowBuffers> tls([&] {
     RowBuffers b;
@@ -196,7 +195,6 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
       const float s0 = dot(Ls.at(x, y), Rs.at(xr, y), Ls.stride);
       m.disparity(x, y) = float(d + detail::subpixel_offset(opt.subpixel, sn[0], s0, sn[1]));
       m.score(x, y) = s0;
-      m.lr_ok(x, y) = 1;
       ++rc[y].matched;
     }
   });

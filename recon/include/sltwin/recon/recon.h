@@ -138,7 +138,6 @@ ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& o
 struct MatchResult {
   ImageF disparity;  // subpixel, NaN invalid (rectified left grid)
   ImageF score;
-  ImageU8 lr_ok;
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
 };
 
