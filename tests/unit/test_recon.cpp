@@ -7,6 +7,7 @@
 
 #include "../../recon/src/match_common.h"
 #include "sltwin/recon/recon.h"
+#include "sltwin/recon/zncc.h"
 
 using namespace sltwin;
 using namespace sltwin::recon;
@@ -103,4 +104,56 @@ TEST_CASE("cosine subpixel fit recovers the phase of a sampled cosine") {
       ReconOptions opt;
       CHECK(sltwin::recon::detail::subpixel_offset(Subpixel::Cosine, sm, s0, sp) == Approx(delta).margin(1e-6));
     }
+}
+
+TEST_CASE("fast engine equals the reference for 6, 15 and 24 frames on every ISA") {
+  const double f[8] = {0.04, 0.0325, 0.015, 0.0125, 0.01, 0.036, 0.021, 0.0065};
+  for (int N : {6, 15, 24}) {
+    const int W = 300, H = 6, stride = N <= 8 ? 8 : (N + 15) / 16 * 16;
+    auto make = [&](double shift) {
+      NormalizedStack s;
+      s.width = W;
+      s.height = H;
+      s.frames = N;
+      s.stride = stride;
+      s.data.assign((std::size_t(W) * H + 16) * stride, 0.f);
+      s.valid.assign(std::size_t(W) * H, 1);
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+          std::vector<double> v(N);
+          double mean = 0, ss = 0;
+          for (int i = 0; i < N; ++i) {
+            // A slowly varying disparity so that every subpixel phase occurs.
+            v[i] = std::cos(2 * M_PI * f[i / 3] * (x + shift * (1 + 0.001 * x) + 0.3 * y) + (i % 3) * 2 * M_PI / 3);
+            mean += v[i] / N;
+          }
+          for (double& a : v) ss += (a - mean) * (a - mean);
+          float* o = s.data.data() + (std::size_t(y) * W + x) * stride;
+          for (int i = 0; i < N; ++i) o[i] = float((v[i] - mean) / std::sqrt(ss));
+        }
+      return s;
+    };
+    const NormalizedStack L = make(0.0), R = make(17.3);
+    ReconOptions opt;
+    const MatchResult ref = match_reference(L, R, -40, 60, opt);
+    REQUIRE(ref.matched > 1000);
+    for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+      if (!isa_supported(isa)) continue;
+      INFO(N << " frames, " << isa_name(isa));
+      const MatchResult fm = match_fast(L, R, -40, 60, opt, isa);
+      long either = 0, same = 0;
+      double worst = 0;
+      for (std::size_t i = 0; i < ref.disparity.size(); ++i) {
+        const float a = ref.disparity.data[i], b = fm.disparity.data[i];
+        if (!std::isfinite(a) && !std::isfinite(b)) continue;
+        ++either;
+        if (std::isfinite(a) && std::isfinite(b) && std::abs(a - b) < 0.5) {
+          ++same;
+          worst = std::max(worst, double(std::abs(a - b)));
+        }
+      }
+      CHECK(double(same) / double(either) >= 0.999);
+      CHECK(worst <= 1e-3);
+    }
+  }
 }
