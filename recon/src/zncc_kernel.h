@@ -310,9 +310,11 @@ inline void remap_normalize_run16(const unsigned short* raw, int src_width, cons
   const float inv_n = 1.0f / float(frames);
   for (int k = 0; k < n; ++k) {
     valid[k] = 0;
-    __builtin_memcpy(out + 16 * (long)k, &zero, sizeof(v16));  // invalid pixels read as zeros
     const int s = index[k];
-    if (s < 0 || sat[s] || sat[s + 1] || sat[s + src_width] || sat[s + src_width + 1]) continue;
+    if (s < 0 || sat[s] || sat[s + 1] || sat[s + src_width] || sat[s + src_width + 1]) {
+      __builtin_memcpy(out + 16 * (long)k, &zero, sizeof(v16));  // invalid pixels read as zeros
+      continue;
+    }
     const float* w = weight + 4 * k;
     typedef unsigned short u16v __attribute__((vector_size(32)));
     u16v q00, q01, q10, q11;
@@ -326,7 +328,10 @@ inline void remap_normalize_run16(const unsigned short* raw, int src_width, cons
     const float sum = hsum16(v);
     const v16 c = (v - sum * inv_n) * mask;
     const float ss = hsum16(c * c);
-    if (!(ss >= min_ss) || ss <= 0) continue;
+    if (!(ss >= min_ss) || ss <= 0) {
+      __builtin_memcpy(out + 16 * (long)k, &zero, sizeof(v16));
+      continue;
+    }
     const v16 o = c * (1.0f / __builtin_sqrtf(ss));
     __builtin_memcpy(out + 16 * (long)k, &o, sizeof(v16));
     valid[k] = 1;
