@@ -431,6 +431,10 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
       res.engine = std::string("fast-") + isa_name(isa);
     }
     res.timings_ms["zncc_subpixel_lr"] = ms_since(t);
+    if (opt.engine != "reference") {
+      res.timings_ms["zncc_search_cpu"] = m.search_cpu_ms;
+      res.timings_ms["subpixel_lr_cpu"] = m.post_cpu_ms;
+    }
     res.disparity_raw = m.disparity;
     res.score = m.score;
 

@@ -145,8 +145,10 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     b.col_d.assign(rs, 0);
     return b;
   });
+  std::vector<double> search_ns(H, 0), post_ns(H, 0);
   tbb::parallel_for(0, H, [&](int y) {
     RowBuffers& b = tls.local();
+    const auto t0 = std::chrono::steady_clock::now();
     // Every entry the kernel reads is rewritten for each row: padding stays zero (frames t >= T,
     // x outside the image) and biased out (-4) from the first use of the buffers. Invalid
     // pixels of the normalised stack are stored as zeros.
@@ -166,6 +168,8 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     kernel::RowArgs a{Ls.at(0, y), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
                       w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
     fn(a, nt, rs);
+    const auto t1 = std::chrono::steady_clock::now();
+    search_ns[y] = std::chrono::duration<double, std::nano>(t1 - t0).count();
     // Score threshold, left-right check and subpixel fit, exactly as the reference does.
     for (int x = 0; x < W; ++x) {
       if (!Ls.ok(x, y)) continue;
@@ -197,7 +201,12 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
       m.score(x, y) = s0;
       ++rc[y].matched;
     }
+    post_ns[y] = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t1).count();
   });
+  for (int y = 0; y < H; ++y) {
+    m.search_cpu_ms += search_ns[y] * 1e-6;
+    m.post_cpu_ms += post_ns[y] * 1e-6;
+  }
   detail::add_counts(rc, m);
   return m;
 }

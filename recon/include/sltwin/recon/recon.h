@@ -139,6 +139,9 @@ struct MatchResult {
   ImageF disparity;  // subpixel, NaN invalid (rectified left grid)
   ImageF score;
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
+  // Fast engine: CPU time (summed over threads) of the search proper and of the per-pixel
+  // score threshold, LR check and subpixel pass, which run fused row by row.
+  double search_cpu_ms = 0, post_cpu_ms = 0;
 };
 
 // Scalar reference full-search ZNCC with subpixel refinement and the left-right check.
