@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "sltwin/recon/zncc.h"
+#include "support/match_compare.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
 
@@ -49,19 +50,9 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
     ++paths;
     INFO("isa " << isa_name(isa));
     const MatchResult f = match_fast(L, R, dmin, dmax, opt, isa);
-    long either = 0, same = 0;
-    double worst_sub = 0;
-    for (std::size_t i = 0; i < ref.disparity.size(); ++i) {
-      const float a = ref.disparity.data[i], b = f.disparity.data[i];
-      if (!std::isfinite(a) && !std::isfinite(b)) continue;
-      ++either;
-      if (std::isfinite(a) && std::isfinite(b) && std::abs(a - b) < 0.5) {
-        ++same;
-        worst_sub = std::max(worst_sub, double(std::abs(a - b)));
-      }
-    }
-    CHECK(double(same) / double(either) >= 0.999);
-    CHECK(worst_sub <= 1e-3);
+    const auto agree = test::compare_disparities(ref.disparity, f.disparity);
+    CHECK(agree.same_fraction >= 0.999);
+    CHECK(agree.worst_subpixel <= 1e-3);
     CHECK(f.candidates == ref.candidates);
   }
   CHECK(paths >= 1);

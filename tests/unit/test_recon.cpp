@@ -8,6 +8,7 @@
 #include "../../recon/src/match_common.h"
 #include "sltwin/recon/recon.h"
 #include "sltwin/recon/zncc.h"
+#include "support/match_compare.h"
 
 using namespace sltwin;
 using namespace sltwin::recon;
@@ -141,19 +142,9 @@ TEST_CASE("fast engine equals the reference for 6, 15 and 24 frames on every ISA
       if (!isa_supported(isa)) continue;
       INFO(N << " frames, " << isa_name(isa));
       const MatchResult fm = match_fast(L, R, -40, 60, opt, isa);
-      long either = 0, same = 0;
-      double worst = 0;
-      for (std::size_t i = 0; i < ref.disparity.size(); ++i) {
-        const float a = ref.disparity.data[i], b = fm.disparity.data[i];
-        if (!std::isfinite(a) && !std::isfinite(b)) continue;
-        ++either;
-        if (std::isfinite(a) && std::isfinite(b) && std::abs(a - b) < 0.5) {
-          ++same;
-          worst = std::max(worst, double(std::abs(a - b)));
-        }
-      }
-      CHECK(double(same) / double(either) >= 0.999);
-      CHECK(worst <= 1e-3);
+      const auto agree = test::compare_disparities(ref.disparity, fm.disparity);
+      CHECK(agree.same_fraction >= 0.999);
+      CHECK(agree.worst_subpixel <= 1e-3);
     }
   }
 }
