@@ -1,7 +1,7 @@
 # The ZNCC row kernel is compiled once per instruction set; the choice is made at run time,
 # so one binary runs on any x86-64 CPU without -march=native.
 add_library(sltwin_recon_kernels OBJECT src/zncc_avx512.cpp src/zncc_avx2.cpp src/zncc_portable.cpp)
-set_source_files_properties(src/zncc_avx512.cpp PROPERTIES COMPILE_OPTIONS "-mavx512f;-mfma;-ffp-contract=fast")
+set_source_files_properties(src/zncc_avx512.cpp PROPERTIES COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mfma;-ffp-contract=fast")
 set_source_files_properties(src/zncc_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-ffp-contract=fast")
 set_source_files_properties(src/zncc_portable.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=fast")
 target_compile_options(sltwin_recon_kernels PRIVATE -O3)

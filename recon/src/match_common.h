@@ -12,13 +12,12 @@ namespace sltwin::recon::detail {
 
 
 
-// Rectify + normalise a run of pixels with the ISA's vector kernel (stacks of <= 16 frames).
-void remap_normalize_dispatch(Isa isa, const unsigned short* raw, int src_width, const int* index,
-                              const float* weight, const unsigned char* sat, int n, int frames,
-                              float min_ss, float* out, unsigned char* valid);
-// Raw row to time-major floats (16 per pixel) and saturation flags, with the ISA's kernel.
-void time_major_row_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int width, int max_dn,
-                             unsigned short* out, unsigned char* sat);
+// Rectify + normalise a run of pixels straight from the planar frames, with the ISA's kernel
+// (stacks of 9 to 16 frames).
+void remap_normalize_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int src_width,
+                              const int* index, const float* w00, const float* w01, const float* w10,
+                              const float* w11, const int* group_base, const unsigned short* group_perm, int n,
+                              int max_dn, float min_ss, float* out, unsigned char* valid);
 
 struct RowCounts {
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;

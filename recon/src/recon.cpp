@@ -106,7 +106,8 @@ RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d&
   lut.src_width = K.width;
   lut.src_height = K.height;
   lut.index.assign(std::size_t(out_w) * out_h, -1);
-  lut.weight.assign(std::size_t(out_w) * out_h * 4, 0.f);
+  const std::size_t n = std::size_t(out_w) * out_h;
+  lut.weight.assign(n * 4, 0.f);
   for (int y = 0; y < out_h; ++y)
     for (int x = 0; x < out_w; ++x) {
       const double sx = mx.at<float>(y, x), sy = my.at<float>(y, x);
@@ -115,11 +116,41 @@ RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d&
       const float fx = float(sx - x0), fy = float(sy - y0);
       const std::size_t i = std::size_t(y) * out_w + x;
       lut.index[i] = y0 * K.width + x0;
-      float* w = &lut.weight[4 * i];
+      float* w = &lut.weight[i];
       w[0] = (1 - fx) * (1 - fy);
-      w[1] = fx * (1 - fy);
-      w[2] = (1 - fx) * fy;
-      w[3] = fx * fy;
+      w[n] = fx * (1 - fy);
+      w[2 * n] = (1 - fx) * fy;
+      w[3 * n] = fx * fy;
+    }
+  // Vector groups: 16 pixels whose taps fit a window of 32 raw pixels over rows y and y + 1
+  // (the permutes pick from [row y | row y+1] for the top taps and [row y+1 | row y+2] for the
+  // bottom ones), and whose three-row window stays inside the raw frame.
+  const int gpr = lut.groups_per_row();
+  lut.group_base.assign(std::size_t(gpr) * out_h, -1);
+  lut.group_perm.assign(std::size_t(gpr) * out_h * 32, 0);
+  const long raw_len = long(K.width) * K.height;
+  for (int y = 0; y < out_h; ++y)
+    for (int g = 0; g < gpr; ++g) {
+      int xmin = 1 << 30, ymin = 1 << 30, xmax = -1, ymax = -1;
+      for (int j = 0; j < 16 && 16 * g + j < out_w; ++j) {
+        const int s = lut.index[std::size_t(y) * out_w + 16 * g + j];
+        if (s < 0) continue;
+        xmin = std::min(xmin, s % K.width), xmax = std::max(xmax, s % K.width);
+        ymin = std::min(ymin, s / K.width), ymax = std::max(ymax, s / K.width);
+      }
+      if (xmax < 0) continue;  // no valid pixel: the scalar path writes the zeros
+      const long base = long(ymin) * K.width + xmin;
+      if (ymax - ymin > 1 || xmax + 1 - xmin > 31 || base + 2L * K.width + 32 > raw_len) continue;
+      const std::size_t gi = std::size_t(y) * gpr + g;
+      lut.group_base[gi] = int(base);
+      unsigned short* perm = &lut.group_perm[gi * 32];
+      for (int j = 0; j < 16 && 16 * g + j < out_w; ++j) {
+        const int s = lut.index[std::size_t(y) * out_w + 16 * g + j];
+        if (s < 0) continue;
+        const int lane = (s / K.width - ymin) * 32 + (s % K.width - xmin);
+        perm[j] = (unsigned short)lane;
+        perm[16 + j] = (unsigned short)(lane + 1);
+      }
     }
   return lut;
 }
@@ -132,56 +163,52 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
 }
 
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                                  double min_modulation_dn, bool simd) {
+                                  double min_modulation_dn, bool simd, const std::string& isa) {
   NormalizedStack ns;
-  AlignedVector<unsigned short> scratch;
-  rectify_normalize_into(frames, max_dn, lut, min_modulation_dn, simd, ns, scratch);
+  rectify_normalize_into(frames, max_dn, lut, min_modulation_dn, simd, isa, ns);
   return ns;
 }
 
 void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                            double min_modulation_dn, bool simd, NormalizedStack& ns,
-                            AlignedVector<unsigned short>& rawu) {
+                            double min_modulation_dn, bool simd, const std::string& isa_name, NormalizedStack& ns) {
   const int N = int(frames.size());
   const int sw = lut.src_width, sh = lut.src_height;
   ns.width = lut.width;
   ns.height = lut.height;
   ns.frames = N;
   ns.stride = N <= 8 ? 8 : ((N + 15) / 16) * 16;
-  // One block of padding pixels past the end: the fast kernel reads whole lane blocks.
   const bool vec = simd && ns.stride == 16;
   const std::size_t n_px = std::size_t(ns.width) * ns.height;
-  // The vector path writes every pixel (zeros where invalid); the plain loop needs zeros first.
+  // One block of padding pixels past the end: the fast kernel reads whole lane blocks. The
+  // vector path writes every pixel (zeros where invalid); the plain loop needs zeros first.
   if (vec) {
     ns.data.resize((n_px + 16) * ns.stride);
     std::fill(ns.data.begin() + n_px * ns.stride, ns.data.end(), 0.f);
+    ns.valid.resize(n_px);
   } else {
     ns.data.assign((n_px + 16) * ns.stride, 0.f);
+    ns.valid.assign(n_px, 0);
   }
-  ns.valid.assign(n_px, 0);
-  // The raw frames, reshuffled to time-major (one stride-long run of DN per raw pixel), with a
-  // saturation flag per raw pixel: saturation in any frame invalidates the pixel.
-  const int ts = ns.stride;
-  AlignedVector<float> raw;
-  std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
   const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
   if (vec) {
-    rawu.resize(std::size_t(sw) * sh * ts);
-    const Isa isa = best_isa();
-    tbb::parallel_for(0, sh, [&](int y) {
-      const unsigned short* rows[16];
-      for (int t = 0; t < N; ++t) rows[t] = frames[t].row(y);
-      detail::time_major_row_dispatch(isa, rows, N, sw, max_dn, rawu.data() + std::size_t(y) * sw * ts,
-                                      sat.data() + std::size_t(y) * sw);
-    });
+    const Isa isa = parse_isa(isa_name);
+    std::vector<const unsigned short*> planes(N);
+    for (int t = 0; t < N; ++t) planes[t] = frames[t].data.data();
     tbb::parallel_for(0, ns.height, [&](int y) {
       const std::size_t i = std::size_t(y) * ns.width;
-      detail::remap_normalize_dispatch(isa, rawu.data(), sw, lut.index.data() + i, lut.weight.data() + 4 * i,
-                                       sat.data(), ns.width, N, min_ss, ns.data.data() + i * ts,
-                                       ns.valid.data() + i);
+      const std::size_t g = std::size_t(y) * lut.groups_per_row();
+      detail::remap_normalize_dispatch(isa, planes.data(), N, sw, lut.index.data() + i, lut.w(0) + i, lut.w(1) + i,
+                                       lut.w(2) + i, lut.w(3) + i, lut.group_base.data() + g,
+                                       lut.group_perm.data() + 32 * g, ns.width, max_dn, min_ss,
+                                       ns.data.data() + i * ns.stride, ns.valid.data() + i);
     });
     return;
   }
+  // The plain loop: the raw frames reshuffled to time-major floats, with a saturation flag per
+  // raw pixel (saturation in any frame invalidates the pixel).
+  const int ts = ns.stride;
+  AlignedVector<float> raw;
+  std::vector<unsigned char> sat(std::size_t(sw) * sh, 0);
   raw.assign(std::size_t(sw) * sh * ts, 0.f);
   tbb::parallel_for(0, sh, [&](int y) {
     for (int t = 0; t < N; ++t) {
@@ -199,7 +226,7 @@ void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, con
       const std::size_t i = std::size_t(y) * ns.width + x;
       const int s = lut.index[i];
       if (s < 0 || sat[s] || sat[s + 1] || sat[s + sw] || sat[s + sw + 1]) continue;
-      const float* w = &lut.weight[4 * i];
+      const float w[4] = {lut.w(0)[i], lut.w(1)[i], lut.w(2)[i], lut.w(3)[i]};
       const float* p00 = &raw[std::size_t(s) * ts];
       const float* p01 = p00 + ts;
       const float* p10 = p00 + std::size_t(sw) * ts;
@@ -236,11 +263,7 @@ ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& o
                        [&] { p.lut_right = make_remap_lut(calib.right, p.rect.R2, p.rect.P2, W, H); });
   const int rw = calib.left.width, rh = calib.left.height;
   const std::size_t n = std::size_t(rw) * rh;
-  p.raw_x0.assign(n, ReconPlan::kOutside);
-  p.raw_y0.assign(n, 0);
-  p.raw_fx.assign(n, 0.f);
-  p.raw_fy.assign(n, 0.f);
-  p.raw_znum.assign(n, 0.f);
+  p.raw_taps.assign(n, ReconPlan::RawTap{});
   const Eigen::Matrix3d H1 = p.rect.P1.leftCols<3>() * p.rect.R1;
   const Eigen::Matrix4d& Q = p.rect.Q;
   const Eigen::Matrix3d R1t = p.rect.R1.transpose();
@@ -253,11 +276,7 @@ ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& o
       // Keep pixels whose 2x2 support touches the rectified image (partial support is fine:
       // the interpolation renormalises over valid neighbours).
       if (x0 < -1 || y0 < -1 || x0 >= W || y0 >= H) continue;
-      p.raw_x0[i] = x0;
-      p.raw_y0[i] = y0;
-      p.raw_fx[i] = float(xr - x0);
-      p.raw_fy[i] = float(yr - y0);
-      p.raw_znum[i] = float(R1t(2, 0) * (xr + Q(0, 3)) + R1t(2, 1) * (yr + Q(1, 3)) + R1t(2, 2) * Q(2, 3));
+      p.raw_taps[i] = {x0, y0, float(xr - x0), float(yr - y0), float(R1t(2, 0) * (xr + Q(0, 3)) + R1t(2, 1) * (yr + Q(1, 3)) + R1t(2, 2) * Q(2, 3))};
     }
   });
   return p;
@@ -416,8 +435,8 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     NormalizedStack& L = work.left;
     NormalizedStack& R = work.right;
     tbb::parallel_invoke(
-        [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, L, work.raw_left); },
-        [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, R, work.raw_right); });
+        [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, opt.isa, L); },
+        [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, opt.isa, R); });
     res.timings_ms["rectify_normalize"] = ms_since(t);
 
     t = Clock::now();
@@ -444,32 +463,36 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
 
     t = Clock::now();
     // With Q = [1 0 0 -cx; 0 1 0 -cy; 0 0 0 f; 0 0 a b], a rectified pixel (x, y, d) is the point
-    // (x - cx, y - cy, f) / (a d + b); R1^T takes it to the left-camera frame. Written out so
-    // the per-pixel work is a handful of multiply-adds.
+    // (x - cx, y - cy, f) / (a d + b); R1^T takes it to the left-camera frame. Per row that is
+    // p = (A x + B_y) / (a d + b) with A the first column of R1^T: three multiply-adds, one
+    // reciprocal and three multiplies per pixel, in float (relative error ~1e-7, 0.1 um at 1 m).
     const Eigen::Matrix4d& Q = res.rect.Q;
     const Eigen::Matrix3d R1t = res.rect.R1.transpose();
-    const double qx = Q(0, 3), qy = Q(1, 3), qf = Q(2, 3), qa = Q(3, 2), qb = Q(3, 3);
-    auto to_left = [&](double x, double y, double d, Eigen::Vector3d& p) {
-      const double w = qa * d + qb;
-      if (!(w != 0)) return false;
-      p = R1t * (Eigen::Vector3d(x + qx, y + qy, qf) / w);
-      return p.z() > 0;
-    };
+    const float qa = float(Q(3, 2)), qb = float(Q(3, 3));
+    const Eigen::Vector3f A = R1t.col(0).cast<float>();
     res.X = ImageF(W, H, kNaN);
     res.Y = ImageF(W, H, kNaN);
     res.Z = ImageF(W, H, kNaN);
     std::vector<long> row_points(H, 0);
     tbb::parallel_for(0, H, [&](int y) {
+      const Eigen::Vector3f B =
+          (R1t * Eigen::Vector3d(Q(0, 3), y + Q(1, 3), Q(2, 3))).cast<float>();  // x = 0 term
       const float* drow = res.disparity.row(y);
+      float *xo = res.X.row(y), *yo = res.Y.row(y), *zo = res.Z.row(y);
+      long n = 0;
       for (int x = 0; x < W; ++x) {
         const float d = drow[x];
-        Eigen::Vector3d p;
-        if (!std::isfinite(d) || !to_left(x, y, d, p)) continue;
-        res.X(x, y) = float(p.x());
-        res.Y(x, y) = float(p.y());
-        res.Z(x, y) = float(p.z());
-        ++row_points[y];
+        const float w = qa * d + qb;
+        if (!(w != 0.f)) continue;  // NaN disparity or the plane at infinity
+        const float inv = 1.0f / w;
+        const float pz = (A.z() * float(x) + B.z()) * inv;
+        if (!(pz > 0.f)) continue;
+        xo[x] = (A.x() * float(x) + B.x()) * inv;
+        yo[x] = (A.y() * float(x) + B.y()) * inv;
+        zo[x] = pz;
+        ++n;
       }
+      row_points[y] = n;
     });
     long points = 0;
     for (long n : row_points) points += n;
@@ -478,35 +501,32 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     // of more than 1 px), and triangulate there.
     const int rw = calib.left.width, rh = calib.left.height;
     res.depth = ImageF(rw, rh, 0.f);
-    const float fa = float(qa), fb = float(qb);
+    const float fa = qa, fb = qb;
     tbb::parallel_for(0, rh, [&](int v) {
+      const ReconPlan::RawTap* taps = plan.raw_taps.data() + std::size_t(v) * rw;
+      float* out = res.depth.row(v);
       for (int u = 0; u < rw; ++u) {
-        const std::size_t i = std::size_t(v) * rw + u;
-        const int x0 = plan.raw_x0[i];
-        if (x0 == ReconPlan::kOutside) continue;
-        const int y0 = plan.raw_y0[i];
-        const float fx = plan.raw_fx[i], fy = plan.raw_fy[i];
+        const ReconPlan::RawTap& tp = taps[u];
+        if (tp.x0 == ReconPlan::kOutside) continue;
+        const int x0 = tp.x0, y0 = tp.y0;
+        const float fx = tp.fx, fy = tp.fy;
+        // The four neighbours, NaN outside the image; then the sums over the finite ones.
+        auto tap = [&](int xx, int yy) {
+          return unsigned(xx) < unsigned(W) && unsigned(yy) < unsigned(H) ? res.disparity(xx, yy) : kNaN;
+        };
+        const float d[4] = {tap(x0, y0), tap(x0 + 1, y0), tap(x0, y0 + 1), tap(x0 + 1, y0 + 1)};
+        const float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
         float wsum = 0, dsum = 0, dlo = 1e30f, dhi = -1e30f;
-        for (int j = 0; j < 2; ++j) {
-          const int yy = y0 + j;
-          if (yy < 0 || yy >= H) continue;
-          const float wy = j ? fy : 1 - fy;
-          const float* drow = res.disparity.row(yy);
-          for (int k = 0; k < 2; ++k) {
-            const int xx = x0 + k;
-            if (xx < 0 || xx >= W) continue;
-            const float d = drow[xx];
-            if (!std::isfinite(d)) continue;
-            const float w = (k ? fx : 1 - fx) * wy;
-            wsum += w;
-            dsum += w * d;
-            dlo = std::min(dlo, d);
-            dhi = std::max(dhi, d);
-          }
+        for (int k = 0; k < 4; ++k) {
+          const bool ok = std::isfinite(d[k]);
+          wsum += ok ? w[k] : 0.f;
+          dsum += ok ? w[k] * d[k] : 0.f;
+          dlo = ok ? std::min(dlo, d[k]) : dlo;
+          dhi = ok ? std::max(dhi, d[k]) : dhi;
         }
         if (wsum < 0.5f || dhi - dlo > 1.0f) continue;
-        const float z = plan.raw_znum[i] / (fa * (dsum / wsum) + fb);
-        if (z > 0) res.depth(u, v) = z;
+        const float z = tp.znum / (fa * (dsum / wsum) + fb);
+        if (z > 0) out[u] = z;
       }
     });
     res.timings_ms["reproject"] = ms_since(t);

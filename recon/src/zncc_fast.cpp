@@ -27,7 +27,9 @@ const char* isa_name(Isa isa) {
 bool isa_supported(Isa isa) {
 #if defined(__x86_64__) || defined(__i386__)
   __builtin_cpu_init();
-  if (isa == Isa::Avx512) return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("fma");
+  if (isa == Isa::Avx512)
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+           __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("fma");
   if (isa == Isa::Avx2) return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 #else
   if (isa != Isa::Portable) return false;
@@ -70,42 +72,23 @@ int lanes(Isa isa) {
 }
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-// Dot product of two padded temporal vectors (n a multiple of 4), in four-lane partial sums:
-// a short dependency chain instead of n serial adds (the reference sums serially).
-inline float dot(const float* a, const float* b, int n) {
-  typedef float v4 __attribute__((vector_size(16)));
-  v4 acc{};
-  for (int i = 0; i < n; i += 4) {
-    v4 x, y;
-    __builtin_memcpy(&x, a + i, sizeof x);
-    __builtin_memcpy(&y, b + i, sizeof y);
-    acc += x * y;
-  }
-  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
-}
-
 // Per-thread planar buffers for one row.
 struct RowBuffers {
   AlignedVector<float> Lbias, R, Rbias, best_s, col_s;
   AlignedVector<int> best_d, col_d;
+  std::vector<unsigned char> status;
+  std::vector<float> s3;
 };
 }  // namespace
 
-void detail::remap_normalize_dispatch(Isa isa, const unsigned short* raw, int src_width, const int* index,
-                                      const float* weight, const unsigned char* sat, int n, int frames,
-                                      float min_ss, float* out, unsigned char* valid) {
+void detail::remap_normalize_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int src_width,
+                                      const int* index, const float* w00, const float* w01, const float* w10,
+                                      const float* w11, const int* group_base, const unsigned short* group_perm,
+                                      int n, int max_dn, float min_ss, float* out, unsigned char* valid) {
   auto fn = isa == Isa::Avx512 ? kernel::remap_normalize_avx512
             : isa == Isa::Avx2 ? kernel::remap_normalize_avx2
                                : kernel::remap_normalize_portable;
-  fn(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid);
-}
-
-void detail::time_major_row_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int width,
-                                     int max_dn, unsigned short* out, unsigned char* sat) {
-  auto fn = isa == Isa::Avx512 ? kernel::time_major_row16_avx512
-            : isa == Isa::Avx2 ? kernel::time_major_row16_avx2
-                               : kernel::time_major_row16_portable;
-  fn(frames, n_frames, width, max_dn, out, sat);
+  fn(frames, n_frames, src_width, index, w00, w01, w10, w11, group_base, group_perm, n, max_dn, min_ss, out, valid);
 }
 
 MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int d_min, int d_max,
@@ -117,6 +100,9 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
   if (nt != 8 && nt != 16 && nt != 32) throw std::logic_error("normalised stack stride must be 8, 16 or 32");
   const int LN = lanes(isa);
   const RowFn fn = row_fn(isa);
+  auto post = isa == Isa::Avx512 ? kernel::post_row_avx512
+              : isa == Isa::Avx2 ? kernel::post_row_avx2
+                                 : kernel::post_row_portable;
   auto tr = isa == Isa::Avx512 ? kernel::transpose16_avx512
             : isa == Isa::Avx2 ? kernel::transpose16_avx2
                                : kernel::transpose16_portable;
@@ -143,6 +129,8 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     b.best_d.assign(w_pad, 0);
     b.col_s.assign(rs, -2.f);
     b.col_d.assign(rs, 0);
+    b.status.assign(W, 0);
+    b.s3.assign(3 * std::size_t(W), 0.f);
     return b;
   });
   std::vector<double> search_ns(H, 0), post_ns(H, 0);
@@ -170,36 +158,32 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     fn(a, nt, rs);
     const auto t1 = std::chrono::steady_clock::now();
     search_ns[y] = std::chrono::duration<double, std::nano>(t1 - t0).count();
-    // Score threshold, left-right check and subpixel fit, exactly as the reference does.
+    // Score threshold, left-right check and the three scores around each peak, on the ISA's
+    // vectors; then the counts and the subpixel fit, exactly as the reference applies them.
+    const std::size_t row0 = std::size_t(y) * W;
+    kernel::PostArgs pa{Ls.at(0, y), Rs.at(0, y), Ls.valid.data() + row0, Rs.valid.data() + row0,
+                        W, d_min, d_max, r_off, opt.lr_max_diff_px, float(opt.min_score),
+                        b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data(),
+                        b.status.data(), b.s3.data()};
+    post(pa, nt);
+    float* disp = m.disparity.row(y);
+    float* score = m.score.row(y);
+    detail::RowCounts& c = rc[y];
     for (int x = 0; x < W; ++x) {
-      if (!Ls.ok(x, y)) continue;
-      ++rc[y].candidates;
-      const float s = b.best_s[x];
-      if (!(s > -2.f)) continue;
-      const int d = b.best_d[x];
-      if (s < opt.min_score) {
-        ++rc[y].low_score;
-        continue;
+      switch (b.status[x]) {
+        case kernel::kPostInvalid: continue;
+        case kernel::kPostNone: break;
+        case kernel::kPostLow: ++c.low_score; break;
+        case kernel::kPostLr: ++c.lr_rejected; break;
+        case kernel::kPostEdge: ++c.edge; break;
+        default: {
+          const float* s3 = b.s3.data() + 3 * x;
+          disp[x] = float(b.best_d[x] + detail::subpixel_offset(opt.subpixel, s3[0], s3[1], s3[2]));
+          score[x] = s3[1];
+          ++c.matched;
+        }
       }
-      const int xr = x - d;
-      if (!(b.col_s[r_off + xr] > -2.f) || std::abs(b.col_d[r_off + xr] - d) > opt.lr_max_diff_px) {
-        ++rc[y].lr_rejected;
-        continue;
-      }
-      float sn[2] = {kNaN, kNaN};
-      for (int k = 0; k < 2; ++k) {
-        const int dd = d + (k ? 1 : -1), xb = x - dd;
-        if (dd < d_min || dd > d_max || xb < 0 || xb >= W || !Rs.ok(xb, y)) continue;
-        sn[k] = dot(Ls.at(x, y), Rs.at(xb, y), Ls.stride);
-      }
-      if (!std::isfinite(sn[0]) || !std::isfinite(sn[1])) {
-        ++rc[y].edge;
-        continue;
-      }
-      const float s0 = dot(Ls.at(x, y), Rs.at(xr, y), Ls.stride);
-      m.disparity(x, y) = float(d + detail::subpixel_offset(opt.subpixel, sn[0], s0, sn[1]));
-      m.score(x, y) = s0;
-      ++rc[y].matched;
+      ++c.candidates;
     }
     post_ns[y] = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t1).count();
   });

@@ -10,6 +10,9 @@
 // pass, so the score matrix is never written. Disparities are visited in strides of LANES so
 // that consecutive column updates touch disjoint memory (no store-to-load forwarding stalls).
 #pragma once
+#if defined(__AVX512BW__)
+#include <immintrin.h>  // always-inline intrinsics only: no out-of-line symbols
+#endif
 
 #define SLTWIN_ARGS(...) __VA_ARGS__
 
@@ -41,6 +44,25 @@ struct RowArgs {
   int* best_d;
   float* col_s;        // col_s[r_off + xr], initialised to -2
   int* col_d;
+};
+
+// The per-pixel pass after the search of one row: score threshold, left-right check and the
+// scores at d-1, d, d+1 for the subpixel fit. Status codes per left pixel (kPost*) and the
+// three scores where the status is kPostOk; the caller counts and fits.
+enum : unsigned char { kPostInvalid, kPostNone, kPostLow, kPostLr, kPostEdge, kPostOk };
+struct PostArgs {
+  const float* L;             // left row, pixel-major, stride NT
+  const float* R;             // right row, pixel-major, stride NT
+  const unsigned char* lok;   // [W] valid left pixels
+  const unsigned char* rok;   // [W] valid right pixels
+  int W, d_min, d_max, r_off, lr_max;
+  float min_score;
+  const float* best_s;
+  const int* best_d;
+  const float* col_s;         // col_s[r_off + xr]
+  const int* col_d;
+  unsigned char* status;      // [W]
+  float* s3;                  // [3 W]: scores at d-1, d, d+1
 };
 
 // Everything below has internal linkage: each ISA's translation unit keeps its own copy, so
@@ -243,98 +265,211 @@ inline void transpose16(const float* src, float* dst, long dst_stride) {
   for (int t = 0; t < 16; ++t) __builtin_memcpy(dst + t * dst_stride, &r[t], sizeof(v));
 }
 
-// Reshuffles one raw row of up to 16 frames to time-major DN (16 per pixel, zero padded):
-// 16 pixels at a time, loaded as 16 frame vectors and transposed in registers.
-// sat[x] is set where any frame reaches max_dn. The tail (width % 16) is done per pixel.
-inline void time_major_row16(const unsigned short* const* frames, int n_frames, int width, int max_dn,
-                             unsigned short* out, unsigned char* sat) {
-  typedef Vec<16>::f v16;
-  typedef unsigned short u16v __attribute__((vector_size(32)));
-  int x = 0;
-  alignas(64) float block[256];
-  alignas(64) float tblock[256];
-  for (; x + 16 <= width; x += 16) {
-    u16v mx{};
-    for (int t = 0; t < 16; ++t) {
-      v16 f{};
-      if (t < n_frames) {
-        u16v u;
-        __builtin_memcpy(&u, frames[t] + x, sizeof(u));
-        mx = u > mx ? u : mx;
-        f = __builtin_convertvector(u, v16);
+// Sum of the lanes of a 4-, 8- or 16-lane vector by halving (a short dependency chain).
+inline float hsum(Vec<4>::f v) { return (v[0] + v[2]) + (v[1] + v[3]); }
+inline float hsum(Vec<8>::f v) {
+  return hsum(Vec<4>::f(__builtin_shufflevector(v, v, 0, 1, 2, 3) + __builtin_shufflevector(v, v, 4, 5, 6, 7)));
+}
+inline float hsum(Vec<16>::f v) {
+  return hsum(Vec<8>::f(__builtin_shufflevector(v, v, 0, 1, 2, 3, 4, 5, 6, 7) +
+                        __builtin_shufflevector(v, v, 8, 9, 10, 11, 12, 13, 14, 15)));
+}
+
+// One rectified pixel from the planar raw frames (up to 16), scalar: the bilinear blend of its
+// 2x2 taps per frame, the temporal mean (frames summed in order), centring, the sum of squares;
+// saturation in any frame of any tap, or a modulation below min_ss, gives zeros and invalid.
+inline void remap_normalize_pixel(const unsigned short* const* frames, int n_frames, int src_width, int s,
+                                  const float (&w)[4], int max_dn, float min_ss, float* out, unsigned char* valid) {
+  float v[16] = {};
+  float sum = 0;
+  int mx = 0;
+  if (s >= 0) {
+    for (int t = 0; t < n_frames; ++t) {
+      const unsigned short* f = frames[t] + s;
+      const int q00 = f[0], q01 = f[1], q10 = f[src_width], q11 = f[src_width + 1];
+      const int m0 = q00 > q01 ? q00 : q01, m1 = q10 > q11 ? q10 : q11;
+      mx = m0 > mx ? m0 : mx;
+      mx = m1 > mx ? m1 : mx;
+      v[t] = w[0] * float(q00) + w[1] * float(q01) + w[2] * float(q10) + w[3] * float(q11);
+      sum += v[t];
+    }
+  }
+  const float mean = sum / float(n_frames);
+  float ss = 0;
+  for (int t = 0; t < n_frames; ++t) {
+    v[t] -= mean;
+    ss += v[t] * v[t];
+  }
+  const bool ok = s >= 0 && mx < max_dn && ss >= min_ss && ss > 0;
+  const float inv = ok ? 1.0f / __builtin_sqrtf(ss) : 0.f;
+  for (int t = 0; t < 16; ++t) out[t] = t < n_frames ? v[t] * inv : 0.f;
+  *valid = ok;
+}
+
+// Rectification and temporal normalisation of one rectified row straight from the planar raw
+// frames (up to 16), writing the pixel-major output (16 floats per pixel) and validity.
+// Groups of 16 output pixels whose taps lie in two adjacent raw rows and a 32-pixel window
+// (the table's group_base >= 0; nearly all of them) run on 16-lane vectors: per frame three
+// 32-pixel row loads and two two-source 16-bit permutes fetch all four taps of all 16 pixels
+// (lanes 0-15 the left taps, 16-31 the right ones), then blend, mean, centring and norm run
+// lane-wise and a register transpose writes the pixel-major output. Other groups, and ISAs
+// without 16-bit permutes, use the scalar pixel path, which computes the same expressions.
+template <int LANES>
+inline void remap_normalize_row(const unsigned short* const* frames, int n_frames, int src_width, const int* index,
+                                const float* w00, const float* w01, const float* w10, const float* w11,
+                                const int* group_base, const unsigned short* group_perm, int n, int max_dn,
+                                float min_ss, float* out, unsigned char* valid) {
+  for (int k0 = 0, g = 0; k0 < n; k0 += 16, ++g) {
+    const int m_lanes = n - k0 < 16 ? n - k0 : 16;
+#if defined(__AVX512BW__)
+    if constexpr (LANES == 16) {
+      const int base = group_base[g];
+      if (base >= 0) {
+        typedef Vec<16>::f vf;
+        typedef Vec<16>::i vi;
+        typedef unsigned short u32x16 __attribute__((vector_size(64)));
+        typedef unsigned short u16x16 __attribute__((vector_size(32)));
+        const vf zero{};
+        vf a0 = zero, a1 = zero, a2 = zero, a3 = zero;
+        vi idx{};
+        if (m_lanes == 16) {
+          __builtin_memcpy(&a0, w00 + k0, sizeof a0);
+          __builtin_memcpy(&a1, w01 + k0, sizeof a1);
+          __builtin_memcpy(&a2, w10 + k0, sizeof a2);
+          __builtin_memcpy(&a3, w11 + k0, sizeof a3);
+          __builtin_memcpy(&idx, index + k0, sizeof idx);
+        } else {
+          idx -= 1;
+          for (int j = 0; j < m_lanes; ++j) {
+            a0[j] = w00[k0 + j];
+            a1[j] = w01[k0 + j];
+            a2[j] = w10[k0 + j];
+            a3[j] = w11[k0 + j];
+            idx[j] = index[k0 + j];
+          }
+        }
+        u32x16 perm;
+        __builtin_memcpy(&perm, group_perm + 32 * long(g), sizeof perm);
+        u32x16 mx{};
+        vf v[16];
+        vf sum = zero;
+        for (int t = 0; t < n_frames; ++t) {
+          const unsigned short* f = frames[t] + base;
+          // The raw row the next rectified row adds (rows are taken in order by each thread).
+          __builtin_prefetch(f + 3 * src_width + 32);
+          u32x16 A, B, C;
+          __builtin_memcpy(&A, f, sizeof A);
+          __builtin_memcpy(&B, f + src_width, sizeof B);
+          __builtin_memcpy(&C, f + 2 * src_width, sizeof C);
+          const u32x16 top = __builtin_shuffle(A, B, perm);  // (x0, y0) | (x0 + 1, y0)
+          const u32x16 bot = __builtin_shuffle(B, C, perm);  // (x0, y0 + 1) | (x0 + 1, y0 + 1)
+          mx = top > mx ? top : mx;
+          mx = bot > mx ? bot : mx;
+          // Zero-extend each 16-pixel half to 32 bits and convert (one instruction each way).
+          const __m512i T = (__m512i)top, Bt = (__m512i)bot;
+          const vf p00 = (vf)_mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(_mm512_castsi512_si256(T)));
+          const vf p01 = (vf)_mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(_mm512_extracti64x4_epi64(T, 1)));
+          const vf p10 = (vf)_mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(_mm512_castsi512_si256(Bt)));
+          const vf p11 = (vf)_mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(_mm512_extracti64x4_epi64(Bt, 1)));
+          v[t] = a0 * p00 + a1 * p01 + a2 * p10 + a3 * p11;
+          sum += v[t];
+        }
+        const u16x16 mlo = __builtin_shufflevector(mx, mx, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        const u16x16 mhi =
+            __builtin_shufflevector(mx, mx, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31);
+        const vi m32 = __builtin_convertvector(mlo > mhi ? mlo : mhi, vi);
+        const vf mean = sum / float(n_frames);
+        vf ss = zero;
+        for (int t = 0; t < n_frames; ++t) {
+          v[t] -= mean;
+          ss += v[t] * v[t];
+        }
+        const vi ok = (idx >= 0) & (m32 < max_dn) & (ss >= min_ss) & (ss > zero);
+        vf root;
+        for (int j = 0; j < 16; ++j) root[j] = __builtin_sqrtf(ss[j]);
+        const vf inv = ok ? (zero + 1.0f) / root : zero;
+        alignas(64) float block[16][16];
+        for (int t = 0; t < 16; ++t) {
+          const vf o = t < n_frames ? v[t] * inv : zero;
+          __builtin_memcpy(block[t], &o, sizeof o);
+        }
+        float* dst = out + 16 * long(k0);
+        if (m_lanes == 16) {
+          alignas(64) float tb[16][16];
+          transpose16(&block[0][0], &tb[0][0], 16);
+          for (int j = 0; j < 16; ++j) _mm512_stream_ps(dst + 16 * j, _mm512_load_ps(tb[j]));
+        } else {
+          alignas(64) float tb[16][16];
+          transpose16(&block[0][0], &tb[0][0], 16);
+          __builtin_memcpy(dst, tb, sizeof(float) * 16 * m_lanes);
+        }
+        for (int j = 0; j < m_lanes; ++j) valid[k0 + j] = ok[j] != 0;
+        continue;
       }
-      __builtin_memcpy(block + 16 * t, &f, sizeof(f));
     }
-    transpose16(block, tblock, 16);
-    for (int j = 0; j < 16; ++j) {
-      v16 f;
-      __builtin_memcpy(&f, tblock + 16 * j, sizeof(f));
-      const u16v u = __builtin_convertvector(f, u16v);
-      __builtin_memcpy(out + 16 * (long)(x + j), &u, sizeof(u));
-      sat[x + j] = mx[j] >= max_dn;
+#else
+    (void)group_base;
+    (void)group_perm;
+#endif
+    for (int j = 0; j < m_lanes; ++j) {
+      const int k = k0 + j;
+      const float w[4] = {w00[k], w01[k], w10[k], w11[k]};
+      remap_normalize_pixel(frames, n_frames, src_width, index[k], w, max_dn, min_ss, out + 16 * long(k), valid + k);
     }
-  }
-  for (; x < width; ++x) {
-    bool s = false;
-    for (int t = 0; t < 16; ++t) {
-      const unsigned short v = t < n_frames ? frames[t][x] : 0;
-      out[16 * (long)x + t] = v;
-      s = s || (t < n_frames && v >= max_dn);
-    }
-    sat[x] = s;
   }
 }
 
-// Rectification and temporal normalisation of one run of rectified pixels, for stacks of up
-// to 16 frames. raw holds the raw frames time-major (16 DN per raw pixel, zero padded); each output pixel blends its 2x2 source runs with the look-up table's
-// weights, subtracts the temporal mean and divides by the norm, all on 16-lane vectors.
-// Sum of the 16 lanes by halving (a short dependency chain instead of 16 serial adds).
-inline float hsum16(Vec<16>::f v) {
-  typedef float v8 __attribute__((vector_size(32)));
-  typedef float v4 __attribute__((vector_size(16)));
-  const v8 a = __builtin_shufflevector(v, v, 0, 1, 2, 3, 4, 5, 6, 7) +
-               __builtin_shufflevector(v, v, 8, 9, 10, 11, 12, 13, 14, 15);
-  const v4 b = __builtin_shufflevector(a, a, 0, 1, 2, 3) + __builtin_shufflevector(a, a, 4, 5, 6, 7);
-  return (b[0] + b[2]) + (b[1] + b[3]);
+// Dot products of one left vector with three right vectors (NT floats each), on LANES-wide
+// vectors with the partial sums reduced at the end.
+template <int LANES, int NT>
+inline void dot3(const float* l, const float* r0, const float* r1, const float* r2, float* out) {
+  typedef typename Vec<LANES>::f vf;
+  constexpr int C = NT < LANES ? NT : LANES;  // chunk: NT is 8, 16 or 32; LANES 4, 8 or 16
+  typedef typename Vec<C>::f vc;
+  vc a0{}, a1{}, a2{};
+  for (int t = 0; t < NT; t += C) {
+    vc x, y0, y1, y2;
+    __builtin_memcpy(&x, l + t, sizeof x);
+    __builtin_memcpy(&y0, r0 + t, sizeof x);
+    __builtin_memcpy(&y1, r1 + t, sizeof x);
+    __builtin_memcpy(&y2, r2 + t, sizeof x);
+    a0 += x * y0;
+    a1 += x * y1;
+    a2 += x * y2;
+  }
+  (void)sizeof(vf);
+  out[0] = hsum(a0);
+  out[1] = hsum(a1);
+  out[2] = hsum(a2);
 }
 
-inline void remap_normalize_run16(const unsigned short* raw, int src_width, const int* index, const float* weight,
-                                  const unsigned char* sat, int n, int frames, float min_ss, float* out,
-                                  unsigned char* valid) {
-  typedef Vec<16>::f v16;
-  typedef Vec<16>::i i16;
-  i16 lane;
-  for (int t = 0; t < 16; ++t) lane[t] = t;
-  const v16 zero{};
-  const v16 mask = (lane < frames) ? zero + 1.0f : zero;
-  const float inv_n = 1.0f / float(frames);
-  for (int k = 0; k < n; ++k) {
-    valid[k] = 0;
-    const int s = index[k];
-    if (s < 0 || sat[s] || sat[s + 1] || sat[s + src_width] || sat[s + src_width + 1]) {
-      __builtin_memcpy(out + 16 * (long)k, &zero, sizeof(v16));  // invalid pixels read as zeros
-      continue;
+template <int LANES, int NT>
+inline void post_row(const PostArgs& a) {
+  for (int x = 0; x < a.W; ++x) {
+    unsigned char st;
+    if (!a.lok[x]) {
+      st = kPostInvalid;
+    } else {
+      const float s = a.best_s[x];
+      const int d = a.best_d[x];
+      const int xr = x - d;
+      if (!(s > -2.f)) {
+        st = kPostNone;
+      } else if (s < a.min_score) {
+        st = kPostLow;
+      } else if (!(a.col_s[a.r_off + xr] > -2.f) || a.col_d[a.r_off + xr] - d > a.lr_max ||
+                 d - a.col_d[a.r_off + xr] > a.lr_max) {
+        st = kPostLr;
+      } else if (d - 1 < a.d_min || d + 1 > a.d_max || xr - 1 < 0 || xr + 1 >= a.W || !a.rok[xr - 1] ||
+                 !a.rok[xr + 1]) {
+        st = kPostEdge;  // d-1 is right pixel xr+1, d+1 is xr-1
+      } else {
+        st = kPostOk;
+        dot3<LANES, NT>(a.L + long(x) * NT, a.R + long(xr + 1) * NT, a.R + long(xr) * NT, a.R + long(xr - 1) * NT,
+                        a.s3 + 3 * x);
+      }
     }
-    const float* w = weight + 4 * k;
-    typedef unsigned short u16v __attribute__((vector_size(32)));
-    u16v q00, q01, q10, q11;
-    __builtin_memcpy(&q00, raw + 16 * (long)s, sizeof(u16v));
-    __builtin_memcpy(&q01, raw + 16 * (long)(s + 1), sizeof(u16v));
-    __builtin_memcpy(&q10, raw + 16 * (long)(s + src_width), sizeof(u16v));
-    __builtin_memcpy(&q11, raw + 16 * (long)(s + src_width + 1), sizeof(u16v));
-    const v16 p00 = __builtin_convertvector(q00, v16), p01 = __builtin_convertvector(q01, v16);
-    const v16 p10 = __builtin_convertvector(q10, v16), p11 = __builtin_convertvector(q11, v16);
-    const v16 v = w[0] * p00 + w[1] * p01 + w[2] * p10 + w[3] * p11;
-    const float sum = hsum16(v);
-    const v16 c = (v - sum * inv_n) * mask;
-    const float ss = hsum16(c * c);
-    if (!(ss >= min_ss) || ss <= 0) {
-      __builtin_memcpy(out + 16 * (long)k, &zero, sizeof(v16));
-      continue;
-    }
-    const v16 o = c * (1.0f / __builtin_sqrtf(ss));
-    __builtin_memcpy(out + 16 * (long)k, &o, sizeof(v16));
-    valid[k] = 1;
+    a.status[x] = st;
   }
 }
 
@@ -363,14 +498,14 @@ inline float fma_peak_loop(long iters, float seed) {
 #define SLTWIN_ZNCC_DECLARE(SUFFIX)                                                        \
   namespace sltwin::recon::kernel {                                                        \
   void zncc_row_##SUFFIX(const RowArgs& a, int nt, int rs);                                \
+  void post_row_##SUFFIX(const PostArgs& a, int nt);                                       \
   float fma_peak_##SUFFIX(long iters, float seed);                                         \
   int lanes_##SUFFIX();                                                                    \
-  void remap_normalize_##SUFFIX(const unsigned short* raw, int src_width, const int* index, const float* weight, \
-                                const unsigned char* sat, int n, int frames, float min_ss, float* out, \
-                                unsigned char* valid);                                     \
+  void remap_normalize_##SUFFIX(const unsigned short* const* frames, int n_frames, int src_width, const int* index, \
+                                const float* w00, const float* w01, const float* w10, const float* w11,           \
+                                const int* group_base, const unsigned short* group_perm, int n, int max_dn,        \
+                                float min_ss, float* out, unsigned char* valid);             \
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride);               \
-  void time_major_row16_##SUFFIX(const unsigned short* const* frames, int n_frames, int width, int max_dn, \
-                                 unsigned short* out, unsigned char* sat);                          \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
@@ -386,19 +521,22 @@ inline float fma_peak_loop(long iters, float seed) {
     else if (nt == 16) row_nt_##SUFFIX<16>(a, rs);                                         \
     else row_nt_##SUFFIX<32>(a, rs);                                                       \
   }                                                                                        \
+  void post_row_##SUFFIX(const PostArgs& a, int nt) {                                      \
+    if (nt == 8) post_row<LANES, 8>(a);                                                    \
+    else if (nt == 16) post_row<LANES, 16>(a);                                             \
+    else post_row<LANES, 32>(a);                                                           \
+  }                                                                                        \
   float fma_peak_##SUFFIX(long iters, float seed) { return fma_peak_loop<LANES>(iters, seed); } \
   int lanes_##SUFFIX() { return LANES; }                                                   \
-  void remap_normalize_##SUFFIX(const unsigned short* raw, int src_width, const int* index, const float* weight, \
-                                const unsigned char* sat, int n, int frames, float min_ss, float* out, \
-                                unsigned char* valid) {                                    \
-    remap_normalize_run16(raw, src_width, index, weight, sat, n, frames, min_ss, out, valid); \
+  void remap_normalize_##SUFFIX(const unsigned short* const* frames, int n_frames, int src_width, const int* index, \
+                                const float* w00, const float* w01, const float* w10, const float* w11,           \
+                                const int* group_base, const unsigned short* group_perm, int n, int max_dn,        \
+                                float min_ss, float* out, unsigned char* valid) {            \
+    remap_normalize_row<LANES>(frames, n_frames, src_width, index, w00, w01, w10, w11, group_base, group_perm, n, \
+                               max_dn, min_ss, out, valid);                                \
   }                                                                                        \
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride) {              \
     transpose16(src, dst, dst_stride);                                                     \
-  }                                                                                        \
-  void time_major_row16_##SUFFIX(const unsigned short* const* frames, int n_frames, int width, int max_dn, \
-                                 unsigned short* out, unsigned char* sat) {                         \
-    time_major_row16(frames, n_frames, width, max_dn, out, sat);                           \
   }                                                                                        \
   }
 

@@ -25,11 +25,19 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
                                               rect.height, opt.min_modulation_dn);
   const NormalizedStack R = rectify_normalize(r.right, max_dn, r.calib.right, rect.R2, rect.P2, rect.width,
                                               rect.height, opt.min_modulation_dn);
-  // The vectorised rectify+normalise equals the plain loop.
-  {
-    const RemapLut lut = make_remap_lut(r.calib.left, rect.R1, rect.P1, rect.width, rect.height);
-    const NormalizedStack a = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, true);
-    const NormalizedStack b = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, false);
+  // The vectorised rectify+normalise equals the plain loop on every ISA path (on AVX-512 both
+  // its 16-pixel permute groups and its scalar fallback run: the table has both kinds).
+  const RemapLut lut = make_remap_lut(r.calib.left, rect.R1, rect.P1, rect.width, rect.height);
+  long vector_groups = 0;
+  for (int b : lut.group_base) vector_groups += b >= 0;
+  CHECK(vector_groups > long(lut.group_base.size()) * 9 / 10);
+  CHECK(vector_groups < long(lut.group_base.size()));
+  const NormalizedStack plain = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, false);
+  for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+    if (!isa_supported(isa)) continue;
+    INFO("rectify+normalise isa " << isa_name(isa));
+    const NormalizedStack a = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, true, isa_name(isa));
+    const NormalizedStack& b = plain;
     REQUIRE(a.valid.size() == b.valid.size());
     long differ = 0;
     for (std::size_t i = 0; i < a.valid.size(); ++i) differ += a.valid[i] != b.valid[i];
@@ -38,6 +46,24 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
     for (std::size_t i = 0; i < a.data.size(); ++i)
       if (a.valid[i / a.stride] && b.valid[i / b.stride]) worst = std::max(worst, double(std::abs(a.data[i] - b.data[i])));
     CHECK(worst < 1e-5);
+  }
+  // Saturation in one frame invalidates every rectified pixel that reads the block, on every path.
+  {
+    std::vector<ImageU16> sat = r.left;
+    for (int y = 200; y < 220; ++y)
+      for (int x = 240; x < 260; ++x) sat[3](x, y) = (unsigned short)max_dn;
+    const NormalizedStack p = rectify_normalize(sat, max_dn, lut, opt.min_modulation_dn, false);
+    long lost = 0;
+    for (std::size_t i = 0; i < p.valid.size(); ++i) lost += plain.valid[i] && !p.valid[i];
+    CHECK(lost >= 300);  // about the 20 x 20 block, less its own invalid pixels
+    for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+      if (!isa_supported(isa)) continue;
+      INFO("saturation, isa " << isa_name(isa));
+      const NormalizedStack a = rectify_normalize(sat, max_dn, lut, opt.min_modulation_dn, true, isa_name(isa));
+      long differ = 0;
+      for (std::size_t i = 0; i < a.valid.size(); ++i) differ += a.valid[i] != p.valid[i];
+      CHECK(differ <= long(a.valid.size() / 100000));
+    }
   }
   const MatchResult ref = match_reference(L, R, dmin, dmax, opt);
   REQUIRE(ref.matched > 100000);

@@ -99,20 +99,29 @@ struct RemapLut {
   int width = 0, height = 0;          // rectified size
   int src_width = 0, src_height = 0;  // raw size
   std::vector<int> index;
-  std::vector<float> weight;  // 4 per pixel: (x0,y0) (x0+1,y0) (x0,y0+1) (x0+1,y0+1)
+  // Bilinear weights as four planes of width * height: (x0,y0) (x0+1,y0) (x0,y0+1) (x0+1,y0+1).
+  std::vector<float> weight;
+  const float* w(int k) const { return weight.data() + std::size_t(k) * width * height; }
+  // Per group of 16 rectified pixels of a row (groups_per_row() per row): the raw index of the
+  // top-left of a 32-pixel window over two rows (rows y and y + 1 of it hold the top and bottom
+  // taps) and 32 16-bit permute lanes into [row y | row y+1] of that window (0-15: left taps,
+  // 16-31: right taps). group_base is -1 where the taps do not fit one window.
+  std::vector<int> group_base;
+  std::vector<unsigned short> group_perm;
+  int groups_per_row() const { return (width + 15) / 16; }
 };
 RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
                         const Eigen::Matrix<double, 3, 4>& P, int out_w, int out_h);
 
 // Rectifies one camera's frames through the table and normalises them (temporal mean and
-// norm per pixel) in one pass, writing the time-major layout directly. With simd (and at most
-// 16 frames) the per-pixel work runs on 16-lane vectors of the best ISA; otherwise a plain loop.
+// norm per pixel) in one pass, writing the time-major layout directly. With simd (and 9 to 16
+// frames) the work runs on vectors of the ISA named by `isa` (auto, avx512, avx2, portable),
+// gathering straight from the planar frames; otherwise a plain loop.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                                  double min_modulation_dn, bool simd = true);
+                                  double min_modulation_dn, bool simd = true, const std::string& isa = "auto");
 // The same into existing storage (capacity is reused: no allocation for a stack of the same size).
 void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                            double min_modulation_dn, bool simd, NormalizedStack& out,
-                            AlignedVector<unsigned short>& scratch);
+                            double min_modulation_dn, bool simd, const std::string& isa, NormalizedStack& out);
 // The same, building the table first.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
                                   const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
@@ -130,8 +139,11 @@ struct ReconPlan {
   // kOutside when the 2x2 support misses the image), the bilinear fractions, and z_num, with
   // z = z_num / (Q32 d + Q33) the depth in the left-camera frame for a rectified disparity d.
   static constexpr int kOutside = -0x40000000;
-  std::vector<int> raw_x0, raw_y0;
-  std::vector<float> raw_fx, raw_fy, raw_znum;
+  struct RawTap {
+    int x0 = kOutside, y0 = 0;
+    float fx = 0, fy = 0, znum = 0;
+  };
+  std::vector<RawTap> raw_taps;  // raw row-major
 };
 ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt);
 
@@ -156,7 +168,6 @@ ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& cali
 // Buffers of the pipeline kept between stacks of one camera (a live or replay loop holds one).
 struct ReconWorkspace {
   NormalizedStack left, right;
-  AlignedVector<unsigned short> raw_left, raw_right;
 };
 ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt,
                         ReconWorkspace* workspace = nullptr);
