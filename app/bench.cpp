@@ -57,18 +57,34 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   // Reset the peak resident set, so what follows measures the pipeline and the stack it reads.
   { std::ofstream("/proc/self/clear_refs") << "5"; }
   const double rss_before_mb = status_kb("VmRSS:") / 1024.0;
-  std::vector<double> total;
-  std::map<std::string, std::vector<double>> stages;
-  recon::ReconResult last;
-  for (int i = -2; i < repeats; ++i) {  // two warm-up runs
-    const auto t0 = std::chrono::steady_clock::now();
-    last = recon::reconstruct(stack, plan, opt, &ws);
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    if (i < 0) continue;
-    total.push_back(ms);
-    for (auto it = last.timings_ms.begin(); it != last.timings_ms.end(); ++it)
-      stages[it.key()].push_back(it.value().get<double>());
-  }
+  // Timed runs of one configuration: total wall times and the median of each stage timing.
+  struct Runs {
+    std::vector<double> total;
+    nlohmann::json stage_ms;
+    recon::ReconResult last;
+  };
+  auto time_runs = [&](const recon::ReconOptions& o, int n) {
+    Runs r;
+    std::map<std::string, std::vector<double>> stages;
+    for (int i = -2; i < n; ++i) {  // two warm-up runs
+      const auto t0 = std::chrono::steady_clock::now();
+      r.last = recon::reconstruct(stack, plan, o, &ws);
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      if (i < 0) continue;
+      r.total.push_back(ms);
+      for (auto it = r.last.timings_ms.begin(); it != r.last.timings_ms.end(); ++it)
+        stages[it.key()].push_back(it.value().get<double>());
+    }
+    for (auto& [k, v] : stages) r.stage_ms[k] = median(v);
+    return r;
+  };
+  recon::ReconOptions unfused_opt = opt;
+  unfused_opt.fuse = false;
+  const Runs fused = time_runs(opt, repeats);
+  const double peak_rss_mb = status_kb("VmHWM:") / 1024.0;  // the default (fused) pipeline only
+  const Runs unfused = time_runs(unfused_opt, repeats);
+  const double peak_rss_unfused_mb = status_kb("VmHWM:") / 1024.0;
+  const recon::ReconResult& last = fused.last;
   recon::ReconOptions ref = opt;
   ref.engine = "reference";
   std::vector<double> ref_ms;
@@ -79,7 +95,6 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
     ref_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     ref_zncc = rr.timings_ms["zncc_subpixel_lr"].get<double>();
   }
-  const double peak_rss_mb = status_kb("VmHWM:") / 1024.0;
   double peak = 0;
   {
     tbb::task_arena arena(threads);
@@ -88,10 +103,28 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   const long n_disp = last.counts["n_disp"].get<long>();
   const double n_pix = double(last.rect.width) * last.rect.height;
   const double flop = 2.0 * 16.0 * double(n_disp) * n_pix;  // one direction, 16 padded frames
+  auto gflops = [&](double ms) { return flop / (ms * 1e-3) * 1e-9; };
+  const nlohmann::json& fs = fused.stage_ms;
+  const bool is_fused = fs.contains("fused_rows");
+  // The fused pass runs rectification, search, subpixel+LR, median and points row by row on
+  // every thread; those stages are CPU times summed over the threads, divided here by the
+  // thread count. The depth map on the raw grid runs after it (wall).
   nlohmann::json stage_ms;
-  for (auto& [k, v] : stages) stage_ms[k] = median(v);
-  const double zncc_ms = stage_ms["zncc_subpixel_lr"].get<double>();
-  const double gflops = flop / (zncc_ms * 1e-3) * 1e-9;
+  auto per_thread = [&](const char* k) { return fs[k].get<double>() / threads; };
+  if (is_fused) {
+    stage_ms["rectify_normalize"] = per_thread("rectify_normalize_cpu");
+    stage_ms["zncc"] = per_thread("zncc_search_cpu");
+    stage_ms["subpixel_lr"] = per_thread("subpixel_lr_cpu");
+    stage_ms["median"] = per_thread("median_cpu");
+    stage_ms["reproject"] = per_thread("points_cpu") + fs["depth_map"].get<double>();
+    stage_ms["fused_rows_wall"] = fs["fused_rows"];
+    stage_ms["depth_map_wall"] = fs["depth_map"];
+  } else {
+    stage_ms = fs;
+  }
+  // ZNCC throughput from a measured wall time: the unfused pipeline's search stage (search,
+  // subpixel and LR check), which runs alone.
+  const double zncc_wall = unfused.stage_ms["zncc_subpixel_lr"].get<double>();
   nlohmann::json j;
   j["benchmark"] = "recon";
   j["image_size"] = {stack.meta.width, stack.meta.height};
@@ -100,20 +133,35 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
   j["repeats"] = repeats;
   j["isa"] = recon::isa_name(isa);
   j["threads"] = threads;
-  j["recon_ms_median"] = median(total);
-  j["recon_ms_min"] = *std::min_element(total.begin(), total.end());
+  j["engine"] = last.engine;
+  j["recon_ms_median"] = median(fused.total);
+  j["recon_ms_min"] = *std::min_element(fused.total.begin(), fused.total.end());
   j["stage_ms"] = stage_ms;
-  j["zncc_gflops"] = gflops;
+  j["unfused"] = {{"recon_ms_median", median(unfused.total)},
+                  {"recon_ms_min", *std::min_element(unfused.total.begin(), unfused.total.end())},
+                  {"stage_ms", unfused.stage_ms}};
+  j["zncc_gflops"] = gflops(zncc_wall);
   j["peak_gflops"] = peak;
-  j["zncc_efficiency"] = gflops / peak;
+  j["zncc_efficiency"] = gflops(zncc_wall) / peak;
+  if (is_fused) {
+    const double cpu = (fs["zncc_search_cpu"].get<double>() + fs["subpixel_lr_cpu"].get<double>()) / threads;
+    j["zncc_gflops_fused"] = gflops(cpu);
+    j["zncc_efficiency_fused"] = gflops(cpu) / peak;
+  }
   j["reference_ms"] = median(ref_ms);
   j["reference_zncc_ms"] = ref_zncc;
-  j["speedup_vs_reference"] = median(ref_ms) / median(total);
-  j["zncc_speedup_vs_reference"] = ref_zncc / zncc_ms;
-  j["peak_rss_mb"] = peak_rss_mb;                  // whole process, after the reset below
+  j["speedup_vs_reference"] = median(ref_ms) / median(fused.total);
+  j["zncc_speedup_vs_reference"] = ref_zncc / zncc_wall;
+  j["peak_rss_mb"] = peak_rss_mb;                  // whole process, default pipeline, after the reset above
+  j["peak_rss_unfused_mb"] = peak_rss_unfused_mb;  // after the unfused runs too (normalised stacks)
   j["rss_before_mb"] = rss_before_mb;              // libraries, the stack in memory, the plan
   j["pipeline_peak_mb"] = peak_rss_mb - rss_before_mb;
-  j["note"] = "zncc stage includes subpixel and LR check; FLOP counted as 2*16*n_disp*pixels";
+  j["note"] =
+      "recon_ms_*: fused pipeline (raw 16-bit frames to cloud and depth map). stage_ms: rectify_normalize, zncc, "
+      "subpixel_lr, median and the points part of reproject run fused row by row, so they are CPU ms summed over "
+      "threads / threads; fused_rows_wall is their wall time; reproject adds the raw-grid depth map (wall). zncc_gflops: 2*16*n_disp*pixels FLOP over the unfused pipeline's measured ZNCC stage "
+      "(search + subpixel + LR, wall); zncc_gflops_fused: the same FLOP over the fused pass's search + subpixel CPU "
+      "time / threads. unfused: full normalised stacks first, each stage timed on its own (wall).";
   return j;
 }
 

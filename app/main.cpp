@@ -49,6 +49,8 @@ void add_recon_options(CLI::App* c, ReconArgs& a) {
   c->add_option("--subpixel", a.subpixel, "peak refinement: parabola | equiangular | cosine")->capture_default_str();
   c->add_option("--engine", a.opt.engine, "ZNCC engine: fast | reference")->capture_default_str();
   c->add_option("--isa", a.opt.isa, "fast engine ISA: auto | avx512 | avx2 | portable")->capture_default_str();
+  c->add_flag("--no-fuse{false}", a.opt.fuse,
+              "fast engine: rectify into a full normalised stack first instead of row by row inside the search");
   c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1)")
       ->capture_default_str();
 }
@@ -289,6 +291,8 @@ int main(int argc, char** argv) {
         stack.left = std::move(r.left);
         stack.right = std::move(r.right);
         cal = r.calib;
+        r = sim::RenderResult{};
+        malloc_trim(0);  // the renderer's freed memory back to the system: peak RSS measures the pipeline
 #else
         throw InputError("<options>", "stack", "built without the simulator: give --stack DIR");
 #endif

@@ -2,22 +2,41 @@
 #pragma once
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <new>
 #include <vector>
 
 #include "sltwin/recon/recon.h"
 #include "sltwin/recon/zncc.h"
+#include "kernel_args.h"
 
 namespace sltwin::recon::detail {
 
 
 
-// Rectify + normalise a run of pixels straight from the planar frames, with the ISA's kernel
-// (stacks of 9 to 16 frames).
-void remap_normalize_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int src_width,
-                              const int* index, const float* w00, const float* w01, const float* w10,
-                              const float* w11, const int* group_base, const unsigned short* group_perm, int n,
-                              int max_dn, float min_ss, float* out, unsigned char* valid);
+// Rectifies and normalises rectified row y of one camera (9 to 16 frames) straight from the
+// planar frames with the ISA's kernel: width * 16 floats and width validity flags.
+void remap_normalize_row(Isa isa, const std::vector<ImageU16>& frames, const RemapLut& lut, int y, int max_dn,
+                         float min_ss, float* out, unsigned char* valid);
+
+// Depth on one raw row (see kernel::depth_row), with the ISA's kernel.
+void depth_row(Isa isa, const kernel::DepthRowArgs& a);
+
+// The fast engine fused with rectification: each row task rectifies and normalises its own
+// left and right rows into per-thread buffers (the normalised stacks never exist in memory),
+// then searches them. 9 to 16 frames. Also returns the valid pixel counts of both cameras.
+struct RawRowsInput {
+  const std::vector<ImageU16>* left;
+  const std::vector<ImageU16>* right;
+  const RemapLut* lut_left;
+  const RemapLut* lut_right;
+  int max_dn;
+  float min_ss;
+};
+// row_done(y, disparity_row) runs in the row's task once its subpixel disparities are final.
+using RowDone = std::function<void(int, const float*)>;
+MatchResult match_fast_raw(const RawRowsInput& in, int d_min, int d_max, const ReconOptions& opt, Isa isa,
+                           long& valid_left, long& valid_right, const RowDone& row_done);
 
 struct RowCounts {
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;

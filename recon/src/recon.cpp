@@ -68,7 +68,7 @@ void ReconOptions::check() const {
   if (!(min_modulation_dn >= 0)) bad("min_modulation_dn", "must be >= 0");
   if (!(min_score > -1 && min_score < 1)) bad("min_score", "must be in (-1, 1)");
   if (lr_max_diff_px < 0) bad("lr_max_diff_px", "must be >= 0");
-  if (median_taps < 1 || median_taps % 2 == 0) bad("median_taps", "must be odd and >= 1");
+  if (median_taps < 1 || median_taps > 63 || median_taps % 2 == 0) bad("median_taps", "must be odd, 1 to 63");
   if (!(rectify.alpha >= -1 && rectify.alpha <= 1)) bad("rectify_alpha", "must be -1 or in [0, 1]");
   if (engine != "fast" && engine != "reference") bad("engine", "must be 'fast' or 'reference'");
   if (engine == "fast") parse_isa(isa);
@@ -192,15 +192,10 @@ void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, con
   const float min_ss = float(min_modulation_dn * min_modulation_dn * N);
   if (vec) {
     const Isa isa = parse_isa(isa_name);
-    std::vector<const unsigned short*> planes(N);
-    for (int t = 0; t < N; ++t) planes[t] = frames[t].data.data();
     tbb::parallel_for(0, ns.height, [&](int y) {
       const std::size_t i = std::size_t(y) * ns.width;
-      const std::size_t g = std::size_t(y) * lut.groups_per_row();
-      detail::remap_normalize_dispatch(isa, planes.data(), N, sw, lut.index.data() + i, lut.w(0) + i, lut.w(1) + i,
-                                       lut.w(2) + i, lut.w(3) + i, lut.group_base.data() + g,
-                                       lut.group_perm.data() + 32 * g, ns.width, max_dn, min_ss,
-                                       ns.data.data() + i * ns.stride, ns.valid.data() + i);
+      detail::remap_normalize_row(isa, frames, lut, y, max_dn, min_ss, ns.data.data() + i * ns.stride,
+                                  ns.valid.data() + i);
     });
     return;
   }
@@ -263,7 +258,11 @@ ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& o
                        [&] { p.lut_right = make_remap_lut(calib.right, p.rect.R2, p.rect.P2, W, H); });
   const int rw = calib.left.width, rh = calib.left.height;
   const std::size_t n = std::size_t(rw) * rh;
-  p.raw_taps.assign(n, ReconPlan::RawTap{});
+  p.raw_x0.assign(n, ReconPlan::kOutside);
+  p.raw_y0.assign(n, 0);
+  p.raw_fx.assign(n, 0.f);
+  p.raw_fy.assign(n, 0.f);
+  p.raw_znum.assign(n, 0.f);
   const Eigen::Matrix3d H1 = p.rect.P1.leftCols<3>() * p.rect.R1;
   const Eigen::Matrix4d& Q = p.rect.Q;
   const Eigen::Matrix3d R1t = p.rect.R1.transpose();
@@ -276,7 +275,11 @@ ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& o
       // Keep pixels whose 2x2 support touches the rectified image (partial support is fine:
       // the interpolation renormalises over valid neighbours).
       if (x0 < -1 || y0 < -1 || x0 >= W || y0 >= H) continue;
-      p.raw_taps[i] = {x0, y0, float(xr - x0), float(yr - y0), float(R1t(2, 0) * (xr + Q(0, 3)) + R1t(2, 1) * (yr + Q(1, 3)) + R1t(2, 2) * Q(2, 3))};
+      p.raw_x0[i] = x0;
+      p.raw_y0[i] = y0;
+      p.raw_fx[i] = float(xr - x0);
+      p.raw_fy[i] = float(yr - y0);
+      p.raw_znum[i] = float(R1t(2, 0) * (xr + Q(0, 3)) + R1t(2, 1) * (yr + Q(1, 3)) + R1t(2, 2) * Q(2, 3));
     }
   });
   return p;
@@ -372,37 +375,43 @@ inline float median5(float a, float b, float c, float d, float e) {
 }
 }  // namespace
 
+void median_1d_row(const float* r, float* out, int width, int taps) {
+  if (taps <= 1) {
+    std::copy(r, r + width, out);
+    return;
+  }
+  const int h = taps / 2;
+  float win[64];
+  for (int x = 0; x < width; ++x) {
+    out[x] = kNaN;
+    if (!std::isfinite(r[x])) continue;
+    // Five taps, all valid: a branch-free network (the common case).
+    if (taps == 5 && x >= 2 && x + 2 < width && std::isfinite(r[x - 2]) && std::isfinite(r[x - 1]) &&
+        std::isfinite(r[x + 1]) && std::isfinite(r[x + 2])) {
+      out[x] = median5(r[x - 2], r[x - 1], r[x + 1], r[x + 2], r[x]);
+      continue;
+    }
+    int n = 0;
+    for (int k = -h; k <= h; ++k) {
+      const int xx = x + k;
+      if (xx >= 0 && xx < width && std::isfinite(r[xx])) win[n++] = r[xx];
+    }
+    const int mid = n / 2;
+    std::nth_element(win, win + mid, win + n);
+    float v = win[mid];
+    if (n % 2 == 0) {
+      const float lo = *std::max_element(win, win + mid);
+      v = 0.5f * (v + lo);
+    }
+    out[x] = v;
+  }
+}
+
 ImageF median_1d(const ImageF& d, int taps) {
+  if (taps > 63) throw std::invalid_argument("median_1d: at most 63 taps");
   if (taps <= 1) return d;
   ImageF out(d.width, d.height, kNaN);
-  const int h = taps / 2;
-  tbb::parallel_for(0, d.height, [&](int y) {
-    std::vector<float> win;
-    win.reserve(taps);
-    const float* r = d.row(y);
-    for (int x = 0; x < d.width; ++x) {
-      if (!std::isfinite(r[x])) continue;
-      // Five taps, all valid: a branch-free network (the common case).
-      if (taps == 5 && x >= 2 && x + 2 < d.width && std::isfinite(r[x - 2]) && std::isfinite(r[x - 1]) &&
-          std::isfinite(r[x + 1]) && std::isfinite(r[x + 2])) {
-        out(x, y) = median5(r[x - 2], r[x - 1], r[x + 1], r[x + 2], r[x]);
-        continue;
-      }
-      win.clear();
-      for (int k = -h; k <= h; ++k) {
-        const int xx = x + k;
-        if (xx >= 0 && xx < d.width && std::isfinite(r[xx])) win.push_back(r[xx]);
-      }
-      const std::size_t mid = win.size() / 2;
-      std::nth_element(win.begin(), win.begin() + mid, win.end());
-      float v = win[mid];
-      if (win.size() % 2 == 0) {
-        const float lo = *std::max_element(win.begin(), win.begin() + mid);
-        v = 0.5f * (v + lo);
-      }
-      out(x, y) = v;
-    }
-  });
+  tbb::parallel_for(0, d.height, [&](int y) { median_1d_row(d.row(y), out.row(y), d.width, taps); });
   return out;
 }
 
@@ -432,51 +441,28 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     // Buffers persist in the workspace from one stack to the next: fresh pages cost a fault each.
     ReconWorkspace local;
     ReconWorkspace& work = ws ? *ws : local;
-    NormalizedStack& L = work.left;
-    NormalizedStack& R = work.right;
-    tbb::parallel_invoke(
-        [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, opt.isa, L); },
-        [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, opt.isa, R); });
-    res.timings_ms["rectify_normalize"] = ms_since(t);
-
-    t = Clock::now();
-    MatchResult m;
-    if (opt.engine == "reference") {
-      m = match_reference(L, R, dmin, dmax, opt);
-      res.engine = "reference-scalar";
-    } else {
-      const Isa isa = parse_isa(opt.isa);
-      m = match_fast(L, R, dmin, dmax, opt, isa);
-      res.engine = std::string("fast-") + isa_name(isa);
-    }
-    res.timings_ms["zncc_subpixel_lr"] = ms_since(t);
-    if (opt.engine != "reference") {
-      res.timings_ms["zncc_search_cpu"] = m.search_cpu_ms;
-      res.timings_ms["subpixel_lr_cpu"] = m.post_cpu_ms;
-    }
-    res.disparity_raw = m.disparity;
-    res.score = m.score;
-
-    t = Clock::now();
-    res.disparity = median_1d(m.disparity, opt.median_taps);
-    res.timings_ms["median"] = ms_since(t);
-
-    t = Clock::now();
-    // With Q = [1 0 0 -cx; 0 1 0 -cy; 0 0 0 f; 0 0 a b], a rectified pixel (x, y, d) is the point
-    // (x - cx, y - cy, f) / (a d + b); R1^T takes it to the left-camera frame. Per row that is
-    // p = (A x + B_y) / (a d + b) with A the first column of R1^T: three multiply-adds, one
-    // reciprocal and three multiplies per pixel, in float (relative error ~1e-7, 0.1 um at 1 m).
+    const int N = stack.frame_count();
+    const float min_ss = float(opt.min_modulation_dn * opt.min_modulation_dn * N);
+    // Per finished disparity row: the 1D median, then the points. With Q = [1 0 0 -cx;
+    // 0 1 0 -cy; 0 0 0 f; 0 0 a b], a rectified pixel (x, y, d) is the point (x - cx, y - cy, f)
+    // / (a d + b); R1^T takes it to the left-camera frame. Per row that is p = (A x + B_y) /
+    // (a d + b) with A the first column of R1^T: three multiply-adds, one reciprocal and three
+    // multiplies per pixel, in float (relative error ~1e-7, 0.1 um at 1 m).
     const Eigen::Matrix4d& Q = res.rect.Q;
     const Eigen::Matrix3d R1t = res.rect.R1.transpose();
     const float qa = float(Q(3, 2)), qb = float(Q(3, 3));
     const Eigen::Vector3f A = R1t.col(0).cast<float>();
+    res.disparity = ImageF(W, H, kNaN);
     res.X = ImageF(W, H, kNaN);
     res.Y = ImageF(W, H, kNaN);
     res.Z = ImageF(W, H, kNaN);
     std::vector<long> row_points(H, 0);
-    tbb::parallel_for(0, H, [&](int y) {
-      const Eigen::Vector3f B =
-          (R1t * Eigen::Vector3d(Q(0, 3), y + Q(1, 3), Q(2, 3))).cast<float>();  // x = 0 term
+    std::vector<double> median_ns(H, 0), points_ns(H, 0);
+    auto finish_row = [&](int y, const float* raw_row) {
+      const auto f0 = Clock::now();
+      median_1d_row(raw_row, res.disparity.row(y), W, opt.median_taps);
+      const auto f1 = Clock::now();
+      const Eigen::Vector3f B = (R1t * Eigen::Vector3d(Q(0, 3), y + Q(1, 3), Q(2, 3))).cast<float>();  // x = 0
       const float* drow = res.disparity.row(y);
       float *xo = res.X.row(y), *yo = res.Y.row(y), *zo = res.Z.row(y);
       long n = 0;
@@ -493,48 +479,78 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
         ++n;
       }
       row_points[y] = n;
-    });
+      median_ns[y] = std::chrono::duration<double, std::nano>(f1 - f0).count();
+      points_ns[y] = std::chrono::duration<double, std::nano>(Clock::now() - f1).count();
+    };
+    auto cpu_ms = [](const std::vector<double>& ns) {
+      double s = 0;
+      for (double v : ns) s += v;
+      return s * 1e-6;
+    };
+    MatchResult m;
+    long valid_left = 0, valid_right = 0;
+    if (opt.engine == "fast" && opt.fuse && N >= 9 && N <= 16) {
+      // Fused: each row task rectifies, normalises, searches, filters and reprojects its own row.
+      const Isa isa = parse_isa(opt.isa);
+      const detail::RawRowsInput in{&stack.left, &stack.right, &plan.lut_left, &plan.lut_right, max_dn, min_ss};
+      m = detail::match_fast_raw(in, dmin, dmax, opt, isa, valid_left, valid_right, finish_row);
+      res.engine = std::string("fast-") + isa_name(isa) + "-fused";
+      res.timings_ms["fused_rows"] = ms_since(t);
+      res.timings_ms["rectify_normalize_cpu"] = m.rectify_cpu_ms;
+      res.timings_ms["zncc_search_cpu"] = m.search_cpu_ms;
+      res.timings_ms["subpixel_lr_cpu"] = m.post_cpu_ms;
+      res.timings_ms["median_cpu"] = cpu_ms(median_ns);
+      res.timings_ms["points_cpu"] = cpu_ms(points_ns);
+    } else {
+      NormalizedStack& L = work.left;
+      NormalizedStack& R = work.right;
+      tbb::parallel_invoke(
+          [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, opt.isa, L); },
+          [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, opt.isa, R); });
+      res.timings_ms["rectify_normalize"] = ms_since(t);
+      valid_left = std::count(L.valid.begin(), L.valid.end(), 1);
+      valid_right = std::count(R.valid.begin(), R.valid.end(), 1);
+      t = Clock::now();
+      if (opt.engine == "reference") {
+        m = match_reference(L, R, dmin, dmax, opt);
+        res.engine = "reference-scalar";
+      } else {
+        const Isa isa = parse_isa(opt.isa);
+        m = match_fast(L, R, dmin, dmax, opt, isa);
+        res.engine = std::string("fast-") + isa_name(isa);
+        res.timings_ms["zncc_search_cpu"] = m.search_cpu_ms;
+        res.timings_ms["subpixel_lr_cpu"] = m.post_cpu_ms;
+      }
+      res.timings_ms["zncc_subpixel_lr"] = ms_since(t);
+      t = Clock::now();
+      tbb::parallel_for(0, H, [&](int y) { finish_row(y, m.disparity.row(y)); });
+      res.timings_ms["median_points"] = ms_since(t);
+    }
+    res.disparity_raw = std::move(m.disparity);
+    res.score = std::move(m.score);
     long points = 0;
     for (long n : row_points) points += n;
+
+    t = Clock::now();
     // Depth on the raw left grid: map each raw pixel into the rectified image (precomputed),
     // interpolate the disparity bilinearly over valid neighbours (no interpolation across jumps
     // of more than 1 px), and triangulate there.
     const int rw = calib.left.width, rh = calib.left.height;
     res.depth = ImageF(rw, rh, 0.f);
     const float fa = qa, fb = qb;
+    const Isa depth_isa = opt.engine == "fast" ? parse_isa(opt.isa) : Isa::Portable;
     tbb::parallel_for(0, rh, [&](int v) {
-      const ReconPlan::RawTap* taps = plan.raw_taps.data() + std::size_t(v) * rw;
-      float* out = res.depth.row(v);
-      for (int u = 0; u < rw; ++u) {
-        const ReconPlan::RawTap& tp = taps[u];
-        if (tp.x0 == ReconPlan::kOutside) continue;
-        const int x0 = tp.x0, y0 = tp.y0;
-        const float fx = tp.fx, fy = tp.fy;
-        // The four neighbours, NaN outside the image; then the sums over the finite ones.
-        auto tap = [&](int xx, int yy) {
-          return unsigned(xx) < unsigned(W) && unsigned(yy) < unsigned(H) ? res.disparity(xx, yy) : kNaN;
-        };
-        const float d[4] = {tap(x0, y0), tap(x0 + 1, y0), tap(x0, y0 + 1), tap(x0 + 1, y0 + 1)};
-        const float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
-        float wsum = 0, dsum = 0, dlo = 1e30f, dhi = -1e30f;
-        for (int k = 0; k < 4; ++k) {
-          const bool ok = std::isfinite(d[k]);
-          wsum += ok ? w[k] : 0.f;
-          dsum += ok ? w[k] * d[k] : 0.f;
-          dlo = ok ? std::min(dlo, d[k]) : dlo;
-          dhi = ok ? std::max(dhi, d[k]) : dhi;
-        }
-        if (wsum < 0.5f || dhi - dlo > 1.0f) continue;
-        const float z = tp.znum / (fa * (dsum / wsum) + fb);
-        if (z > 0) out[u] = z;
-      }
+      const std::size_t i = std::size_t(v) * rw;
+      detail::depth_row(depth_isa, {plan.raw_x0.data() + i, plan.raw_y0.data() + i, plan.raw_fx.data() + i,
+                                    plan.raw_fy.data() + i, plan.raw_znum.data() + i, rw, res.disparity.data.data(), W,
+                                    H, ReconPlan::kOutside, fa, fb, res.depth.row(v)});
     });
-    res.timings_ms["reproject"] = ms_since(t);
+    res.timings_ms["depth_map"] = ms_since(t);
     long median_valid = 0;
     for (float d : res.disparity.data) median_valid += std::isfinite(d);
     res.counts = {{"rectified_pixels", long(W) * H},
-                  {"valid_left", std::count(L.valid.begin(), L.valid.end(), 1)},
-                  {"valid_right", std::count(R.valid.begin(), R.valid.end(), 1)},
+                  {"valid_left", valid_left},
+                  {"valid_right", valid_right},
                   {"candidates", m.candidates},
                   {"low_score", m.low_score},
                   {"lr_rejected", m.lr_rejected},

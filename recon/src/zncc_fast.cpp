@@ -78,25 +78,81 @@ struct RowBuffers {
   AlignedVector<int> best_d, col_d;
   std::vector<unsigned char> status;
   std::vector<float> s3;
+  // Raw-frame rows (match_fast_raw): the normalised left and right rows and their validity;
+  // valid_lr counts valid left pixels (low 32 bits) and right pixels (high 32 bits).
+  AlignedVector<float> Lrow, Rrow;
+  std::vector<unsigned char> lok, rok;
+  long valid_lr = 0;
 };
 }  // namespace
 
-void detail::remap_normalize_dispatch(Isa isa, const unsigned short* const* frames, int n_frames, int src_width,
-                                      const int* index, const float* w00, const float* w01, const float* w10,
-                                      const float* w11, const int* group_base, const unsigned short* group_perm,
-                                      int n, int max_dn, float min_ss, float* out, unsigned char* valid) {
+void detail::remap_normalize_row(Isa isa, const std::vector<ImageU16>& frames, const RemapLut& lut, int y,
+                                 int max_dn, float min_ss, float* out, unsigned char* valid) {
   auto fn = isa == Isa::Avx512 ? kernel::remap_normalize_avx512
             : isa == Isa::Avx2 ? kernel::remap_normalize_avx2
                                : kernel::remap_normalize_portable;
-  fn(frames, n_frames, src_width, index, w00, w01, w10, w11, group_base, group_perm, n, max_dn, min_ss, out, valid);
+  const int n_frames = int(frames.size());
+  if (n_frames > 16) throw std::logic_error("remap_normalize_row: at most 16 frames");
+  const unsigned short* planes[16];
+  for (int t = 0; t < n_frames; ++t) planes[t] = frames[t].data.data();
+  const std::size_t i = std::size_t(y) * lut.width;
+  const std::size_t g = std::size_t(y) * lut.groups_per_row();
+  fn(planes, n_frames, lut.src_width, lut.index.data() + i, lut.w(0) + i, lut.w(1) + i, lut.w(2) + i, lut.w(3) + i,
+     lut.group_base.data() + g, lut.group_perm.data() + 32 * g, lut.width, max_dn, min_ss, out, valid);
 }
 
-MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int d_min, int d_max,
-                       const ReconOptions& opt, Isa isa) {
+void detail::depth_row(Isa isa, const kernel::DepthRowArgs& a) {
+  auto fn = isa == Isa::Avx512 ? kernel::depth_row_avx512
+            : isa == Isa::Avx2 ? kernel::depth_row_avx2
+                               : kernel::depth_row_portable;
+  fn(a);
+}
+
+namespace {
+// One row pair as the row loop sees it: pixel-major normalised vectors (stride nt) and validity.
+struct RowPair {
+  const float *L = nullptr, *R = nullptr;
+  const unsigned char *lok = nullptr, *rok = nullptr;
+};
+
+// Rows read in place from two normalised stacks.
+struct StackRows {
+  const NormalizedStack& Ls;
+  const NormalizedStack& Rs;
+  RowPair get(int y, RowBuffers&) const {
+    const std::size_t i = std::size_t(y) * Ls.width;
+    return {Ls.at(0, y), Rs.at(0, y), Ls.valid.data() + i, Rs.valid.data() + i};
+  }
+};
+
+// Rows rectified and normalised on demand from the raw frames into per-thread buffers, so the
+// normalised stacks never exist in memory.
+struct RawRows {
+  const detail::RawRowsInput& in;
+  Isa isa;
+  int W;
+  RowPair get(int y, RowBuffers& b) const {
+    if (b.Lrow.empty()) {
+      // One lane block of zero padding past the row: the kernel reads whole blocks.
+      b.Lrow.assign(std::size_t(W + 16) * 16, 0.f);
+      b.Rrow.assign(std::size_t(W + 16) * 16, 0.f);
+      b.lok.assign(W, 0);
+      b.rok.assign(W, 0);
+    }
+    detail::remap_normalize_row(isa, *in.left, *in.lut_left, y, in.max_dn, in.min_ss, b.Lrow.data(), b.lok.data());
+    detail::remap_normalize_row(isa, *in.right, *in.lut_right, y, in.max_dn, in.min_ss, b.Rrow.data(), b.rok.data());
+    long n = 0;
+    for (int x = 0; x < W; ++x) n += b.lok[x] + (long(b.rok[x]) << 32);
+    b.valid_lr += n;
+    return {b.Lrow.data(), b.Rrow.data(), b.lok.data(), b.rok.data()};
+  }
+};
+
+template <class Source>
+MatchResult match_rows(const Source& src, int W, int H, int T, int nt, int d_min, int d_max, const ReconOptions& opt,
+                       Isa isa, long* valid_left, long* valid_right, const detail::RowDone* row_done) {
   if (!isa_supported(isa)) throw std::runtime_error(std::string("ISA not supported: ") + isa_name(isa));
-  const int W = Ls.width, H = Ls.height, T = Ls.frames;
   if (T > 32) throw std::runtime_error("the fast ZNCC engine supports at most 32 frames");
-  const int nt = Ls.stride;  // 8, 16 or 32: the kernel reads the left rows in place
   if (nt != 8 && nt != 16 && nt != 32) throw std::logic_error("normalised stack stride must be 8, 16 or 32");
   const int LN = lanes(isa);
   const RowFn fn = row_fn(isa);
@@ -133,35 +189,37 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
     b.s3.assign(3 * std::size_t(W), 0.f);
     return b;
   });
-  std::vector<double> search_ns(H, 0), post_ns(H, 0);
+  std::vector<double> rect_ns(H, 0), search_ns(H, 0), post_ns(H, 0);
   tbb::parallel_for(0, H, [&](int y) {
     RowBuffers& b = tls.local();
+    const auto tr0 = std::chrono::steady_clock::now();
+    const RowPair p = src.get(y, b);
     const auto t0 = std::chrono::steady_clock::now();
+    rect_ns[y] = std::chrono::duration<double, std::nano>(t0 - tr0).count();
     // Every entry the kernel reads is rewritten for each row: padding stays zero (frames t >= T,
     // x outside the image) and biased out (-4) from the first use of the buffers. Invalid
     // pixels of the normalised stack are stored as zeros.
     for (int x = 0; x < W; ++x) {
-      b.Lbias[x] = Ls.ok(x, y) ? 0.f : -4.f;
-      b.Rbias[r_off + x] = Rs.ok(x, y) ? 0.f : -4.f;
+      b.Lbias[x] = p.lok[x] ? 0.f : -4.f;
+      b.Rbias[r_off + x] = p.rok[x] ? 0.f : -4.f;
     }
     // Right frame planes: 16x16 register transposes where possible, a plain loop for the rest.
     int xt = 0;
     if (nt == 16)
-      for (; xt + 16 <= W; xt += 16) tr(Rs.at(xt, y), b.R.data() + r_off + xt, rs);
+      for (; xt + 16 <= W; xt += 16) tr(p.R + std::size_t(xt) * nt, b.R.data() + r_off + xt, rs);
     for (; xt < W; ++xt) {
-      const float* rv = Rs.at(xt, y);
+      const float* rv = p.R + std::size_t(xt) * nt;
       for (int t = 0; t < T; ++t) b.R[std::size_t(t) * rs + r_off + xt] = rv[t];
     }
     std::fill(b.col_s.begin(), b.col_s.begin() + r_len, -2.f);
-    kernel::RowArgs a{Ls.at(0, y), b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
+    kernel::RowArgs a{p.L, b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
                       w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
     fn(a, nt, rs);
     const auto t1 = std::chrono::steady_clock::now();
     search_ns[y] = std::chrono::duration<double, std::nano>(t1 - t0).count();
     // Score threshold, left-right check and the three scores around each peak, on the ISA's
     // vectors; then the counts and the subpixel fit, exactly as the reference applies them.
-    const std::size_t row0 = std::size_t(y) * W;
-    kernel::PostArgs pa{Ls.at(0, y), Rs.at(0, y), Ls.valid.data() + row0, Rs.valid.data() + row0,
+    kernel::PostArgs pa{p.L, p.R, p.lok, p.rok,
                         W, d_min, d_max, r_off, opt.lr_max_diff_px, float(opt.min_score),
                         b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data(),
                         b.status.data(), b.s3.data()};
@@ -186,14 +244,35 @@ MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int
       ++c.candidates;
     }
     post_ns[y] = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t1).count();
+    if (row_done && *row_done) (*row_done)(y, disp);
   });
   for (int y = 0; y < H; ++y) {
+    m.rectify_cpu_ms += rect_ns[y] * 1e-6;
     m.search_cpu_ms += search_ns[y] * 1e-6;
     m.post_cpu_ms += post_ns[y] * 1e-6;
   }
   detail::add_counts(rc, m);
+  long lr = 0;
+  for (const RowBuffers& b : tls) lr += b.valid_lr;
+  if (valid_left) *valid_left = lr & 0xffffffffL;
+  if (valid_right) *valid_right = lr >> 32;
   return m;
 }
+}  // namespace
+
+MatchResult match_fast(const NormalizedStack& Ls, const NormalizedStack& Rs, int d_min, int d_max,
+                       const ReconOptions& opt, Isa isa) {
+  return match_rows(StackRows{Ls, Rs}, Ls.width, Ls.height, Ls.frames, Ls.stride, d_min, d_max, opt, isa, nullptr,
+                    nullptr, nullptr);
+}
+
+MatchResult detail::match_fast_raw(const detail::RawRowsInput& in, int d_min, int d_max, const ReconOptions& opt, Isa isa,
+                           long& valid_left, long& valid_right, const RowDone& row_done) {
+  const int W = in.lut_left->width, H = in.lut_left->height;
+  return match_rows(RawRows{in, isa, W}, W, H, int(in.left->size()), 16, d_min, d_max, opt, isa, &valid_left,
+                    &valid_right, &row_done);
+}
+
 
 double measure_peak_gflops(Isa isa, int threads, double seconds) {
   float (*fn)(long, float) = isa == Isa::Avx512 ? kernel::fma_peak_avx512

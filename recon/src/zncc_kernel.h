@@ -10,11 +10,18 @@
 // pass, so the score matrix is never written. Disparities are visited in strides of LANES so
 // that consecutive column updates touch disjoint memory (no store-to-load forwarding stalls).
 #pragma once
-#if defined(__AVX512BW__)
-#include <immintrin.h>  // always-inline intrinsics only: no out-of-line symbols
+#if defined(__AVX512F__)
+// Always-inline intrinsics only: no out-of-line symbols. GCC 12 reports its own
+// _mm512_undefined_* placeholders as maybe-uninitialised (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <immintrin.h>
+#pragma GCC diagnostic pop
 #endif
 
 #define SLTWIN_ARGS(...) __VA_ARGS__
+
+#include "kernel_args.h"
 
 namespace sltwin::recon::kernel {
 
@@ -30,39 +37,6 @@ template <> struct Vec<8> {
 template <> struct Vec<16> {
   typedef float f __attribute__((vector_size(64)));
   typedef int i __attribute__((vector_size(64)));
-};
-
-struct RowArgs {
-  const float* L;      // L[x * NT + t], pixel-major (the normalised stack's own row), x in [0, w_pad)
-  const float* Lbias;  // [w_pad]: 0 for a valid left pixel, -4 otherwise
-  const float* R;      // R[t * RS + r_off + xr]
-  int r_off;
-  const float* Rbias;  // Rbias[r_off + xr]: 0 valid, -4 invalid or outside the image
-  int w_pad;           // multiple of LANES; the caller picks RS >= r_off + w_pad + margin
-  int d_min, d_max;
-  float* best_s;       // [w_pad]; <= -2 where nothing valid was found
-  int* best_d;
-  float* col_s;        // col_s[r_off + xr], initialised to -2
-  int* col_d;
-};
-
-// The per-pixel pass after the search of one row: score threshold, left-right check and the
-// scores at d-1, d, d+1 for the subpixel fit. Status codes per left pixel (kPost*) and the
-// three scores where the status is kPostOk; the caller counts and fits.
-enum : unsigned char { kPostInvalid, kPostNone, kPostLow, kPostLr, kPostEdge, kPostOk };
-struct PostArgs {
-  const float* L;             // left row, pixel-major, stride NT
-  const float* R;             // right row, pixel-major, stride NT
-  const unsigned char* lok;   // [W] valid left pixels
-  const unsigned char* rok;   // [W] valid right pixels
-  int W, d_min, d_max, r_off, lr_max;
-  float min_score;
-  const float* best_s;
-  const int* best_d;
-  const float* col_s;         // col_s[r_off + xr]
-  const int* col_d;
-  unsigned char* status;      // [W]
-  float* s3;                  // [3 W]: scores at d-1, d, d+1
 };
 
 // Everything below has internal linkage: each ISA's translation unit keeps its own copy, so
@@ -385,8 +359,7 @@ inline void remap_normalize_row(const unsigned short* const* frames, int n_frame
           ss += v[t] * v[t];
         }
         const vi ok = (idx >= 0) & (m32 < max_dn) & (ss >= min_ss) & (ss > zero);
-        vf root;
-        for (int j = 0; j < 16; ++j) root[j] = __builtin_sqrtf(ss[j]);
+        const vf root = (vf)_mm512_sqrt_ps((__m512)ss);
         const vf inv = ok ? (zero + 1.0f) / root : zero;
         alignas(64) float block[16][16];
         for (int t = 0; t < 16; ++t) {
@@ -473,6 +446,70 @@ inline void post_row(const PostArgs& a) {
   }
 }
 
+// Depth on one raw row: see DepthRowArgs (kernel_args.h).
+template <int LANES>
+inline void depth_row(const DepthRowArgs& a) {
+  const float nan = __builtin_nanf("");
+  int u0 = 0;
+#if defined(__AVX512F__)
+  if constexpr (LANES == 16) {
+    typedef Vec<16>::f vf;
+    typedef Vec<16>::i vi;
+    const vf zero{};
+    const vi W = vi{} + a.W, H = vi{} + a.H;
+    for (; u0 + 16 <= a.n; u0 += 16) {
+      vi x0, y0;
+      vf fx, fy, zn;
+      __builtin_memcpy(&x0, a.x0 + u0, sizeof x0);
+      __builtin_memcpy(&y0, a.y0 + u0, sizeof y0);
+      __builtin_memcpy(&fx, a.fx + u0, sizeof fx);
+      __builtin_memcpy(&fy, a.fy + u0, sizeof fy);
+      __builtin_memcpy(&zn, a.znum + u0, sizeof zn);
+      const vi in = x0 != a.outside;
+      const vf w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+      vf wsum = zero, dsum = zero, dlo = zero + 1e30f, dhi = zero - 1e30f;
+      for (int k = 0; k < 4; ++k) {
+        const vi xx = x0 + (k & 1), yy = y0 + (k >> 1);
+        const vi m = in & (xx >= 0) & (xx < W) & (yy >= 0) & (yy < H);
+        const vi idx = m ? yy * W + xx : vi{};
+        const __mmask16 km = _mm512_test_epi32_mask((__m512i)m, (__m512i)m);
+        const vf d = (vf)_mm512_mask_i32gather_ps(_mm512_set1_ps(nan), km, (__m512i)idx, a.disparity, 4);
+        const vi ok = d == d;
+        wsum += ok ? w[k] : zero;
+        dsum += ok ? w[k] * d : zero;
+        dlo = ok ? (d < dlo ? d : dlo) : dlo;
+        dhi = ok ? (d > dhi ? d : dhi) : dhi;
+      }
+      const vf z = zn / (a.qa * (dsum / wsum) + a.qb);
+      const vi good = in & (wsum >= 0.5f) & (dhi - dlo <= 1.0f) & (z > zero);
+      const vf o = good ? z : zero;
+      __builtin_memcpy(a.out + u0, &o, sizeof o);
+    }
+  }
+#endif
+  for (int u = u0; u < a.n; ++u) {
+    if (a.x0[u] == a.outside) continue;
+    const int x0 = a.x0[u], y0 = a.y0[u];
+    const float fx = a.fx[u], fy = a.fy[u];
+    auto tap = [&](int xx, int yy) {
+      return xx >= 0 && xx < a.W && yy >= 0 && yy < a.H ? a.disparity[long(yy) * a.W + xx] : nan;
+    };
+    const float d[4] = {tap(x0, y0), tap(x0 + 1, y0), tap(x0, y0 + 1), tap(x0 + 1, y0 + 1)};
+    const float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+    float wsum = 0, dsum = 0, dlo = 1e30f, dhi = -1e30f;
+    for (int k = 0; k < 4; ++k) {
+      const bool ok = d[k] == d[k];
+      wsum += ok ? w[k] : 0.f;
+      dsum += ok ? w[k] * d[k] : 0.f;
+      dlo = ok ? (d[k] < dlo ? d[k] : dlo) : dlo;
+      dhi = ok ? (d[k] > dhi ? d[k] : dhi) : dhi;
+    }
+    if (wsum < 0.5f || dhi - dlo > 1.0f) continue;
+    const float z = a.znum[u] / (a.qa * (dsum / wsum) + a.qb);
+    if (z > 0) a.out[u] = z;
+  }
+}
+
 // Register-resident FMA loop for measuring the machine's peak on this ISA: 2*LANES*ACC*iters FLOP.
 template <int LANES>
 inline float fma_peak_loop(long iters, float seed) {
@@ -506,6 +543,7 @@ inline float fma_peak_loop(long iters, float seed) {
                                 const int* group_base, const unsigned short* group_perm, int n, int max_dn,        \
                                 float min_ss, float* out, unsigned char* valid);             \
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride);               \
+  void depth_row_##SUFFIX(const DepthRowArgs& a);                                          \
   }
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
@@ -538,6 +576,7 @@ inline float fma_peak_loop(long iters, float seed) {
   void transpose16_##SUFFIX(const float* src, float* dst, long dst_stride) {              \
     transpose16(src, dst, dst_stride);                                                     \
   }                                                                                        \
+  void depth_row_##SUFFIX(const DepthRowArgs& a) { depth_row<LANES>(a); }                  \
   }
 
 SLTWIN_ZNCC_DECLARE(avx512)

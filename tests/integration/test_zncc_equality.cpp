@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstring>
 
 #include "sltwin/recon/zncc.h"
 #include "support/match_compare.h"
@@ -82,4 +83,65 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
     CHECK(f.candidates == ref.candidates);
   }
   CHECK(paths >= 1);
+
+  // The whole pipeline: the fused fast path (rectification inside the row loop, median and
+  // points per row) against the unfused fast path and the reference, on every ISA.
+  Stack stack;
+  stack.meta = r.meta;
+  stack.left = r.left;
+  stack.right = r.right;
+  const ReconPlan plan = make_plan(r.calib, opt);
+  ReconOptions refo = opt;
+  refo.engine = "reference";
+  const ReconResult rref = reconstruct(stack, plan, refo);
+  // Bit-identical whatever the thread count.
+  {
+    ReconOptions o1 = opt, o2 = opt;
+    o1.threads = 1;
+    o2.threads = 2;
+    const ReconResult a = reconstruct(stack, plan, o1), b = reconstruct(stack, plan, o2);
+    auto same_bits = [](const ImageF& x, const ImageF& y) {
+      return x.data.size() == y.data.size() &&
+             std::memcmp(x.data.data(), y.data.data(), x.data.size() * sizeof(float)) == 0;
+    };
+    CHECK(same_bits(a.disparity_raw, b.disparity_raw));
+    CHECK(same_bits(a.disparity, b.disparity));
+    CHECK(same_bits(a.X, b.X));
+    CHECK(same_bits(a.Z, b.Z));
+    CHECK(same_bits(a.depth, b.depth));
+    CHECK(a.counts == b.counts);
+  }
+  for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+    if (!isa_supported(isa)) continue;
+    for (bool fuse : {true, false}) {
+      INFO("pipeline, isa " << isa_name(isa) << (fuse ? ", fused" : ", unfused"));
+      ReconOptions fo = opt;
+      fo.isa = isa_name(isa);
+      fo.fuse = fuse;
+      const ReconResult rf = reconstruct(stack, plan, fo);
+      CHECK(rf.engine.find(fuse ? "-fused" : "") != std::string::npos);
+      CHECK(rf.counts["valid_left"] == rref.counts["valid_left"]);
+      CHECK(rf.counts["valid_right"] == rref.counts["valid_right"]);
+      CHECK(rf.counts["candidates"] == rref.counts["candidates"]);
+      const auto raw = test::compare_disparities(rref.disparity_raw, rf.disparity_raw);
+      CHECK(raw.same_fraction >= 0.999);
+      CHECK(raw.worst_subpixel <= 1e-3);
+      const auto med = test::compare_disparities(rref.disparity, rf.disparity);
+      CHECK(med.same_fraction >= 0.999);
+      long both = 0, one = 0;
+      double worst_mm = 0;
+      for (std::size_t i = 0; i < rf.depth.size(); ++i) {
+        const float a = rref.depth.data[i], b = rf.depth.data[i];
+        if (a > 0 && b > 0) {
+          ++both;
+          worst_mm = std::max(worst_mm, 1e3 * std::abs(double(a) - b));
+        } else if (a > 0 || b > 0) {
+          ++one;
+        }
+      }
+      CHECK(both > 100000);
+      CHECK(one <= both / 1000);
+      CHECK(worst_mm < 0.05);  // 1e-3 px of subpixel disagreement is ~0.02 mm at 1 m
+    }
+  }
 }

@@ -61,6 +61,9 @@ struct ReconOptions {
   int threads = 0;                // 0: all hardware threads
   std::string engine = "fast";    // fast (SIMD, runtime ISA dispatch) | reference (scalar)
   std::string isa = "auto";       // fast engine: auto | avx512 | avx2 | portable
+  // Fast engine with 9 to 16 frames: rectify and normalise row by row inside the search (the
+  // normalised stacks never reach memory). false: full stacks first, then the search.
+  bool fuse = true;
   void check() const;             // throws InputError naming the bad option
 };
 
@@ -139,11 +142,8 @@ struct ReconPlan {
   // kOutside when the 2x2 support misses the image), the bilinear fractions, and z_num, with
   // z = z_num / (Q32 d + Q33) the depth in the left-camera frame for a rectified disparity d.
   static constexpr int kOutside = -0x40000000;
-  struct RawTap {
-    int x0 = kOutside, y0 = 0;
-    float fx = 0, fy = 0, znum = 0;
-  };
-  std::vector<RawTap> raw_taps;  // raw row-major
+  std::vector<int> raw_x0, raw_y0;               // raw row-major
+  std::vector<float> raw_fx, raw_fy, raw_znum;
 };
 ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt);
 
@@ -154,6 +154,7 @@ struct MatchResult {
   // Fast engine: CPU time (summed over threads) of the search proper and of the per-pixel
   // score threshold, LR check and subpixel pass, which run fused row by row.
   double search_cpu_ms = 0, post_cpu_ms = 0;
+  double rectify_cpu_ms = 0;  // fused with rectification: its CPU time (else 0)
 };
 
 // Scalar reference full-search ZNCC with subpixel refinement and the left-right check.
