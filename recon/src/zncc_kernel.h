@@ -368,9 +368,7 @@ inline void remap_normalize_row(const unsigned short* const* frames, int n_frame
         }
         float* dst = out + 16 * long(k0);
         if (m_lanes == 16) {
-          alignas(64) float tb[16][16];
-          transpose16(&block[0][0], &tb[0][0], 16);
-          for (int j = 0; j < 16; ++j) _mm512_stream_ps(dst + 16 * j, _mm512_load_ps(tb[j]));
+          transpose16(&block[0][0], dst, 16);
         } else {
           alignas(64) float tb[16][16];
           transpose16(&block[0][0], &tb[0][0], 16);
