@@ -282,4 +282,62 @@ nlohmann::json bench_subpixel() {
 }
 #endif
 
+#ifdef SLTWIN_HAVE_SIM
+nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats) {
+  const scenes::Scene base = scenes::load_scene(scene_file);
+  struct Variant {
+    std::string name;
+    bool speckle, sun;
+  };
+  const std::vector<Variant> variants = {{"incoherent, projector shadows", false, false},
+                                         {"+ speckle", true, false},
+                                         {"+ speckle + sun (shadowed)", true, true}};
+  nlohmann::json rows = nlohmann::json::array();
+  double base_ms = 0;
+  for (const Variant& v : variants) {
+    scenes::Scene sc = base;
+    sc.render.speckle = v.speckle;
+    if (v.sun && !sc.sun.enabled) {
+      sc.sun.enabled = true;
+      sc.sun.direction_to_sun = Eigen::Vector3d(0.4, -0.6, -1.0).normalized();
+    }
+    if (!v.sun) sc.sun.enabled = false;
+    sim::RenderOptions ro;
+    ro.threads = threads;
+    ro.progress = false;
+    std::vector<double> ms;
+    sim::RenderResult last;
+    for (int i = 0; i < repeats; ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      last = sim::render(sc, ro);
+      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+    const double med = median(ms);
+    if (rows.empty()) base_ms = med;
+    const double trace_ms = last.timings_ms["trace"].get<double>();
+    rows.push_back({{"variant", v.name},
+                    {"speckle", v.speckle},
+                    {"sun", v.sun},
+                    {"render_stack_ms_median", med},
+                    {"relative_to_first", med / base_ms},
+                    {"rays", last.rays},
+                    {"mrays_per_s_trace", double(last.rays) / (trace_ms * 1e-3) * 1e-6},
+                    {"stage_ms", last.timings_ms}});
+  }
+  nlohmann::json j;
+  j["benchmark"] = "render";
+  j["scene"] = scene_file;
+  j["threads"] = threads > 0 ? threads : int(std::thread::hardware_concurrency());
+  j["repeats"] = repeats;
+  j["frames"] = int(base.rig.projector.patterns.size());
+  j["image_size"] = {base.rig.left.width, base.rig.left.height};
+  j["supersampling"] = base.render.supersampling;
+  j["variants"] = rows;
+  j["not_implemented"] = {"motion blur", "interreflection"};
+  j["note"] = "render_stack_ms: render() of the whole stack (both cameras, all frames, truth), not writing it; "
+              "mrays_per_s_trace: camera, shadow and visibility rays over the geometry pass's wall time";
+  return j;
+}
+#endif
+
 }  // namespace sltwin::app

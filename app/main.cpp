@@ -171,6 +171,15 @@ int main(int argc, char** argv) {
   bench_scale->add_flag("--json", bench_json, "print JSON only");
   auto* bench_sub = bench->add_subcommand("subpixel", "compare subpixel methods on rendered ground truth");
   bench_sub->add_flag("--json", bench_json, "print JSON only");
+#ifdef SLTWIN_HAVE_SIM
+  std::string bench_scene;
+  int render_repeats = 3;
+  auto* bench_rend = bench->add_subcommand("render", "render time of a stack with each effect switched on");
+  bench_rend->add_option("--scene", bench_scene, "scene (default: scenes/satellite_mockup.yaml)");
+  bench_rend->add_option("--repeats", render_repeats, "renders per variant")->capture_default_str();
+  bench_rend->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_rend->add_flag("--json", bench_json, "print JSON only");
+#endif
 
 #ifdef SLTWIN_HAVE_SIM
   std::string demo_out = "results/demo", demo_scene;
@@ -307,6 +316,14 @@ int main(int argc, char** argv) {
       return 0;
     }
 #ifdef SLTWIN_HAVE_SIM
+#ifdef SLTWIN_HAVE_SIM
+    if (bench_rend->parsed()) {
+      if (render_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
+      if (bench_scene.empty()) bench_scene = scenes::scenes_dir() + "/satellite_mockup.yaml";
+      std::printf("%s\n", app::bench_render(bench_scene, ba.threads, render_repeats).dump(bench_json ? -1 : 2).c_str());
+      return 0;
+    }
+#endif
     if (bench_sub->parsed()) {
       std::printf("%s\n", app::bench_subpixel().dump(bench_json ? -1 : 2).c_str());
       return 0;

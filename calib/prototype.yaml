@@ -8,6 +8,18 @@ lens:
   fov_deg: 15.0                   # paper: 15 x 15 deg -> f = 250 / tan(7.5 deg) = 1899 px
   f_number: 5.6                   # paper: f/5.6
   transmission: 0.9               # lens + 4 nm filter at 810 nm, filter peak T (dagger)
+  telecentric: true               # paper: chief ray normal to the sensor across the sensor
+filter:                           # 4 nm sunlight filter between lens and sensor (paper)
+  centre_nm: 810.0                # paper: centred at the laser wavelength
+  fwhm_nm: 4.0                    # paper: 4 nm pass width
+  n_eff: 2.0                      # gives -4.8 nm at 12.6 deg (PHYSICS.md) (dagger)
+  peak_transmission: 0.9          # (dagger)
+  shape: butterworth              # maximally flat multi-cavity curve (dagger)
+  order: 4                        # 4 cavities (dagger)
+  blocking_od: 4.0                # OD4 out of band (dagger)
+laser:
+  wavelength_drift_nm: 0.0        # paper: TEC-stabilised
+  coherence_length_m: 10.0        # single-frequency diode, about 10 MHz linewidth (dagger)
 cameras:
   # Small differences between the two units (dagger), so nothing depends on a perfect pair.
   left:
@@ -34,6 +46,8 @@ sensor:
   max_exposure_s: 0.028           # paper: 150-450 ms per 15-pair capture
   autoexposure_fraction: 0.9      # brightest 0.1 % of pixels below 90 % of full scale
   autoexposure_percentile: 99.9
+  prnu_percent: 0.0               # fixed-pattern gain noise, off by default (dagger)
+  dsnu_e: 0.0                     # fixed-pattern dark offset, off by default (dagger)
 projector:
   wavelength_nm: 810              # paper
   power_w: 0.8                    # paper: 800 mW optical

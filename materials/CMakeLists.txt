@@ -1,4 +1,4 @@
-add_library(sltwin_materials src/material.cpp)
+add_library(sltwin_materials src/brdf.cpp src/material.cpp)
 add_library(sltwin::materials ALIAS sltwin_materials)
 target_include_directories(sltwin_materials PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(sltwin_materials PUBLIC sltwin::core)

@@ -14,12 +14,18 @@ sltwin_test(test_core LABEL unit SOURCES unit/test_core.cpp LIBS sltwin::core)
 sltwin_test(test_calib LABEL unit SOURCES unit/test_calib.cpp LIBS sltwin::calib opencv_core)
 sltwin_test(test_mesh LABEL unit SOURCES unit/test_mesh.cpp LIBS sltwin::mesh sltwin::scenes)
 sltwin_test(test_recon LABEL unit SOURCES unit/test_recon.cpp LIBS sltwin::recon)
+# Physics checks against closed forms (PHYSICS.md): ctest -L physics
+sltwin_test(test_materials LABEL physics SOURCES unit/test_materials.cpp LIBS sltwin::materials)
 
 if(SLTWIN_WITH_SIM)
   sltwin_test(test_sim LABEL unit SOURCES unit/test_sim.cpp LIBS sltwin::sim sltwin::scenes)
+  sltwin_test(test_spectral LABEL physics SOURCES unit/test_spectral.cpp LIBS sltwin::sim)
+  sltwin_test(test_speckle LABEL physics SOURCES unit/test_speckle.cpp LIBS sltwin::sim sltwin::scenes)
   sltwin_test(test_closed_loop LABEL integration SOURCES integration/test_closed_loop.cpp
     LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::eval)
   sltwin_test(test_zncc_equality LABEL integration SOURCES integration/test_zncc_equality.cpp
+    LIBS sltwin::sim sltwin::scenes sltwin::recon)
+  sltwin_test(test_precision_theory LABEL physics SOURCES integration/test_precision_theory.cpp
     LIBS sltwin::sim sltwin::scenes sltwin::recon)
   sltwin_test(test_cli LABEL integration SOURCES integration/test_cli.cpp LIBS sltwin::sim sltwin::scenes)
   target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")

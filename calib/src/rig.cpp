@@ -8,6 +8,20 @@
 
 namespace sltwin::calib {
 
+namespace {
+// A check() message reads "section.key: what is wrong". Re-raise it as an InputError whose
+// field and line are those of the key in the section being read.
+[[noreturn]] void rethrow_check(const YamlReader& s, const std::invalid_argument& e) {
+  const std::string m = e.what();
+  const auto dot = m.find('.'), colon = m.find(": ");
+  if (dot != std::string::npos && colon != std::string::npos && dot < colon) {
+    const std::string key = m.substr(dot + 1, colon - dot - 1);
+    throw_input(s.file(), s.field(key), m.substr(colon + 2), s.line(key));
+  }
+  throw_input(s.file(), "", m, s.node().Mark().line + 1);
+}
+}  // namespace
+
 void SensorParams::check() const {
   auto bad = [](const char* f, const char* m) {
     throw std::invalid_argument(std::string("sensor.") + f + ": " + m);
@@ -24,6 +38,31 @@ void SensorParams::check() const {
   if (!(autoexposure_fraction > 0 && autoexposure_fraction <= 1)) bad("autoexposure_fraction", "must be in (0, 1]");
   if (!(autoexposure_percentile > 50 && autoexposure_percentile <= 100)) bad("autoexposure_percentile", "must be in (50, 100]");
   if (!(fixed_exposure_s >= 0)) bad("fixed_exposure_s", "must be >= 0");
+  if (!(prnu_percent >= 0 && prnu_percent <= 20)) bad("prnu_percent", "must be in [0, 20]");
+  if (!(dsnu_e >= 0 && dsnu_e <= 0.1 * full_well_e)) bad("dsnu_e", "must be in [0, full_well_e / 10]");
+}
+
+void FilterParams::check() const {
+  auto bad = [](const char* f, const char* m) {
+    throw std::invalid_argument(std::string("filter.") + f + ": " + m);
+  };
+  if (!(centre_nm > 200 && centre_nm < 2000)) bad("centre_nm", "must be in (200, 2000)");
+  if (!(fwhm_nm > 0 && fwhm_nm <= 100)) bad("fwhm_nm", "must be in (0, 100]");
+  if (!(n_eff >= 1 && n_eff <= 4)) bad("n_eff", "must be in [1, 4]");
+  if (!(peak_transmission > 0 && peak_transmission <= 1)) bad("peak_transmission", "must be in (0, 1]");
+  if (order < 1 || order > 20) bad("order", "must be 1..20");
+  if (!(blocking_od >= 1 && blocking_od <= 10)) bad("blocking_od", "must be in [1, 10]");
+  // The floor must sit below half the peak, or the FWHM would no longer be the one set.
+  if (!(std::pow(10.0, -blocking_od) < 0.5 * peak_transmission))
+    bad("blocking_od", "the out-of-band floor 10^-OD must be below half of peak_transmission");
+}
+
+void LaserParams::check() const {
+  auto bad = [](const char* f, const char* m) {
+    throw std::invalid_argument(std::string("laser.") + f + ": " + m);
+  };
+  if (!(std::fabs(wavelength_drift_nm) <= 50)) bad("wavelength_drift_nm", "must be in [-50, 50]");
+  if (!(coherence_length_m > 0)) bad("coherence_length_m", "must be positive");
 }
 
 void read_sensor(const YamlReader& s, SensorParams& o) {
@@ -42,11 +81,45 @@ void read_sensor(const YamlReader& s, SensorParams& o) {
   s.opt("autoexposure_fraction", o.autoexposure_fraction);
   s.opt("autoexposure_percentile", o.autoexposure_percentile);
   s.opt("fixed_exposure_s", o.fixed_exposure_s);
+  s.opt("prnu_percent", o.prnu_percent);
+  s.opt("dsnu_e", o.dsnu_e);
   s.finish();
   try {
     o.check();
   } catch (const std::invalid_argument& e) {
-    throw_input(s.file(), "", e.what(), s.node().Mark().line + 1);
+    rethrow_check(s, e);
+  }
+}
+
+void read_filter(const YamlReader& s, FilterParams& o) {
+  s.opt("centre_nm", o.centre_nm);
+  s.opt("fwhm_nm", o.fwhm_nm);
+  s.opt("n_eff", o.n_eff);
+  s.opt("peak_transmission", o.peak_transmission);
+  std::string shape;
+  if (s.opt("shape", shape)) {
+    if (shape == "butterworth") o.shape = FilterShape::butterworth;
+    else if (shape == "super_gaussian") o.shape = FilterShape::super_gaussian;
+    else s.fail("shape", "expected 'butterworth' or 'super_gaussian'");
+  }
+  s.opt("order", o.order);
+  s.opt("blocking_od", o.blocking_od);
+  s.finish();
+  try {
+    o.check();
+  } catch (const std::invalid_argument& e) {
+    rethrow_check(s, e);
+  }
+}
+
+void read_laser(const YamlReader& s, LaserParams& o) {
+  s.opt("wavelength_drift_nm", o.wavelength_drift_nm);
+  s.opt("coherence_length_m", o.coherence_length_m);
+  s.finish();
+  try {
+    o.check();
+  } catch (const std::invalid_argument& e) {
+    rethrow_check(s, e);
   }
 }
 
@@ -69,7 +142,7 @@ void read_projector(const YamlReader& s, ProjectorParams& o) {
   try {
     o.check();
   } catch (const std::invalid_argument& e) {
-    throw_input(s.file(), "", e.what(), s.node().Mark().line + 1);
+    rethrow_check(s, e);
   }
 }
 
@@ -113,7 +186,14 @@ RigDefinition load_rig(const std::string& path) {
   if (!(rig.f_number >= 1)) lens.fail("f_number", "must be >= 1");
   rig.transmission = lens.get<double>("transmission");
   if (!(rig.transmission > 0 && rig.transmission <= 1)) lens.fail("transmission", "must be in (0, 1]");
+  lens.opt("telecentric", rig.telecentric);
   lens.finish();
+  // Optional sections; absent, the defaults of FilterParams and LaserParams apply.
+  if (auto sec = r.opt_child("filter")) read_filter(*sec, rig.filter);
+  if (auto sec = r.opt_child("laser")) read_laser(*sec, rig.laser);
+  // lens.transmission includes the filter's peak, so the lens alone is the ratio of the two.
+  if (!(rig.transmission <= rig.filter.peak_transmission * (1 + 1e-12)))
+    lens.fail("transmission", "includes the filter's peak, so must be <= filter.peak_transmission");
   // The field of view spans the full sensor width, from pixel edge to pixel edge.
   const double f_nominal = 0.5 * w / std::tan(0.5 * fov_deg * M_PI / 180.0);
   const YamlReader cams = r.child("cameras");

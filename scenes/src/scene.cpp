@@ -14,6 +14,10 @@ std::string scenes_dir() { return std::string(SLTWIN_DATA_DIR) + "/scenes"; }
 void RenderSettings::check() const {
   if (supersampling < 1 || supersampling > 16)
     throw std::invalid_argument("render.supersampling: must be 1..16");
+  if (!(speckle_cell_um > 0 && speckle_cell_um <= 1000))
+    throw std::invalid_argument("render.speckle_cell_um: must be in (0, 1000]");
+  if (!(speckle_height_range_um > 0 && speckle_height_range_um <= 1000))
+    throw std::invalid_argument("render.speckle_height_range_um: must be in (0, 1000]");
 }
 
 namespace {
@@ -98,6 +102,19 @@ Scene load_scene(const std::string& path) {
   if (auto p = rig.opt_child("pose")) s.world_from_device = read_pose(*p);
   rig.finish();
   if (auto sec = r.opt_child("sensor")) calib::read_sensor(*sec, s.rig.sensor);
+  if (auto sec = r.opt_child("laser")) calib::read_laser(*sec, s.rig.laser);
+  if (auto sec = r.opt_child("sun")) {
+    s.sun.enabled = true;
+    sec->opt("enabled", s.sun.enabled);
+    const Eigen::Vector3d d = sec->vec3("direction_to_sun");
+    if (!(d.norm() > 0)) sec->fail("direction_to_sun", "must be a non-zero vector");
+    s.sun.direction_to_sun = d.normalized();
+    sec->opt("spectrum", s.sun.spectrum);
+    if (s.sun.spectrum != "AM0" && s.sun.spectrum != "AM1.5G") sec->fail("spectrum", "must be AM0 or AM1.5G");
+    sec->opt("scale", s.sun.scale);
+    if (!(s.sun.scale >= 0 && s.sun.scale <= 100)) sec->fail("scale", "must be in [0, 100]");
+    sec->finish();
+  }
   if (auto sec = r.opt_child("projector")) calib::read_projector(*sec, s.rig.projector);
   if (r.has("working_range_m")) {
     const Eigen::Vector2d wr = r.vec2("working_range_m");
@@ -107,11 +124,17 @@ Scene load_scene(const std::string& path) {
   }
   if (auto sec = r.opt_child("render")) {
     sec->opt("supersampling", s.render.supersampling);
+    sec->opt("speckle", s.render.speckle);
+    sec->opt("speckle_cell_um", s.render.speckle_cell_um);
+    sec->opt("speckle_height_range_um", s.render.speckle_height_range_um);
     sec->finish();
     try {
       s.render.check();
     } catch (const std::invalid_argument& e) {
-      sec->fail("supersampling", e.what());
+      // The message starts with "render.<key>:"; name that key.
+      const std::string m = e.what();
+      const auto dot = m.find('.'), colon = m.find(':');
+      sec->fail(dot != std::string::npos && colon > dot ? m.substr(dot + 1, colon - dot - 1) : "render", e.what());
     }
   }
   std::vector<std::string> material_dirs{
@@ -182,7 +205,14 @@ std::string resolved_yaml(const Scene& s) {
   e << YAML::Key << "working_range_m" << YAML::Value << YAML::Flow << YAML::BeginSeq << s.rig.z_min_m
     << s.rig.z_max_m << YAML::EndSeq;
   e << YAML::Key << "render" << YAML::Value << YAML::BeginMap << YAML::Key << "supersampling"
-    << YAML::Value << s.render.supersampling << YAML::EndMap;
+    << YAML::Value << s.render.supersampling << YAML::Key << "speckle" << YAML::Value << s.render.speckle
+    << YAML::Key << "speckle_cell_um" << YAML::Value << s.render.speckle_cell_um << YAML::Key
+    << "speckle_height_range_um" << YAML::Value << s.render.speckle_height_range_um << YAML::EndMap;
+  if (s.sun.enabled)
+    e << YAML::Key << "sun" << YAML::Value << YAML::BeginMap << YAML::Key << "direction_to_sun" << YAML::Value
+      << YAML::Flow << YAML::BeginSeq << s.sun.direction_to_sun.x() << s.sun.direction_to_sun.y()
+      << s.sun.direction_to_sun.z() << YAML::EndSeq << YAML::Key << "spectrum" << YAML::Value << s.sun.spectrum
+      << YAML::Key << "scale" << YAML::Value << s.sun.scale << YAML::EndMap;
   e << YAML::Key << "objects" << YAML::Value << YAML::BeginSeq;
   for (const auto& o : s.objects) {
     e << YAML::BeginMap << YAML::Key << "name" << YAML::Value << o.name << YAML::Key << "id"

@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 
 #include "sltwin/recon/zncc.h"
 #include "support/match_compare.h"
@@ -14,7 +16,36 @@ using namespace sltwin;
 using namespace sltwin::recon;
 
 TEST_CASE("fast ZNCC equals the reference on every ISA path") {
-  const auto scene = scenes::load_scene(scenes::scenes_dir() + "/satellite_mockup.yaml");
+  // The mockup's geometry with matte materials, so that the comparison has depth edges and a
+  // large matched area whatever the demo scene's materials are.
+  const std::filesystem::path file = std::filesystem::path(SLTWIN_TEST_TMP) / "equality_mockup.yaml";
+  std::filesystem::create_directories(file.parent_path());
+  std::ofstream(file) << "seed: 7\nrig:\n  camera: " << SLTWIN_DATA_DIR << "/calib/prototype.yaml\n" << R"(objects:
+  - name: background
+    type: plane
+    size: [0.8, 0.8]
+    pose: {position: [0.0, 0.0, 0.95]}
+    material: white_panel
+  - name: adapter_ring
+    type: ring
+    outer_radius: 0.06
+    inner_radius: 0.05
+    height: 0.03
+    pose: {position: [-0.03, -0.02, 0.92], rotation_deg: [8, -12, 0]}
+    material: grey_plastic
+  - name: pyramid_marker
+    type: pyramid
+    base: 0.04
+    height: 0.03
+    pose: {position: [0.055, -0.04, 0.94], rotation_deg: [0, 0, 20]}
+    material: white_plastic
+  - name: cube
+    type: box
+    size: [0.1, 0.1, 0.1]
+    pose: {position: [0.03, 0.05, 0.78], rotation_deg: [25, 35, 10]}
+    material: composite
+)";
+  const auto scene = scenes::load_scene(file.string());
   sim::RenderOptions ro;
   ro.progress = false;
   const sim::RenderResult r = sim::render(scene, ro);

@@ -33,9 +33,48 @@ struct SensorParams {
   double autoexposure_fraction = 0.9;    // target of the brightest pixels, of full scale
   double autoexposure_percentile = 99.9;
   double fixed_exposure_s = 0;           // > 0 disables auto-exposure
+  // Fixed-pattern noise (EMVA 1288 release 4.0, spatial non-uniformity): per-pixel maps frozen for
+  // a camera, not redrawn per frame. 0 disables them (the default keeps renders unchanged).
+  double prnu_percent = 0;  // photo-response non-uniformity: sigma of the per-pixel gain, %
+  double dsnu_e = 0;        // dark-signal non-uniformity: sigma of the per-pixel offset, e-
 
   int max_dn() const { return (1 << bit_depth) - 1; }
   void check() const;
+};
+
+// Transmission curve of the narrow band-pass filter as a function of the normalised detuning
+// u = (lambda - lambda_c) / FWHM; both shapes are exactly 1/2 at |u| = 1/2, so FWHM is exact.
+enum class FilterShape {
+  butterworth,     // 1 / (1 + (2u)^(2m)): maximally flat m-cavity Fabry-Perot filter (Macleod)
+  super_gaussian,  // exp(-ln2 (2u)^(2m)): flat-top fit often used for measured curves
+};
+
+// The 4 nm sunlight filter between lens and sensor (PHYSICS.md, "Sunlight and the 4 nm filter").
+struct FilterParams {
+  double centre_nm = 810.0;        // centre wavelength lambda0 at normal incidence
+  double fwhm_nm = 4.0;            // full width at half maximum, exact for either shape
+  // Effective index of the thin-film stack in lambda(theta) = lambda0 sqrt(1 - sin^2/n_eff^2).
+  // PHYSICS.md's "-4.8 nm at 12.6 deg" gives n_eff = sin(12.6)/sqrt(1 - (1 - 4.8/810)^2) = 2.007,
+  // and 4.75..4.85 nm (the rounding of 4.8) spans 1.996..2.017; DESIGN.md's 2.0 lies inside,
+  // and gives -4.83 nm at 12.6 deg.
+  double n_eff = 2.0;
+  double peak_transmission = 0.9;  // T_peak at the centre, normal incidence
+  FilterShape shape = FilterShape::butterworth;
+  int order = 4;                   // m: cavities (butterworth) or exponent (super_gaussian)
+  double blocking_od = 4.0;        // out-of-band floor: T >= 10^-OD (absolute)
+
+  void check() const;  // throws std::invalid_argument naming the bad field
+};
+
+// The laser line and its coherence (PHYSICS.md, "Other details that matter").
+struct LaserParams {
+  // Offset of the emitted wavelength from projector.wavelength_nm (TEC set point error or drift).
+  double wavelength_drift_nm = 0.0;
+  // Coherence length L_c of a Lorentzian line, |gamma(dL)| = exp(-|dL| / L_c). 10 m is a
+  // single-frequency TEC-stabilised diode (linewidth c / (pi L_c), about 10 MHz) (dagger).
+  double coherence_length_m = 10.0;
+
+  void check() const;  // throws std::invalid_argument naming the bad field
 };
 
 struct RigDefinition {
@@ -46,7 +85,14 @@ struct RigDefinition {
   Pose device_from_projector = Pose::Identity();
   double baseline_m = 0.1, convergence_m = 0.8;
   double f_number = 5.6;
-  double transmission = 0.9;  // lens and band-pass filter at the laser line
+  // Lens and band-pass filter at the laser line, on axis: the lens alone times the filter's
+  // peak transmission (so it is at most filter.peak_transmission).
+  double transmission = 0.9;
+  // Image-side telecentric: every chief ray meets the sensor (and the filter) normally. When
+  // false, the chief ray angle equals the pixel's field angle.
+  bool telecentric = true;
+  FilterParams filter;
+  LaserParams laser;
   SensorParams sensor;
   ProjectorParams projector;
   double z_min_m = 0.45, z_max_m = 1.5;  // working range
@@ -60,5 +106,7 @@ RigDefinition load_rig(const std::string& path);
 // Apply the keys present in a YAML section; used by the rig file and by scene overrides.
 void read_sensor(const YamlReader& s, SensorParams& out);
 void read_projector(const YamlReader& s, ProjectorParams& out);
+void read_filter(const YamlReader& s, FilterParams& out);
+void read_laser(const YamlReader& s, LaserParams& out);
 
 }  // namespace sltwin::calib

@@ -1,18 +1,12 @@
-// Materials: BRDFs as pure functions, plus the material library files (materials/*.yaml).
-// The set of models is closed, so it is a std::variant (no virtual calls in the hot path).
+// Materials: the material library files (materials/*.yaml) and their loading. The BRDF models
+// themselves (pure functions, a closed std::variant) are in brdf.h.
 #pragma once
-#include <Eigen/Core>
 #include <string>
-#include <variant>
 #include <vector>
 
+#include "sltwin/materials/brdf.h"
+
 namespace sltwin::materials {
-
-struct Lambertian {
-  double albedo = 0.5;  // hemispherical reflectance at the laser wavelength
-};
-
-using Bsdf = std::variant<Lambertian>;
 
 struct Material {
   std::string name;
@@ -20,17 +14,9 @@ struct Material {
   Bsdf bsdf;
 };
 
-// BRDF value f(wi, wo) in 1/sr; wi, wo point away from the surface, n is the unit normal.
-inline double eval_brdf(const Lambertian& m, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
-                        const Eigen::Vector3d& n) {
-  return (wi.dot(n) > 0 && wo.dot(n) > 0) ? m.albedo / 3.14159265358979323846 : 0.0;
-}
-inline double eval_brdf(const Bsdf& b, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
-                        const Eigen::Vector3d& n) {
-  return std::visit([&](const auto& m) { return eval_brdf(m, wi, wo, n); }, b);
-}
-
-// Loads one material file; the model name must be one that is implemented.
+// Loads one material file. `model:` picks the BRDF (lambertian, oren_nayar, conductor,
+// glossy_paint, mli, solar_panel, mirror); its parameters are keys of the same file, range
+// checked; a bad or unknown key throws InputError naming the field.
 Material load_material(const std::string& file);
 // Finds <name>.yaml in the directories, in order. Throws InputError naming `field` in `file`.
 Material find_material(const std::string& name, const std::vector<std::string>& dirs,

@@ -23,7 +23,22 @@ struct SceneObject {
 
 struct RenderSettings {
   int supersampling = 3;  // n x n stratified samples per pixel
+  // Laser speckle by coherent summation (sim/speckle.h). The supersample grid must resolve the
+  // speckle intensity: pixel pitch / n below lambda F# / 2 (n >= 3 for the prototype).
+  bool speckle = false;
+  double speckle_cell_um = 20;           // micro-height cell on the surface
+  double speckle_height_range_um = 3.24; // micro-heights uniform in [0, range)
   void check() const;
+};
+
+// A directional sun (PHYSICS.md, "Sunlight and the 4 nm filter"): incoherent, shadowed,
+// reflected through the BRDFs; its in-band irradiance comes from the ASTM G173 spectrum
+// through each pixel's filter cone.
+struct SunSettings {
+  bool enabled = false;
+  Eigen::Vector3d direction_to_sun = Eigen::Vector3d(0, 0, -1);  // world frame, unit
+  std::string spectrum = "AM0";                                   // AM0 | AM1.5G
+  double scale = 1.0;                                             // irradiance multiplier (e.g. eclipse, 1/r^2)
 };
 
 struct Scene {
@@ -34,6 +49,7 @@ struct Scene {
   std::vector<SceneObject> objects;
   std::vector<materials::Material> materials;
   RenderSettings render;
+  SunSettings sun;
 
   Pose world_from_left() const { return world_from_device * rig.device_from_left; }
   Pose world_from_right() const { return world_from_device * rig.device_from_right; }

@@ -38,6 +38,7 @@ struct RenderResult {
   std::vector<ImageF> signal[2];   // e-/s per frame (keep_signal only)
   double percentile_rate_e_per_s = 0;
   nlohmann::json timings_ms = nlohmann::json::object();
+  long rays = 0;  // camera, shadow and visibility rays traced
 };
 
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt);

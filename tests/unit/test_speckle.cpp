@@ -1,0 +1,228 @@
+// Laser speckle statistics against Goodman's closed forms (PHYSICS.md, "Laser speckle"). The
+// module-level cases use the renderer's own pieces (micro-height field, path phases, pupil
+// filter) on a plane seen by an ideal camera; the render-level cases use the full renderer.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <complex>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+
+#include "sltwin/calib/camera.h"
+#include "sltwin/scenes/scene.h"
+#include "sltwin/sim/render.h"
+#include "sltwin/sim/speckle.h"
+
+using namespace sltwin;
+namespace fs = std::filesystem;
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kLambda = 810e-9;
+
+// A plane z = z0 seen by an ideal pinhole camera at the origin (focal length f_m, image-plane
+// grid of w x w samples at `pitch`, centred), lit by a point source: the coherent image-plane
+// field of the renderer's model before and after the pupil.
+sim::Field plane_field(int w, double pitch, double f_m, double z0, const Eigen::Vector3d& source, double f_number,
+                       std::uint64_t object_id = 1) {
+  sim::SpeckleParams sp;
+  const double k = 2 * kPi / kLambda;
+  sim::Field f(std::size_t(w) * w);
+  for (int y = 0; y < w; ++y)
+    for (int x = 0; x < w; ++x) {
+      const double u = (x - 0.5 * w) * pitch, v = (y - 0.5 * w) * pitch;
+      const Eigen::Vector3d X = z0 * Eigen::Vector3d(u / f_m, v / f_m, 1.0);
+      const Eigen::Vector3d n(0, 0, -1);
+      const Eigen::Vector3d wi = (source - X).normalized(), wo = (-X).normalized();
+      const double h = sim::micro_height(sp, object_id, X);
+      const double path = h * (wi.dot(n) + wo.dot(n)) + (X - source).norm() + X.norm();
+      f[std::size_t(y) * w + x] = std::polar(1.0f, float(std::fmod(k * path, 2 * kPi)));
+    }
+  const sim::PupilFilter pupil(w, w, pitch, kLambda, f_number);
+  pupil.apply(f);
+  return f;
+}
+
+std::vector<double> intensity(const sim::Field& f) {
+  std::vector<double> i(f.size());
+  for (std::size_t k = 0; k < f.size(); ++k) i[k] = std::norm(f[k]);
+  return i;
+}
+
+double pearson(const std::vector<double>& a, const std::vector<double>& b) {
+  const double n = double(a.size());
+  const double ma = std::accumulate(a.begin(), a.end(), 0.0) / n, mb = std::accumulate(b.begin(), b.end(), 0.0) / n;
+  double sab = 0, saa = 0, sbb = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  return sab / std::sqrt(saa * sbb);
+}
+
+// Normalised intensity autocorrelation along x at integer lags, over the interior.
+double acf_fwhm_m(const std::vector<double>& I, int w, double pitch) {
+  const int m = 24, lo = 40, hi = w - 40 - m;
+  double mean = 0;
+  long cnt = 0;
+  for (int y = lo; y < hi; ++y)
+    for (int x = lo; x < hi; ++x) mean += I[std::size_t(y) * w + x], ++cnt;
+  mean /= double(cnt);
+  std::vector<double> c(m + 1, 0);
+  for (int y = lo; y < hi; ++y)
+    for (int x = lo; x < hi; ++x)
+      for (int l = 0; l <= m; ++l) c[l] += (I[std::size_t(y) * w + x] - mean) * (I[std::size_t(y) * w + x + l] - mean);
+  for (int l = m; l >= 0; --l) c[l] /= c[0];
+  for (int l = 1; l <= m; ++l)
+    if (c[l] < 0.5) {  // linear interpolation of the half-maximum crossing
+      const double t = (c[l - 1] - 0.5) / (c[l - 1] - c[l]);
+      return 2.0 * (l - 1 + t) * pitch;
+    }
+  return 2.0 * m * pitch;
+}
+
+scenes::Scene plane_scene(const std::string& name, std::uint64_t seed, const std::string& extra = "") {
+  const fs::path dir = fs::path(SLTWIN_TEST_TMP) / "speckle";
+  fs::create_directories(dir);
+  // Uniform coherent light: both sources 1 nm apart at the projector centre (three phase steps,
+  // the least a pattern file holds; frame 0 has both sources in phase).
+  std::ofstream(dir / "uniform_patterns.json")
+      << R"({"name": "uniform", "frames": [{"tilt_mrad": 0.0001, "phase_deg": 0}, {"tilt_mrad": 0.0001, "phase_deg": 120}, {"tilt_mrad": 0.0001, "phase_deg": 240}]})";
+  const fs::path p = dir / (name + ".yaml");
+  std::ofstream(p) << "seed: " << seed << "\nrig:\n  camera: " << SLTWIN_DATA_DIR << "/calib/prototype.yaml\n"
+                   << "projector: {patterns: uniform_patterns.json}\n"
+                   << "sensor: {shot_noise: false, read_noise: false}\n"
+                   << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
+                      "material: white_panel}\n"
+                   << extra;
+  return scenes::load_scene(p.string());
+}
+
+// The speckle factor of each camera: coherent signal over the incoherent one, per pixel.
+struct SpeckleImages {
+  ImageF ratio[2];
+  sim::RenderResult coherent;
+};
+SpeckleImages render_ratio(std::uint64_t seed, const std::string& render_section) {
+  sim::RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  SpeckleImages s;
+  const auto on = plane_scene("plane_on_" + std::to_string(seed), seed, "render: {supersampling: 3, speckle: true" + render_section + "}\n");
+  const auto off = plane_scene("plane_off_" + std::to_string(seed), seed, "render: {supersampling: 3}\n");
+  s.coherent = sim::render(on, ro);
+  const sim::RenderResult inc = sim::render(off, ro);
+  for (int c = 0; c < 2; ++c) {
+    const ImageF& a = s.coherent.signal[c][0];
+    const ImageF& b = inc.signal[c][0];
+    s.ratio[c] = ImageF(a.width, a.height, 0.f);
+    for (std::size_t i = 0; i < a.size(); ++i) s.ratio[c].data[i] = b.data[i] > 0 ? a.data[i] / b.data[i] : 0.f;
+  }
+  return s;
+}
+
+std::vector<double> central(const ImageF& im, int border) {
+  std::vector<double> v;
+  for (int y = border; y < im.height - border; ++y)
+    for (int x = border; x < im.width - border; ++x) v.push_back(im(x, y));
+  return v;
+}
+}  // namespace
+
+TEST_CASE("speckle grain: intensity ACF FWHM of the unintegrated field is 1.03 lambda F#, and scales with F#",
+          "[physics][speckle]") {
+  const int w = 384;
+  const double pitch = 0.5e-6;  // well below lambda F# / 2 = 2.3 um
+  for (double fn : {5.6, 11.2}) {
+    INFO("F# " << fn);
+    const auto I = intensity(plane_field(w, pitch, 10.44e-3, 0.6, Eigen::Vector3d(0.05, 0, 0), fn));
+    const double fwhm = acf_fwhm_m(I, w, pitch);
+    const double expect = 1.03 * kLambda * fn;  // 4.67 um at f/5.6
+    CHECK(std::abs(fwhm / expect - 1) < 0.15);
+    // Fully developed: contrast of the unintegrated intensity is 1.
+    double m = 0, s2 = 0;
+    for (double v : I) m += v;
+    m /= double(I.size());
+    for (double v : I) s2 += (v - m) * (v - m);
+    CHECK(std::sqrt(s2 / double(I.size())) / m == Approx(1.0).margin(0.1));
+  }
+}
+
+TEST_CASE("speckle decorrelates with the source displacement as the pupil overlap 1 - (4/pi) ds/D",
+          "[physics][speckle]") {
+  // Prototype optics: f = 1899 px x 5.5 um = 10.44 mm, f/5.6 -> D = 1.865 mm. Supersample pitch
+  // of the renderer (5.5 um / 3). Source beside the camera, plane at 0.6 m (source and pupil at
+  // the same distance, so the pupil-plane shift equals ds).
+  const int w = 384;
+  const double pitch = 5.5e-6 / 3, f_m = 1899 * 5.5e-6, D = f_m / 5.6;
+  const Eigen::Vector3d s0(0.05, 0, 0);
+  const sim::Field a = plane_field(w, pitch, f_m, 0.6, s0, 5.6);
+  for (double ds : {62e-6, 250e-6}) {
+    INFO("ds " << ds * 1e6 << " um");
+    const Eigen::Vector3d s1 = s0 + Eigen::Vector3d(ds, 0, 0);
+    const sim::Field b = plane_field(w, pitch, f_m, 0.6, s1, 5.6);
+    // Complex coherence with the deterministic phase of the moved source (smooth over the
+    // image) taken out at each image point.
+    std::complex<double> ab = 0;
+    double aa = 0, bb = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const double u = (int(i % w) - 0.5 * w) * pitch, v = (int(i / w) - 0.5 * w) * pitch;
+      const Eigen::Vector3d X = 0.6 * Eigen::Vector3d(u / f_m, v / f_m, 1.0);
+      const double dpsi = 2 * kPi / kLambda * ((X - s1).norm() - (X - s0).norm());
+      ab += std::complex<double>(a[i]) * std::conj(std::complex<double>(b[i]) * std::polar(1.0, -dpsi));
+      aa += std::norm(a[i]);
+      bb += std::norm(b[i]);
+    }
+    const double mu_field = std::abs(ab) / std::sqrt(aa * bb);
+    const double mu = 1 - 4 / kPi * ds / D;  // 0.958 at 62 um, 0.829 at 250 um
+    CHECK(std::abs(mu_field - mu) < 0.02);
+    // Intensity correlation of circular Gaussian speckle is |mu|^2.
+    CHECK(std::abs(pearson(intensity(a), intensity(b)) - mu * mu) < 0.03);
+  }
+}
+
+TEST_CASE("rendered speckle: contrast 1/sqrt(M) after pixel integration, independent cameras, frozen across captures",
+          "[physics][speckle]") {
+  const SpeckleImages s = render_ratio(3, "");
+  // Contrast over the central region (ratio removes the envelope and the cos^4 falloff).
+  const std::vector<double> v = central(s.ratio[0], 100);
+  double m = 0, s2 = 0;
+  for (double x : v) m += x;
+  m /= double(v.size());
+  for (double x : v) s2 += (x - m) * (x - m);
+  const double contrast = std::sqrt(s2 / double(v.size())) / m;
+  const double expect = sim::speckle_contrast_integrated(5.5e-6, kLambda, 5.6);  // 0.68
+  INFO("contrast " << contrast << " expected " << expect);
+  CHECK(std::abs(contrast / expect - 1) < 0.15);
+  CHECK(m == Approx(1.0).margin(0.05));  // speckle redistributes, it does not add or remove light
+
+  // Inter-camera: the same surface points seen by the two cameras (through the truth depth).
+  const calib::StereoCalibration& cal = s.coherent.calib;
+  std::vector<double> l, r;
+  for (int y = 100; y < 400; y += 2)
+    for (int x = 100; x < 400; x += 2) {
+      const double z = s.coherent.truth[0].depth(x, y);
+      if (!(z > 0)) continue;
+      const Eigen::Vector3d X = calib::unproject(cal.left, Eigen::Vector2d(x, y)) * z;
+      const Eigen::Vector2d pr = calib::project<double>(cal.right, Eigen::Vector3d(cal.R * X + cal.T));
+      const int xr = int(std::lround(pr.x())), yr = int(std::lround(pr.y()));
+      if (xr < 1 || yr < 1 || xr >= 499 || yr >= 499) continue;
+      l.push_back(s.ratio[0](x, y));
+      r.push_back(s.ratio[1](xr, yr));
+    }
+  REQUIRE(l.size() > 10000);
+  const double rho_lr = pearson(l, r);
+  INFO("inter-camera correlation " << rho_lr);
+  CHECK(std::abs(rho_lr) < 0.1);
+
+  // Another capture of the same static scene (different capture seed): the same speckle.
+  const SpeckleImages again = render_ratio(4, "");
+  const double rho_repeat = pearson(central(s.ratio[0], 100), central(again.ratio[0], 100));
+  INFO("repeat correlation " << rho_repeat);
+  CHECK(rho_repeat > 0.99);
+  // A different micro-height field (another cell size) is another speckle pattern.
+  const SpeckleImages other = render_ratio(3, ", speckle_cell_um: 17");
+  CHECK(std::abs(pearson(central(s.ratio[0], 100), central(other.ratio[0], 100))) < 0.1);
+}
