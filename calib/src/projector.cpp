@@ -19,6 +19,10 @@ void ProjectorParams::check() const {
   if (!(visibility >= 0 && visibility <= 1)) bad("visibility", "must be in [0, 1]");
   if (!(separation_per_tilt_m > 0)) bad("separation_per_tilt_mm", "must be positive");
   if (patterns.size() < 3) bad("patterns", "at least 3 frames are needed");
+  if (!(tilt_jitter_urad >= 0 && tilt_jitter_urad <= 1000)) bad("tilt_jitter_urad", "must be in [0, 1000]");
+  if (!(piston_jitter_nm >= 0 && piston_jitter_nm <= 1000)) bad("piston_jitter_nm", "must be in [0, 1000]");
+  if (!(std::abs(tilt_drift_urad_per_s) <= 1e4)) bad("tilt_drift_urad_per_s", "must be within +-1e4");
+  if (!(std::abs(piston_drift_nm_per_s) <= 1e5)) bad("piston_drift_nm_per_s", "must be within +-1e5");
 }
 
 FringeSources fringe_sources(const ProjectorParams& p, double tilt_rad, double piston_m) {

@@ -133,6 +133,10 @@ void read_projector(const YamlReader& s, ProjectorParams& o) {
   double mm = o.separation_per_tilt_m * 1e3;
   if (s.opt("separation_per_tilt_mm", mm)) o.separation_per_tilt_m = mm * 1e-3;
   s.opt("max_tilt_mrad", o.max_tilt_mrad);
+  s.opt("tilt_jitter_urad", o.tilt_jitter_urad);
+  s.opt("piston_jitter_nm", o.piston_jitter_nm);
+  s.opt("tilt_drift_urad_per_s", o.tilt_drift_urad_per_s);
+  s.opt("piston_drift_nm_per_s", o.piston_drift_nm_per_s);
   std::string pf;
   if (s.opt("patterns", pf)) {
     o.patterns_file = resolve_relative(s.file(), pf).string();

@@ -201,7 +201,10 @@ std::string resolved_yaml(const Scene& s) {
     << "beam_half_angle_deg" << YAML::Value << pr.beam_half_angle_deg << YAML::Key << "visibility"
     << YAML::Value << pr.visibility << YAML::Key << "separation_per_tilt_mm" << YAML::Value
     << pr.separation_per_tilt_m * 1e3 << YAML::Key << "max_tilt_mrad" << YAML::Value
-    << pr.max_tilt_mrad << YAML::Key << "patterns" << YAML::Value << pr.patterns_file << YAML::EndMap;
+    << pr.max_tilt_mrad << YAML::Key << "tilt_jitter_urad" << YAML::Value << pr.tilt_jitter_urad << YAML::Key
+    << "piston_jitter_nm" << YAML::Value << pr.piston_jitter_nm << YAML::Key << "tilt_drift_urad_per_s" << YAML::Value
+    << pr.tilt_drift_urad_per_s << YAML::Key << "piston_drift_nm_per_s" << YAML::Value << pr.piston_drift_nm_per_s
+    << YAML::Key << "patterns" << YAML::Value << pr.patterns_file << YAML::EndMap;
   e << YAML::Key << "working_range_m" << YAML::Value << YAML::Flow << YAML::BeginSeq << s.rig.z_min_m
     << s.rig.z_max_m << YAML::EndSeq;
   e << YAML::Key << "render" << YAML::Value << YAML::BeginMap << YAML::Key << "supersampling"

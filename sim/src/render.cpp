@@ -149,6 +149,19 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     const Eigen::Vector2d uv(local.dot(Rw.transpose() * frame.t), local.dot(Rw.transpose() * frame.b));
     return materials::at_surface_point(mat.bsdf, frame, uv, hash_coords({0x5a7fu, std::uint64_t(obj.id)}), footprint_m);
   };
+  // The mirror's true state per frame: commanded + drift over the nominal 10 ms frame clock +
+  // jitter (a temporal process, so drawn from the capture seed). Zero jitter and drift give
+  // exactly the commanded state.
+  res.mirror.resize(F);
+  for (int f = 0; f < F; ++f) {
+    MirrorFrame& m = res.mirror[f];
+    m.commanded_tilt_rad = proj.patterns[f].tilt_rad;
+    m.commanded_piston_m = proj.piston_for_phase(proj.patterns[f].phase_rad);
+    Rng rng(hash_coords({scene.seed, 0x4d454d53ull, std::uint64_t(f)}));  // "MEMS"
+    const double t = f * 10e-3;
+    m.tilt_rad = m.commanded_tilt_rad + 1e-6 * (proj.tilt_drift_urad_per_s * t + proj.tilt_jitter_urad * rng.normal());
+    m.piston_m = m.commanded_piston_m + 1e-9 * (proj.piston_drift_nm_per_s * t + proj.piston_jitter_nm * rng.normal());
+  }
   tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
   Progress progress("render", 2L * H + 2L * F, opt.progress);
 
@@ -184,6 +197,9 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
           int first_mesh = -2;
           bool pure = true;
           double sun_px = 0;
+          int sp_mesh = -1;
+          Eigen::Vector3d sp_normal = Eigen::Vector3d::Zero();
+          materials::SurfacePoint sp_cache;
           for (int sy = 0; sy < n; ++sy)
             for (int sx = 0; sx < n; ++sx) {
               const Eigen::Vector2d px(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n);
@@ -202,8 +218,15 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
               // grid lines) resolved from the object-local surface coordinates and the object,
               // never from the capture seed. Lighting uses its (possibly wrinkled) normal.
               const auto& obj = scene.objects[h.mesh];
-              const materials::SurfacePoint sp = surface_point(obj, scene.materials[obj.material_id - 1], h.mesh, X, nrm,
-                                                               double(h.t) / (cam.K.fx * n));
+              // Resolved once per pixel and flat facet: the wrinkle field varies over millimetres,
+              // a pixel covers at most 0.5 mm in the working range, and grid lines are box-filtered
+              // over the pixel's footprint.
+              if (h.mesh != sp_mesh || (nrm - sp_normal).squaredNorm() > 1e-12) {
+                sp_cache = surface_point(obj, scene.materials[obj.material_id - 1], h.mesh, X, nrm, double(h.t) / cam.K.fx);
+                sp_mesh = h.mesh;
+                sp_normal = nrm;
+              }
+              const materials::SurfacePoint& sp = sp_cache;
               const Eigen::Vector3d& sn = sp.frame.n;
               if (scene.sun.enabled && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
                 // Incoherent sunlight: shadowed, reflected through the BRDF, in-band through
@@ -317,7 +340,7 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     // through the pupil; the phase steps of that frequency differ only by the piston phase
     // between the two sources, so they reuse both fields.
     std::map<double, std::vector<int>> by_tilt;
-    for (int f = 0; f < F; ++f) by_tilt[proj.patterns[f].tilt_rad].push_back(f);
+    for (int f = 0; f < F; ++f) by_tilt[res.mirror[f].tilt_rad].push_back(f);
     std::vector<std::pair<int, double>> jobs;
     for (int c = 0; c < 2; ++c)
       for (const auto& [tilt, frames] : by_tilt) jobs.push_back({c, tilt});
@@ -355,7 +378,7 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
         pupil.apply(f1);
         pupil.apply(f2);
         for (int f : by_tilt.at(tilt)) {
-          const std::complex<float> piston = std::polar(1.0f, float(proj.phase_for_piston(proj.piston_for_phase(proj.patterns[f].phase_rad))));
+          const std::complex<float> piston = std::polar(1.0f, float(proj.phase_for_piston(res.mirror[f].piston_m)));
           for (int y = 0; y < H; ++y)
             for (int x = 0; x < W; ++x) {
               double sum = 0;
@@ -372,8 +395,7 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     progress.add(2L * F);
   }
   for (int f = 0; f < F && !speckle.enabled; ++f) {
-    const auto& step = proj.patterns[f];
-    calib::FringeSources src = calib::fringe_sources(proj, step.tilt_rad, proj.piston_for_phase(step.phase_rad));
+    calib::FringeSources src = calib::fringe_sources(proj, res.mirror[f].tilt_rad, res.mirror[f].piston_m);
     src.k = k_laser;
     const Eigen::Vector3d d21 = src.p2 - src.p1;
     for (int c = 0; c < 2; ++c) {
@@ -510,6 +532,15 @@ void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, c
   for (std::size_t i = 0; i < scene.materials.size(); ++i)
     mats.push_back({{"id", i + 1}, {"name", scene.materials[i].name}});
   write_json(truth / "materials.json", mats);
+  nlohmann::json mirror = nlohmann::json::array();
+  for (std::size_t f = 0; f < r.mirror.size(); ++f) {
+    const MirrorFrame& m = r.mirror[f];
+    mirror.push_back({{"index", f},
+                      {"commanded", {{"tilt_rad", m.commanded_tilt_rad}, {"piston_m", m.commanded_piston_m}}},
+                      {"true", {{"tilt_rad", m.tilt_rad}, {"piston_m", m.piston_m}}}});
+  }
+  write_json(truth / "mirror.json", {{"frames", mirror},
+                                     {"note", "MEMS mirror per frame: commanded (as in stack.json) and true state"}});
   write_text_atomic(truth / "scene.yaml", scenes::resolved_yaml(scene));
   out.commit();
 }

@@ -149,3 +149,55 @@ TEST_CASE("same seed gives byte-identical frames with 1 and 2 threads") {
   CHECK(compared == 30);
   CHECK(bytes(fs::path(dirs[0]) / "truth/depth_left.exr") == bytes(fs::path(dirs[1]) / "truth/depth_left.exr"));
 }
+
+TEST_CASE("MEMS jitter and drift: frames follow the true mirror state, truth records it", "[physics]") {
+  const std::string objs =
+      "objects:\n  - {name: p, type: plane, size: [1, 1], pose: {position: [0, 0, 0.7], rotation_deg: [10, 20, 0]}, "
+      "material: white_plastic}\n";
+  const auto still = scene_from_text("mems_off", std::string(kNoNoise) + objs);
+  const auto shaky = scene_from_text(
+      "mems_on", std::string(kNoNoise) + objs +
+                     "projector: {tilt_jitter_urad: 40, piston_jitter_nm: 15, tilt_drift_urad_per_s: 200}\n");
+  sim::RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  const sim::RenderResult a = sim::render(still, ro), b = sim::render(shaky, ro);
+  const auto& proj = still.rig.projector;
+  REQUIRE(b.mirror.size() == proj.patterns.size());
+  double max_dev = 0;
+  for (std::size_t f = 0; f < a.mirror.size(); ++f) {
+    CHECK(a.mirror[f].tilt_rad == a.mirror[f].commanded_tilt_rad);  // no error configured: exact
+    CHECK(a.mirror[f].piston_m == a.mirror[f].commanded_piston_m);
+    max_dev = std::max(max_dev, std::abs(b.mirror[f].tilt_rad - b.mirror[f].commanded_tilt_rad));
+  }
+  CHECK(max_dev > 10e-6);
+  CHECK(max_dev < 400e-6);
+  const Pose proj_from_world = still.world_from_projector().inverse();
+  const Pose world_from_left = still.world_from_left();
+  const Pose wo = still.objects[0].world_from_object;
+  const Eigen::Vector3d p0 = wo.translation(), nrm = wo.linear().col(2);
+  // Per frame, the jittered signal over the pattern-free mean A (from the still stack's three
+  // phase steps) is 1 + V cos(phase of the TRUE mirror state), not of the commanded one.
+  double worst_true = 0, worst_cmd = 0;
+  for (std::size_t f = 0; f < proj.patterns.size(); ++f) {
+    const std::size_t f0 = f / 3 * 3;
+    for (int y = 40; y < 460; y += 37)
+      for (int x = 40; x < 460; x += 37) {
+        const double A = (a.signal[0][f0](x, y) + a.signal[0][f0 + 1](x, y) + a.signal[0][f0 + 2](x, y)) / 3.0;
+        if (!(A > 0)) continue;
+        const Eigen::Vector3d dc = calib::unproject(still.rig.left, Eigen::Vector2d(x, y));
+        const Eigen::Vector3d o = world_from_left.translation(), d = world_from_left.linear() * dc;
+        const double t = (p0 - o).dot(nrm) / d.dot(nrm);
+        const Eigen::Vector3d X = proj_from_world * (o + t * d);
+        auto model = [&](double tilt, double piston) {
+          return 1 + proj.visibility * std::cos(calib::fringe_phase(calib::fringe_sources(proj, tilt, piston), X));
+        };
+        const double measured = b.signal[0][f](x, y) / A;
+        worst_true = std::max(worst_true, std::abs(measured - model(b.mirror[f].tilt_rad, b.mirror[f].piston_m)));
+        worst_cmd = std::max(worst_cmd, std::abs(measured - model(b.mirror[f].commanded_tilt_rad, b.mirror[f].commanded_piston_m)));
+      }
+  }
+  INFO("worst |signal/A - model|: true state " << worst_true << ", commanded " << worst_cmd);
+  CHECK(worst_true < 5e-3);  // one sample at the pixel centre: the same point as the model
+  CHECK(worst_cmd > 0.05);
+}

@@ -25,6 +25,12 @@ struct ProjectorParams {
   double max_tilt_mrad = 6.0;
   std::string patterns_file;  // resolved path of the pattern file
   std::vector<PatternStep> patterns;
+  // MEMS mirror errors: per-frame Gaussian jitter of tilt and piston about the commanded state,
+  // and a slow linear drift of both (per second of the nominal 10 ms frame clock).
+  double tilt_jitter_urad = 0;
+  double piston_jitter_nm = 0;
+  double tilt_drift_urad_per_s = 0;
+  double piston_drift_nm_per_s = 0;
 
   double k() const { return 2.0 * 3.14159265358979323846 / wavelength_m; }
   double separation_m(double tilt_rad) const { return separation_per_tilt_m * tilt_rad; }

@@ -30,6 +30,12 @@ struct CameraTruth {
   ImageU8 valid;
 };
 
+// The MEMS mirror in one frame: what was commanded (also in stack.json) and what the mirror did.
+struct MirrorFrame {
+  double commanded_tilt_rad = 0, commanded_piston_m = 0;
+  double tilt_rad = 0, piston_m = 0;
+};
+
 struct RenderResult {
   StackMeta meta;
   std::vector<ImageU16> left, right;
@@ -39,6 +45,7 @@ struct RenderResult {
   double percentile_rate_e_per_s = 0;
   nlohmann::json timings_ms = nlohmann::json::object();
   long rays = 0;  // camera, shadow and visibility rays traced
+  std::vector<MirrorFrame> mirror;  // per frame (truth/mirror.json)
 };
 
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt);
