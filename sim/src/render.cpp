@@ -133,7 +133,7 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
   speckle.enabled = scene.render.speckle;
   speckle.cell_m = scene.render.speckle_cell_um * 1e-6;
   speckle.height_range_m = scene.render.speckle_height_range_um * 1e-6;
-  const double k_laser = 2.0 * M_PI / (laser_wavelength_nm(rig) * 1e-9);
+  const double k_laser = 2.0 * M_PI / lambda_laser;
   std::vector<Pose> object_from_world;
   for (const auto& o : scene.objects) object_from_world.push_back(o.world_from_object.inverse());
   // Shading frame at a hit: the normal, and the object's local x axis (else y) projected into
