@@ -185,6 +185,8 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     const Pose cam_from_world = cam.world_from_cam.inverse();
     const Eigen::Vector3d origin = cam.world_from_cam.translation();
     const Eigen::Matrix3d R = cam.world_from_cam.linear();
+    // Sunlight per supersample, blurred by the incoherent (Airy) PSF before pixel integration.
+    std::vector<float> sun_grid(scene.sun.enabled ? std::size_t(W) * n * H * n : 0, 0.f);
     ImageU8 pure_px(W, H, 0);
     Image<int> mesh_px(W, H, -1);
     arena.execute([&] {
@@ -196,7 +198,6 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
           // it have one true depth (mixed pixels at occlusion edges do not).
           int first_mesh = -2;
           bool pure = true;
-          double sun_px = 0;
           int sp_mesh = -1;
           Eigen::Vector3d sp_normal = Eigen::Vector3d::Zero();
           materials::SurfacePoint sp_cache;
@@ -236,7 +237,8 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
                 if (!rays.occluded(X.cast<float>(), to_sun.cast<float>(), eps, 1e30f)) {
                   const double L = materials::eval(sp.bsdf, sp.frame, to_sun, -dw) * sn.dot(to_sun) *
                                    sun_in_band(chief[c](x, y));
-                  sun_px += L * sun_e_per_radiance * std::pow(dc.z(), 4);
+                  sun_grid[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] =
+                      float(L * sun_e_per_radiance * std::pow(dc.z(), 4));
                 }
               }
               const double e = sn.dot(sh.projector_center_world - X) > 0 ? projector_irradiance(sh, X, sn, row_rays) : 0.0;
@@ -259,7 +261,6 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
                 s.field = std::polar(float(std::sqrt(double(s.rate))), float(phase));
               }
             }
-          sun_rate[c](x, y) = float(sun_px / nss);
           pure_px(x, y) = pure ? 1 : 0;
           mesh_px(x, y) = first_mesh;
           // Truth: the ray through the pixel centre.
@@ -303,6 +304,15 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
         progress.add();
       });
     });
+    if (scene.sun.enabled) {
+      OtfFilter(W * n, H * n, rig.sensor.pitch_um * 1e-6 / n, rig.filter.centre_nm * 1e-9, rig.f_number).apply(sun_grid);
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+          double sum = 0;
+          for (int k = 0; k < nss; ++k) sum += sun_grid[std::size_t(y * n + k / n) * (W * n) + (x * n + k % n)];
+          sun_rate[c](x, y) = float(sum / nss);
+        }
+    }
     // Rectification interpolates over 2x2 raw pixels, so a pixel next to a mixed one has no
     // clean code either: the truth mask keeps pixels whose 3x3 neighbourhood is pure and on
     // one object.

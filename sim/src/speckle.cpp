@@ -58,4 +58,45 @@ void PupilFilter::apply(Field& f) const {
   }
 }
 
+double OtfFilter::otf(double nu, double wavelength_m, double f_number) {
+  const double u = std::abs(nu) * wavelength_m * f_number;
+  if (u >= 1) return 0;
+  return 2.0 / 3.14159265358979323846 * (std::acos(u) - u * std::sqrt(1 - u * u));
+}
+
+OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number) : w_(w), h_(h) {
+  const int pad = int(std::ceil(8 * 1.22 * wavelength_m * f_number / pitch_m));
+  pw_ = cv::getOptimalDFTSize(w + pad);
+  ph_ = cv::getOptimalDFTSize(h + pad);
+  otf_.assign(std::size_t(pw_) * ph_, 0.f);
+  for (int v = 0; v < ph_; ++v) {
+    const double fy = (v <= ph_ / 2 ? v : v - ph_) / (ph_ * pitch_m);
+    for (int u = 0; u < pw_; ++u) {
+      const double fx = (u <= pw_ / 2 ? u : u - pw_) / (pw_ * pitch_m);
+      otf_[std::size_t(v) * pw_ + u] = float(otf(std::hypot(fx, fy), wavelength_m, f_number));
+    }
+  }
+}
+
+void OtfFilter::apply(std::vector<float>& image) const {
+  // Edge-replicated padding: a uniform image stays uniform up to its border.
+  cv::Mat m(ph_, pw_, CV_32FC2);
+  for (int y = 0; y < ph_; ++y) {
+    auto* row = m.ptr<std::complex<float>>(y);
+    const int yy = std::min(y, h_ - 1);
+    for (int x = 0; x < pw_; ++x) row[x] = image[std::size_t(yy) * w_ + std::min(x, w_ - 1)];
+  }
+  cv::dft(m, m, cv::DFT_COMPLEX_OUTPUT);
+  for (int v = 0; v < ph_; ++v) {
+    auto* row = m.ptr<std::complex<float>>(v);
+    const float* o = &otf_[std::size_t(v) * pw_];
+    for (int u = 0; u < pw_; ++u) row[u] *= o[u];
+  }
+  cv::dft(m, m, cv::DFT_INVERSE | cv::DFT_SCALE);
+  for (int y = 0; y < h_; ++y) {
+    const auto* row = m.ptr<std::complex<float>>(y);
+    for (int x = 0; x < w_; ++x) image[std::size_t(y) * w_ + x] = row[x].real();
+  }
+}
+
 }  // namespace sltwin::sim

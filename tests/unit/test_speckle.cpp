@@ -9,6 +9,8 @@
 #include <fstream>
 #include <numeric>
 
+#include <Eigen/Dense>
+
 #include "sltwin/calib/camera.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
@@ -225,4 +227,33 @@ TEST_CASE("rendered speckle: contrast 1/sqrt(M) after pixel integration, indepen
   // A different micro-height field (another cell size) is another speckle pattern.
   const SpeckleImages other = render_ratio(3, ", speckle_cell_um: 17");
   CHECK(std::abs(pearson(central(s.ratio[0], 100), central(other.ratio[0], 100))) < 0.1);
+}
+
+TEST_CASE("incoherent imaging: a sinusoid through the pupil keeps its mean and loses contrast as the OTF",
+          "[physics]") {
+  const int w = 300;
+  const double pitch = 5.5e-6 / 3;
+  for (double cycles_per_um : {0.02, 0.08, 0.15}) {
+    INFO("frequency " << cycles_per_um << " cycles/um");
+    const double nu = cycles_per_um * 1e6;
+    std::vector<float> im(std::size_t(w) * w);
+    for (int y = 0; y < w; ++y)
+      for (int x = 0; x < w; ++x) im[std::size_t(y) * w + x] = float(1.0 + 0.5 * std::cos(2 * kPi * nu * x * pitch));
+    const sim::OtfFilter otf(w, w, pitch, kLambda, 5.6);
+    otf.apply(im);
+    // Mean and amplitude over the interior: least squares on [1, cos, sin] of the carrier.
+    Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
+    for (int y = 100; y < 200; ++y)
+      for (int x = 60; x < 240; ++x) {
+        const double ph = 2 * kPi * nu * x * pitch;
+        const Eigen::Vector3d a(1, std::cos(ph), std::sin(ph));
+        AtA += a * a.transpose();
+        Atb += a * double(im[std::size_t(y) * w + x]);
+      }
+    const Eigen::Vector3d p = AtA.ldlt().solve(Atb);
+    const double expect = 0.5 * sim::OtfFilter::otf(nu, kLambda, 5.6);  // 0.84, 0.41, 0.07 of 0.5
+    CHECK(p.x() == Approx(1.0).margin(0.005));
+    CHECK(std::abs(std::hypot(p.y(), p.z()) - expect) < 0.005);
+  }
 }

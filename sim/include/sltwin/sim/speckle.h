@@ -54,6 +54,21 @@ class PupilFilter {
   std::vector<unsigned char> mask_;  // pw_ x ph_, 1 inside the pupil
 };
 
+// Incoherent imaging through the same circular pupil: multiplies the spectrum of an intensity
+// image on a regular grid by the diffraction-limited OTF (the pupil's autocorrelation),
+// OTF(nu) = (2/pi) (acos(u) - u sqrt(1 - u^2)), u = nu lambda F#, zero beyond 1/(lambda F#):
+// the Airy intensity PSF. The mean is kept (OTF(0) = 1).
+class OtfFilter {
+ public:
+  OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number);
+  void apply(std::vector<float>& image) const;  // in place, w x h, row-major
+  static double otf(double nu_cycles_per_m, double wavelength_m, double f_number);
+
+ private:
+  int w_, h_, pw_, ph_;
+  std::vector<float> otf_;  // pw_ x ph_
+};
+
 // Speckle statistics helpers (PHYSICS.md closed forms).
 // Correlation area of the unintegrated speckle, A_c = (4/pi) (lambda F#)^2.
 inline double speckle_correlation_area(double wavelength_m, double f_number) {
