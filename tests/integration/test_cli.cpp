@@ -93,6 +93,34 @@ TEST_CASE("bad input exits 2, names file and field, leaves no output") {
                           Catch::Contains("unknown key"));
     CHECK(no_output(out));
   }
+  SECTION("bad physics keys: sun spectrum, speckle cell, mirror jitter, material value") {
+    const std::string plane = "objects:\n  - {name: a, type: plane, size: [1, 1], pose: {position: [0, 0, 0.6]}, "
+                              "material: white_plastic}\n";
+    const struct {
+      const char *file, *body, *field;
+    } cases[] = {
+        {"sun.yaml", "sun: {direction_to_sun: [0, 0, -1], spectrum: AM2}\n", "sun.spectrum"},
+        {"cell.yaml", "render: {speckle: true, speckle_cell_um: -1}\n", "render.speckle_cell_um"},
+        {"mems.yaml", "projector: {tilt_jitter_urad: -5}\n", "projector.tilt_jitter_urad"},
+    };
+    for (const auto& c : cases) {
+      INFO(c.file);
+      const auto s = write_scene(c.file, kHead + c.body + plane);
+      const Run r = run("render " + s + " --out " + out.string());
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains(c.file) && Catch::Contains(c.field));
+      CHECK(no_output(out));
+    }
+    const fs::path mats = kTmp / "materials";
+    fs::create_directories(mats);
+    std::ofstream(mats / "bad_metal.yaml") << "name: bad_metal\nmodel: conductor\nalpha: -0.1\nior_n: 2.7\nior_k: 8.2\n";
+    const auto s = write_scene("badmat.yaml", kHead + "objects:\n  - {name: a, type: plane, size: [1, 1], "
+                                                      "material: bad_metal}\n");
+    const Run r = run("render " + s + " --out " + out.string());
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains("bad_metal.yaml") && Catch::Contains("alpha"));
+    CHECK(no_output(out));
+  }
   SECTION("missing glTF file") {
     const auto s = write_scene("nogltf.yaml", kHead + "objects:\n  - {name: a, type: mesh, file: gone.gltf, "
                                                       "material: white_plastic}\n");
