@@ -55,6 +55,15 @@ void add_recon_options(CLI::App* c, ReconArgs& a) {
       ->capture_default_str();
 }
 
+#ifdef SLTWIN_HAVE_SIM
+// "object: material" for the report.
+std::string materials_line(const scenes::Scene& scene) {
+  std::string out;
+  for (const auto& o : scene.objects) out += (out.empty() ? "" : ", ") + o.name + ": " + o.material;
+  return out;
+}
+#endif
+
 void finish_recon_options(ReconArgs& a) {
   if (!a.range.empty()) {
     a.opt.z_min_m = a.range[0];
@@ -248,6 +257,11 @@ int main(int argc, char** argv) {
          << "| what | value |\n|---|---|\n"
          << "| frames | " << r.left.size() << " pairs, " << r.meta.width << "x" << r.meta.height << " px, "
          << r.meta.bit_depth << " bit |\n"
+         << "| materials | " << materials_line(scene) << " |\n"
+         << "| effects | speckle " << (scene.render.speckle ? "on" : "off") << ", sun "
+         << (scene.sun.enabled ? scene.sun.spectrum : std::string("off")) << ", "
+         << (scene.rig.telecentric ? "telecentric" : "non-telecentric") << " lens, laser "
+         << fmt(r.meta.wavelength_m * 1e9, 2) << " nm |\n"
          << "| exposure (auto) | " << fmt(r.meta.exposure_s * 1e3, 3) << " ms, frame period "
          << fmt(r.meta.frame_period_s * 1e3, 1) << " ms |\n"
          << "| render wall time | " << fmt(t_render, 2) << " s |\n"
