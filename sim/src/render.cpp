@@ -355,7 +355,7 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     for (int c = 0; c < 2; ++c)
       for (const auto& [tilt, frames] : by_tilt) jobs.push_back({c, tilt});
     const double pitch = rig.sensor.pitch_um * 1e-6 / n;
-    const PupilFilter pupil(W * n, H * n, pitch, proj.wavelength_m, rig.f_number);
+    const PupilFilter pupil(W * n, H * n, pitch, lambda_laser, rig.f_number);
     arena.execute([&] {
       tbb::parallel_for(0, int(jobs.size()), [&](int j) {
         const int c = jobs[j].first;

@@ -641,3 +641,38 @@ TEST_CASE("rendered sun: in-band irradiance on a sunlit white plane matches spec
     CHECK(e_band > 3.5);  // AM0 about 4.1, AM1.5G about 3.9 W/m^2 through the 4 nm filter
   }
 }
+
+// The laser drift moves the line in every pixel's filter cone: the rendered laser signal scales
+// with the filter factor, and the fringes with the wavenumber.
+TEST_CASE("rendered laser drift: the signal follows the filter factor at the drifted line", "[physics]") {
+  const fs::path dir = tmp_dir();
+  fs::create_directories(dir);
+  auto scene_file = [&](const std::string& name, const std::string& extra) {
+    const fs::path p = dir / (name + ".yaml");
+    std::ofstream(p) << "seed: 2\nrig:\n  camera: " << kProto << "\n"
+                     << "sensor: {shot_noise: false, read_noise: false}\n" << extra
+                     << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
+                        "material: white_panel}\n"
+                     << "render: {supersampling: 1}\n";
+    return scenes::load_scene(p.string());
+  };
+  RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  const auto nominal = scene_file("drift0", "");
+  const auto drifted = scene_file("drift2", "laser: {wavelength_drift_nm: 2.0}\n");
+  const RenderResult a = render(nominal, ro), b = render(drifted, ro);
+  const Eigen::Vector2d c(250, 250);
+  const double fa = laser_filter_factor(nominal.rig, nominal.rig.left, c);
+  const double fb = laser_filter_factor(drifted.rig, drifted.rig.left, c);
+  // Mean over the three phase steps of the first frequency removes the fringes; the photon
+  // energy changes by 810/812 as well.
+  auto mean3 = [&](const RenderResult& r) {
+    return (r.signal[0][0](250, 250) + r.signal[0][1](250, 250) + r.signal[0][2](250, 250)) / 3.0;
+  };
+  const double expect = fb / fa * (812.0 / 810.0);
+  INFO("signal ratio " << mean3(b) / mean3(a) << ", expected " << expect);
+  CHECK(mean3(b) / mean3(a) == Approx(expect).epsilon(0.01));
+  CHECK(expect < 0.5);  // 2 nm pushes the line out of the blue-shifted cone
+  CHECK(b.meta.wavelength_m == Approx(812e-9).epsilon(1e-9));
+}
