@@ -6,19 +6,21 @@ namespace sltwin::calib {
 
 Eigen::Vector2d undistort_normalized(const CameraIntrinsics& c, const Eigen::Vector2d& pixel) {
   const Eigen::Vector2d target((pixel(0) - c.cx) / c.fx, (pixel(1) - c.cy) / c.fy);
+  const double k1 = c.dist[0], k2 = c.dist[1], p1 = c.dist[2], p2 = c.dist[3], k3 = c.dist[4];
   Eigen::Vector2d x = target;
   for (int it = 0; it < 20; ++it) {
     const Eigen::Vector2d r = distort<double>(c, x) - target;
     if (r.squaredNorm() < 1e-30) break;
-    // Jacobian by central differences; the model is smooth and cheap.
+    // Newton step with the model's analytic Jacobian: with r2 = x^2 + y^2,
+    // radial = 1 + k1 r2 + k2 r2^2 + k3 r2^3 and R' = d radial / d r2 * 2.
+    const double u = x(0), v = x(1), r2 = u * u + v * v;
+    const double radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
+    const double dr = 2 * k1 + r2 * (4 * k2 + r2 * 6 * k3);
     Eigen::Matrix2d J;
-    const double h = 1e-7;
-    for (int k = 0; k < 2; ++k) {
-      Eigen::Vector2d dp = x, dm = x;
-      dp(k) += h;
-      dm(k) -= h;
-      J.col(k) = (distort<double>(c, dp) - distort<double>(c, dm)) / (2 * h);
-    }
+    J(0, 0) = radial + dr * u * u + 2 * p1 * v + 6 * p2 * u;
+    J(0, 1) = dr * u * v + 2 * p1 * u + 2 * p2 * v;
+    J(1, 0) = J(0, 1);
+    J(1, 1) = radial + dr * v * v + 6 * p1 * v + 2 * p2 * u;
     x -= J.lu().solve(r);
   }
   return x;
