@@ -593,20 +593,23 @@ TEST_CASE("rig: filter, lens, laser and fixed-pattern keys parse and are range-c
         "lens.transmission");
 }
 
+// A noise-free white Lambertian plane at 0.6 m on the prototype, with extra scene sections.
+static scenes::Scene white_plane_scene(const std::string& name, const std::string& extra, int supersampling) {
+  const fs::path dir = tmp_dir();
+  fs::create_directories(dir);
+  const fs::path p = dir / (name + ".yaml");
+  std::ofstream(p) << "seed: 2\nrig:\n  camera: " << kProto << "\n"
+                   << "sensor: {shot_noise: false, read_noise: false}\n" << extra
+                   << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
+                      "material: white_panel}\n"
+                   << "render: {supersampling: " << supersampling << "}\n";
+  return scenes::load_scene(p.string());
+}
+
 // The renderer's sun: a sunlit white Lambertian plane, seen on axis, against the closed form
 // rate = (rho / pi) cos(theta_sun) E_in_band x (electrons per radiance, lens only) x cos^4.
 TEST_CASE("rendered sun: in-band irradiance on a sunlit white plane matches spectrum x filter", "[physics]") {
-  const fs::path dir = tmp_dir();
-  fs::create_directories(dir);
-  auto scene_file = [&](const std::string& name, const std::string& sun) {
-    const fs::path p = dir / (name + ".yaml");
-    std::ofstream(p) << "seed: 2\nrig:\n  camera: " << kProto << "\n"
-                     << "sensor: {shot_noise: false, read_noise: false}\n" << sun
-                     << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
-                        "material: white_panel}\n"
-                     << "render: {supersampling: 2}\n";
-    return scenes::load_scene(p.string());
-  };
+  auto scene_file = [](const std::string& name, const std::string& extra) { return white_plane_scene(name, extra, 2); };
   const Eigen::Vector3d to_sun = Eigen::Vector3d(0.4, -0.3, -1.0).normalized();
   RenderOptions ro;
   ro.keep_signal = true;
@@ -645,17 +648,7 @@ TEST_CASE("rendered sun: in-band irradiance on a sunlit white plane matches spec
 // The laser drift moves the line in every pixel's filter cone: the rendered laser signal scales
 // with the filter factor, and the fringes with the wavenumber.
 TEST_CASE("rendered laser drift: the signal follows the filter factor at the drifted line", "[physics]") {
-  const fs::path dir = tmp_dir();
-  fs::create_directories(dir);
-  auto scene_file = [&](const std::string& name, const std::string& extra) {
-    const fs::path p = dir / (name + ".yaml");
-    std::ofstream(p) << "seed: 2\nrig:\n  camera: " << kProto << "\n"
-                     << "sensor: {shot_noise: false, read_noise: false}\n" << extra
-                     << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
-                        "material: white_panel}\n"
-                     << "render: {supersampling: 1}\n";
-    return scenes::load_scene(p.string());
-  };
+  auto scene_file = [](const std::string& name, const std::string& extra) { return white_plane_scene(name, extra, 1); };
   RenderOptions ro;
   ro.keep_signal = true;
   ro.progress = false;
