@@ -21,6 +21,7 @@ if(SLTWIN_WITH_SIM)
   sltwin_test(test_sim LABEL unit SOURCES unit/test_sim.cpp LIBS sltwin::sim sltwin::scenes)
   sltwin_test(test_spectral LABEL physics SOURCES unit/test_spectral.cpp LIBS sltwin::sim)
   sltwin_test(test_speckle LABEL physics SOURCES unit/test_speckle.cpp LIBS sltwin::sim sltwin::scenes)
+  sltwin_test(test_motion LABEL physics SOURCES unit/test_motion.cpp LIBS sltwin::sim sltwin::scenes)
   sltwin_test(test_closed_loop LABEL integration SOURCES integration/test_closed_loop.cpp
     LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::eval)
   sltwin_test(test_zncc_equality LABEL integration SOURCES integration/test_zncc_equality.cpp

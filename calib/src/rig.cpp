@@ -38,6 +38,8 @@ void SensorParams::check() const {
   if (!(autoexposure_fraction > 0 && autoexposure_fraction <= 1)) bad("autoexposure_fraction", "must be in (0, 1]");
   if (!(autoexposure_percentile > 50 && autoexposure_percentile <= 100)) bad("autoexposure_percentile", "must be in (50, 100]");
   if (!(fixed_exposure_s >= 0)) bad("fixed_exposure_s", "must be >= 0");
+  if (!(rolling_shutter_readout_s >= 0 && rolling_shutter_readout_s <= 0.1))
+    bad("rolling_shutter_readout_s", "must be in [0, 0.1] s");
   if (!(prnu_percent >= 0 && prnu_percent <= 20)) bad("prnu_percent", "must be in [0, 20]");
   if (!(dsnu_e >= 0 && dsnu_e <= 0.1 * full_well_e)) bad("dsnu_e", "must be in [0, full_well_e / 10]");
 }
@@ -81,6 +83,7 @@ void read_sensor(const YamlReader& s, SensorParams& o) {
   s.opt("autoexposure_fraction", o.autoexposure_fraction);
   s.opt("autoexposure_percentile", o.autoexposure_percentile);
   s.opt("fixed_exposure_s", o.fixed_exposure_s);
+  s.opt("rolling_shutter_readout_s", o.rolling_shutter_readout_s);
   s.opt("prnu_percent", o.prnu_percent);
   s.opt("dsnu_e", o.dsnu_e);
   s.finish();

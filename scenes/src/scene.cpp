@@ -18,6 +18,10 @@ void RenderSettings::check() const {
     throw std::invalid_argument("render.speckle_cell_um: must be in (0, 1000]");
   if (!(speckle_height_range_um > 0 && speckle_height_range_um <= 1000))
     throw std::invalid_argument("render.speckle_height_range_um: must be in (0, 1000]");
+  if (interreflection_depth < 0 || interreflection_depth > 8)
+    throw std::invalid_argument("render.interreflection_depth: must be 0..8");
+  if (motion_samples < 1 || motion_samples > 64)
+    throw std::invalid_argument("render.motion_samples: must be 1..64");
 }
 
 namespace {
@@ -34,6 +38,11 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
   obj.type = o.get<std::string>("type");
   obj.material = o.get<std::string>("material");
   if (auto p = o.opt_child("pose")) obj.world_from_object = read_pose(*p);
+  obj.motion = Trajectory::fixed(obj.world_from_object);
+  if (auto m = o.opt_child("motion")) {
+    obj.motion = read_trajectory(*m, obj.world_from_object, o.has("pose"));
+    obj.world_from_object = obj.motion.at(0.0);
+  }
   std::ostringstream d;
   if (obj.type == "plane") {
     const Eigen::Vector2d s = o.vec2("size");
@@ -100,6 +109,11 @@ Scene load_scene(const std::string& path) {
     rig.fail("camera", "camera definition '" + cam_path + "' does not exist");
   s.rig = calib::load_rig(cam_path);
   if (auto p = rig.opt_child("pose")) s.world_from_device = read_pose(*p);
+  s.device_motion = Trajectory::fixed(s.world_from_device);
+  if (auto m = rig.opt_child("motion")) {
+    s.device_motion = read_trajectory(*m, s.world_from_device, rig.has("pose"));
+    s.world_from_device = s.device_motion.at(0.0);
+  }
   rig.finish();
   if (auto sec = r.opt_child("sensor")) calib::read_sensor(*sec, s.rig.sensor);
   if (auto sec = r.opt_child("laser")) calib::read_laser(*sec, s.rig.laser);
@@ -127,6 +141,8 @@ Scene load_scene(const std::string& path) {
     sec->opt("speckle", s.render.speckle);
     sec->opt("speckle_cell_um", s.render.speckle_cell_um);
     sec->opt("speckle_height_range_um", s.render.speckle_height_range_um);
+    sec->opt("motion_samples", s.render.motion_samples);
+    sec->opt("interreflection_depth", s.render.interreflection_depth);
     sec->finish();
     try {
       s.render.check();
@@ -194,7 +210,8 @@ std::string resolved_yaml(const Scene& s) {
     << sn.min_exposure_s << YAML::Key << "max_exposure_s" << YAML::Value << sn.max_exposure_s
     << YAML::Key << "autoexposure_fraction" << YAML::Value << sn.autoexposure_fraction << YAML::Key
     << "autoexposure_percentile" << YAML::Value << sn.autoexposure_percentile << YAML::Key
-    << "fixed_exposure_s" << YAML::Value << sn.fixed_exposure_s << YAML::EndMap;
+    << "fixed_exposure_s" << YAML::Value << sn.fixed_exposure_s << YAML::Key << "rolling_shutter_readout_s"
+    << YAML::Value << sn.rolling_shutter_readout_s << YAML::EndMap;
   e << YAML::Key << "projector" << YAML::Value << YAML::BeginMap << YAML::Key << "wavelength_nm"
     << YAML::Value << pr.wavelength_m * 1e9 << YAML::Key << "power_w" << YAML::Value << pr.power_w
     << YAML::Key << "efficiency" << YAML::Value << pr.efficiency << YAML::Key
@@ -210,7 +227,9 @@ std::string resolved_yaml(const Scene& s) {
   e << YAML::Key << "render" << YAML::Value << YAML::BeginMap << YAML::Key << "supersampling"
     << YAML::Value << s.render.supersampling << YAML::Key << "speckle" << YAML::Value << s.render.speckle
     << YAML::Key << "speckle_cell_um" << YAML::Value << s.render.speckle_cell_um << YAML::Key
-    << "speckle_height_range_um" << YAML::Value << s.render.speckle_height_range_um << YAML::EndMap;
+    << "speckle_height_range_um" << YAML::Value << s.render.speckle_height_range_um << YAML::Key
+    << "motion_samples" << YAML::Value << s.render.motion_samples << YAML::Key << "interreflection_depth"
+    << YAML::Value << s.render.interreflection_depth << YAML::EndMap;
   if (s.sun.enabled)
     e << YAML::Key << "sun" << YAML::Value << YAML::BeginMap << YAML::Key << "direction_to_sun" << YAML::Value
       << YAML::Flow << YAML::BeginSeq << s.sun.direction_to_sun.x() << s.sun.direction_to_sun.y()

@@ -2,6 +2,8 @@
 
 #include <embree3/rtcore.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <limits>
 #include <stdexcept>
@@ -18,27 +20,75 @@ struct RayScene::Impl {
   }
 };
 
+namespace {
+
+RTCDevice new_device() {
+  RTCDevice d = rtcNewDevice(nullptr);
+  if (!d) throw std::runtime_error("Embree: cannot create device");
+  return d;
+}
+
+}  // namespace
+
+void RayScene::add_geometry(std::size_t i, const std::vector<std::vector<Eigen::Vector3f>>& steps) {
+  const auto& m = meshes_[i];
+  RTCGeometry g = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  if (steps.size() > 1) rtcSetGeometryTimeStepCount(g, unsigned(steps.size()));
+  for (std::size_t s = 0; s < steps.size(); ++s) {
+    auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, unsigned(s), RTC_FORMAT_FLOAT3,
+                                                           3 * sizeof(float), steps[s].size()));
+    for (std::size_t k = 0; k < steps[s].size(); ++k) std::memcpy(vb + 3 * k, steps[s][k].data(), 3 * sizeof(float));
+  }
+  auto* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+      g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), m.triangles.size()));
+  for (std::size_t k = 0; k < m.triangles.size(); ++k)
+    for (int c = 0; c < 3; ++c) ib[3 * k + c] = unsigned(m.triangles[k][c]);
+  rtcCommitGeometry(g);
+  rtcAttachGeometryByID(impl_->scene, g, unsigned(i));
+  rtcReleaseGeometry(g);
+}
+
 RayScene::RayScene(std::vector<mesh::TriangleMesh> world_meshes)
     : meshes_(std::move(world_meshes)), impl_(std::make_unique<Impl>()) {
-  impl_->device = rtcNewDevice(nullptr);
-  if (!impl_->device) throw std::runtime_error("Embree: cannot create device");
+  traj_.resize(meshes_.size());
+  moving_.assign(meshes_.size(), 0);
+  impl_->device = new_device();
   impl_->scene = rtcNewScene(impl_->device);
   rtcSetSceneBuildQuality(impl_->scene, RTC_BUILD_QUALITY_HIGH);
   rtcSetSceneFlags(impl_->scene, RTC_SCENE_FLAG_ROBUST);
-  for (std::size_t i = 0; i < meshes_.size(); ++i) {
-    const auto& m = meshes_[i];
-    RTCGeometry g = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(
-        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), m.positions.size()));
-    for (std::size_t k = 0; k < m.positions.size(); ++k)
-      std::memcpy(vb + 3 * k, m.positions[k].data(), 3 * sizeof(float));
-    auto* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), m.triangles.size()));
-    for (std::size_t k = 0; k < m.triangles.size(); ++k)
-      for (int c = 0; c < 3; ++c) ib[3 * k + c] = unsigned(m.triangles[k][c]);
-    rtcCommitGeometry(g);
-    rtcAttachGeometryByID(impl_->scene, g, unsigned(i));
-    rtcReleaseGeometry(g);
+  for (std::size_t i = 0; i < meshes_.size(); ++i) add_geometry(i, {meshes_[i].positions});
+  rtcCommitScene(impl_->scene);
+  const RTCError err = rtcGetDeviceError(impl_->device);
+  if (err != RTC_ERROR_NONE)
+    throw std::runtime_error("Embree: scene build failed with error " + std::to_string(int(err)));
+}
+
+RayScene::RayScene(const std::vector<MovingMesh>& meshes, double t0_s, double t1_s, double step_s)
+    : t0_(t0_s), t1_(t1_s > t0_s ? t1_s : t0_s + 1e-9), impl_(std::make_unique<Impl>()) {
+  impl_->device = new_device();
+  impl_->scene = rtcNewScene(impl_->device);
+  rtcSetSceneBuildQuality(impl_->scene, RTC_BUILD_QUALITY_HIGH);
+  rtcSetSceneFlags(impl_->scene, RTC_SCENE_FLAG_ROBUST);
+  const int steps = std::clamp(int(std::ceil((t1_ - t0_) / step_s)) + 1, 2, 129);
+  for (std::size_t i = 0; i < meshes.size(); ++i) {
+    const MovingMesh& mm = meshes[i];
+    traj_.push_back(mm.world_from_object);
+    moving_.push_back(mm.world_from_object.is_static() ? 0 : 1);
+    mesh::TriangleMesh m = mm.object_mesh;
+    if (!moving_[i]) {
+      m.transform(mm.world_from_object.at(t0_));
+      meshes_.push_back(std::move(m));
+      add_geometry(i, {meshes_[i].positions});
+      continue;
+    }
+    meshes_.push_back(std::move(m));
+    std::vector<std::vector<Eigen::Vector3f>> v(steps);
+    for (int s = 0; s < steps; ++s) {
+      const Pose p = mm.world_from_object.at(t0_ + (t1_ - t0_) * s / (steps - 1));
+      v[s].reserve(meshes_[i].positions.size());
+      for (const auto& q : meshes_[i].positions) v[s].push_back((p * q.cast<double>()).cast<float>());
+    }
+    add_geometry(i, v);
   }
   rtcCommitScene(impl_->scene);
   const RTCError err = rtcGetDeviceError(impl_->device);
@@ -46,10 +96,14 @@ RayScene::RayScene(std::vector<mesh::TriangleMesh> world_meshes)
     throw std::runtime_error("Embree: scene build failed with error " + std::to_string(int(err)));
 }
 
+float RayScene::ray_time(double time_s) const {
+  return float(std::clamp((time_s - t0_) / (t1_ - t0_), 0.0, 1.0));
+}
+
 RayScene::~RayScene() = default;
 
 Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
-                        float tfar) const {
+                        float tfar, double time_s) const {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   RTCRayHit rh;
@@ -61,7 +115,7 @@ Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   rh.ray.dir_z = d.z();
   rh.ray.tnear = tnear;
   rh.ray.tfar = tfar;
-  rh.ray.time = 0;
+  rh.ray.time = ray_time(time_s);
   rh.ray.mask = ~0u;
   rh.ray.id = 0;
   rh.ray.flags = 0;
@@ -80,7 +134,7 @@ Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
 }
 
 bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
-                        float tfar) const {
+                        float tfar, double time_s) const {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   RTCRay r;
@@ -92,7 +146,7 @@ bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   r.dir_z = d.z();
   r.tnear = tnear;
   r.tfar = tfar;
-  r.time = 0;
+  r.time = ray_time(time_s);
   r.mask = ~0u;
   r.id = 0;
   r.flags = 0;
@@ -100,18 +154,21 @@ bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   return r.tfar < 0;  // Embree sets tfar to -inf on a hit
 }
 
-Eigen::Vector3f RayScene::shading_normal(const Hit& h) const {
+Eigen::Vector3f RayScene::shading_normal(const Hit& h, double time_s) const {
   const auto& m = meshes_[h.mesh];
   const auto& t = m.triangles[h.prim];
   const Eigen::Vector3f n =
-      (1 - h.u - h.v) * m.normals[t[0]] + h.u * m.normals[t[1]] + h.v * m.normals[t[2]];
-  return n.normalized();
+      ((1 - h.u - h.v) * m.normals[t[0]] + h.u * m.normals[t[1]] + h.v * m.normals[t[2]]).normalized();
+  if (!moving_[h.mesh]) return n;
+  return (traj_[h.mesh].at(time_s).linear() * n.cast<double>()).cast<float>();
 }
 
-Eigen::Vector3f RayScene::geometric_normal(const Hit& h) const {
+Eigen::Vector3f RayScene::geometric_normal(const Hit& h, double time_s) const {
   const auto& m = meshes_[h.mesh];
   const auto& t = m.triangles[h.prim];
-  return (m.positions[t[1]] - m.positions[t[0]]).cross(m.positions[t[2]] - m.positions[t[0]]).normalized();
+  const Eigen::Vector3f n = (m.positions[t[1]] - m.positions[t[0]]).cross(m.positions[t[2]] - m.positions[t[0]]).normalized();
+  if (!moving_[h.mesh]) return n;
+  return (traj_[h.mesh].at(time_s).linear() * n.cast<double>()).cast<float>();
 }
 
 Hit brute_force_intersect(const std::vector<mesh::TriangleMesh>& meshes, const Eigen::Vector3f& o,

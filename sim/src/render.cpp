@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cmath>
 #include <complex>
+#include <functional>
+#include <memory>
 #include <map>
 
 #include "sltwin/calib/projector.h"
@@ -38,69 +40,99 @@ struct Sample {
   std::complex<float> field;
 };
 
-struct CameraSetup {
-  calib::CameraIntrinsics K;
-  Pose world_from_cam;
+// The stack renderer. One "instant" is a trace of both cameras' supersample grids with the
+// geometry at given times (one time per image row: a rolling shutter exposes rows at different
+// times); shading turns an instant into the signal rate of frames. A static scene needs one
+// instant for the whole stack. Under motion every frame is the mean of motion_samples instants
+// spread over its exposure.
+class StackRenderer {
+ public:
+  StackRenderer(const scenes::Scene& scene, const RenderOptions& opt);
+  RenderResult run();
+
+ private:
+  // Where everything is at one time.
+  struct PoseSet {
+    Pose world_from_cam[2], cam_from_world[2];
+    Pose projector_from_world;
+    Eigen::Vector3d projector_center;
+    std::vector<Pose> world_from_object, object_from_world;
+  };
+  // One supersample's light along an interreflection chain, ending at a vertex lit by the
+  // projector; k is the supersample's index within its row (x * nss + subsample).
+  struct IndirectSample {
+    std::uint32_t k;
+    Sample s;
+  };
+  struct Instant {
+    std::vector<Sample> samples;                       // direct light, W * H * nss
+    std::vector<std::vector<IndirectSample>> indirect;  // per row
+    ImageF sun;                                        // incoherent sunlight (e-/s per pixel)
+  };
+  using RowTime = std::function<double(int)>;
+
+  PoseSet poses_at(double t) const;
+  double projector_irradiance(const RayScene& rays, const PoseSet& ps, const Eigen::Vector3d& x,
+                              const Eigen::Vector3d& n, double t, long& count) const;
+  materials::SurfacePoint surface_point(const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
+                                        const Eigen::Vector3d& nrm, double footprint_m) const;
+  // The coherent surface field of a projector-lit point reached over `path_m` from the camera.
+  std::complex<float> surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
+                                    const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
+                                    const Eigen::Vector3d& wo, double path_m, double rate) const;
+  void trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth, long& count);
+  // Follows specular and glossy chains from a camera hit; appends the projector- and sun-lit
+  // vertices' light to the row's indirect list and the sun grid.
+  void interreflect(const RayScene& rays, const PoseSet& ps, double t, int c, int x, int y, int sub,
+                    const Eigen::Vector3d& X0, const Eigen::Vector3d& n0, const materials::SurfacePoint& sp0,
+                    const Eigen::Vector3d& wo0, double path0, double cos4, Rng& rng,
+                    std::vector<IndirectSample>& out, float* sun_cell, long& count) const;
+  void shade(const Instant inst[2], const std::vector<int>& frames, std::vector<ImageF> out[2]);
+  double sun_in_band(double chief) const;
+
+  const scenes::Scene& scene_;
+  const calib::RigDefinition& rig_;
+  RenderOptions opt_;
+  int W_, H_, n_, nss_, F_;
+  calib::CameraIntrinsics K_[2];
+  Pose device_from_cam_[2];
+  double lambda_laser_, k_laser_, e_per_radiance_, sun_e_per_radiance_ = 0;
+  ImageF laser_filter_[2], chief_[2];
+  std::vector<double> sun_table_;
+  double sun_table_step_ = 0;
+  SpeckleParams speckle_;
+  std::unique_ptr<PupilFilter> pupil_;
+  std::vector<MirrorFrame> mirror_;
+  tbb::task_arena arena_;
+  std::unique_ptr<Progress> progress_;
 };
 
-struct Shading {
-  const RayScene& rays;
-  const scenes::Scene& scene;
-  Pose projector_from_world;
-  Eigen::Vector3d projector_center_world;
-  double e_per_radiance;
-};
-
-// Is the world point x (with unit normal n facing the viewer) lit by the projector?
-// Returns the mean irradiance (W/m^2, fringe factor 1), 0 when facing away or shadowed.
-double projector_irradiance(const Shading& sh, const Eigen::Vector3d& x, const Eigen::Vector3d& n, long& rays) {
-  const Eigen::Vector3d xp = sh.projector_from_world * x;
-  const Eigen::Vector3d np = sh.projector_from_world.linear() * n;
-  const double e = calib::mean_irradiance(sh.scene.rig.projector, xp, np);
-  if (e <= 0) return 0;
-  const Eigen::Vector3d to = sh.projector_center_world - x;
-  const double dist = to.norm();
-  const float eps = 1e-5f * float(1.0 + x.norm());
-  ++rays;
-  if (sh.rays.occluded(x.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps)) return 0;
-  return e;
-}
-
-}  // namespace
-
-RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
-  const auto t_start = Clock::now();
-  RenderResult res;
-  const auto& rig = scene.rig;
+StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& opt)
+    : scene_(scene), rig_(scene.rig), opt_(opt), arena_(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic) {
+  const auto& rig = rig_;
   const auto& proj = rig.projector;
-  const int W = rig.left.width, H = rig.left.height;
-  const int n = scene.render.supersampling;
-  const int nss = n * n;
-  const int F = int(proj.patterns.size());
-
-  std::vector<mesh::TriangleMesh> world;
-  for (const auto& o : scene.objects) {
-    mesh::TriangleMesh m = o.mesh;
-    m.transform(o.world_from_object);
-    world.push_back(std::move(m));
-  }
-  const RayScene rays(std::move(world));
-  res.timings_ms["build_bvh"] = ms_since(t_start);
-
-  const CameraSetup cams[2] = {{rig.left, scene.world_from_left()}, {rig.right, scene.world_from_right()}};
+  W_ = rig.left.width;
+  H_ = rig.left.height;
+  n_ = scene.render.supersampling;
+  nss_ = n_ * n_;
+  F_ = int(proj.patterns.size());
+  K_[0] = rig.left;
+  K_[1] = rig.right;
+  device_from_cam_[0] = rig.device_from_left;
+  device_from_cam_[1] = rig.device_from_right;
   // The emitted line (projector wavelength plus drift) sets the fringe and speckle wavenumber,
   // the photon energy and where the line sits in each pixel's filter cone.
-  const double lambda_laser = laser_wavelength_nm(rig) * 1e-9;
-  const Shading sh{rays, scene, scene.world_from_projector().inverse(),
-                   scene.world_from_projector().translation(),
-                   electrons_per_radiance(rig.sensor, rig.f_number, rig.transmission, lambda_laser)};
+  lambda_laser_ = laser_wavelength_nm(rig) * 1e-9;
+  k_laser_ = 2.0 * M_PI / lambda_laser_;
+  e_per_radiance_ = electrons_per_radiance(rig.sensor, rig.f_number, rig.transmission, lambda_laser_);
   // Per pixel: the laser's filter factor (chief ray angle +- the f/F# cone; 1 on axis for a
   // telecentric lens) and, with the sun on, its in-band irradiance through the same cone.
-  const ImageF laser_filter[2] = {laser_filter_factor_map(rig, rig.left), laser_filter_factor_map(rig, rig.right)};
-  const double cone = marginal_half_angle(rig.f_number);
-  std::vector<double> sun_table;  // in-band W/m^2 (lens included) against chief angle, 0..max
-  double sun_table_step = 0;
+  laser_filter_[0] = laser_filter_factor_map(rig, rig.left);
+  laser_filter_[1] = laser_filter_factor_map(rig, rig.right);
+  chief_[0] = ImageF(W_, H_, 0.f);
+  chief_[1] = ImageF(W_, H_, 0.f);
   if (scene.sun.enabled) {
+    const double cone = marginal_half_angle(rig.f_number);
     const SolarSpectrum spectrum = load_solar_spectrum(*solar_spectrum_from_name(scene.sun.spectrum));
     double max_chief = 0;
     for (const auto* K : {&rig.left, &rig.right})
@@ -108,53 +140,28 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
                                       Eigen::Vector2d(0, K->height - 1), Eigen::Vector2d(K->width - 1, K->height - 1)})
         max_chief = std::max(max_chief, chief_ray_angle(*K, rig.telecentric, c));
     const int nodes = rig.telecentric ? 1 : 65;
-    sun_table_step = nodes > 1 ? 1.001 * max_chief / (nodes - 1) : 0;
+    sun_table_step_ = nodes > 1 ? 1.001 * max_chief / (nodes - 1) : 0;
     for (int i = 0; i < nodes; ++i)
-      sun_table.push_back(scene.sun.scale * lens_transmission(rig) *
-                          cone_averaged_in_band_irradiance(spectrum, rig.filter, i * sun_table_step, cone));
+      sun_table_.push_back(scene.sun.scale * lens_transmission(rig) *
+                           cone_averaged_in_band_irradiance(spectrum, rig.filter, i * sun_table_step_, cone));
+    // Electrons per radiance for the sun's in-band light (the filter and lens are in the table).
+    sun_e_per_radiance_ = electrons_per_radiance(rig.sensor, rig.f_number, 1.0, rig.filter.centre_nm * 1e-9);
+    if (!rig.telecentric)
+      for (int c = 0; c < 2; ++c)
+        for (int y = 0; y < H_; ++y)
+          for (int x = 0; x < W_; ++x) chief_[c](x, y) = float(chief_ray_angle(K_[c], false, Eigen::Vector2d(x, y)));
   }
-  auto sun_in_band = [&](double chief) {
-    if (sun_table.size() == 1) return sun_table[0];
-    const double u = chief / sun_table_step;
-    const int i = std::min(int(u), int(sun_table.size()) - 2);
-    return sun_table[i] + (u - i) * (sun_table[i + 1] - sun_table[i]);
-  };
-  // Electrons per radiance for the sun's in-band light (the filter and lens are in sun_table).
-  const double sun_e_per_radiance = electrons_per_radiance(rig.sensor, rig.f_number, 1.0, rig.filter.centre_nm * 1e-9);
-  const Eigen::Vector3d to_sun = scene.sun.direction_to_sun;
-  ImageF sun_rate[2] = {ImageF(W, H, 0.f), ImageF(W, H, 0.f)};
-  ImageF chief[2] = {ImageF(W, H, 0.f), ImageF(W, H, 0.f)};
-  if (scene.sun.enabled && !rig.telecentric)
-    for (int c = 0; c < 2; ++c)
-      for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) chief[c](x, y) = float(chief_ray_angle(c ? rig.right : rig.left, false, Eigen::Vector2d(x, y)));
-
-  SpeckleParams speckle;
-  speckle.enabled = scene.render.speckle;
-  speckle.cell_m = scene.render.speckle_cell_um * 1e-6;
-  speckle.height_range_m = scene.render.speckle_height_range_um * 1e-6;
-  const double k_laser = 2.0 * M_PI / lambda_laser;
-  std::vector<Pose> object_from_world;
-  for (const auto& o : scene.objects) object_from_world.push_back(o.world_from_object.inverse());
-  // Shading frame at a hit: the normal, and the object's local x axis (else y) projected into
-  // the tangent plane as the anisotropy direction (brushing); surface coordinates in metres
-  // along those axes in the object frame; the spatially varying material resolved there.
-  auto surface_point = [&](const scenes::SceneObject& obj, const materials::Material& mat, int mesh,
-                           const Eigen::Vector3d& X, const Eigen::Vector3d& nrm, double footprint_m) {
-    const Eigen::Matrix3d Rw = obj.world_from_object.linear();
-    Eigen::Vector3d t = Rw.col(0) - nrm * nrm.dot(Rw.col(0));
-    if (t.norm() < 1e-3) t = Rw.col(1) - nrm * nrm.dot(Rw.col(1));
-    const materials::Frame frame = materials::make_frame(nrm, t.normalized());
-    const Eigen::Vector3d local = object_from_world[mesh] * X;
-    const Eigen::Vector2d uv(local.dot(Rw.transpose() * frame.t), local.dot(Rw.transpose() * frame.b));
-    return materials::at_surface_point(mat.bsdf, frame, uv, hash_coords({0x5a7fu, std::uint64_t(obj.id)}), footprint_m);
-  };
+  speckle_.enabled = scene.render.speckle;
+  speckle_.cell_m = scene.render.speckle_cell_um * 1e-6;
+  speckle_.height_range_m = scene.render.speckle_height_range_um * 1e-6;
+  if (speckle_.enabled)
+    pupil_ = std::make_unique<PupilFilter>(W_ * n_, H_ * n_, rig.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig.f_number);
   // The mirror's true state per frame: commanded + drift over the nominal 10 ms frame clock +
   // jitter (a temporal process, so drawn from the capture seed). Zero jitter and drift give
   // exactly the commanded state.
-  res.mirror.resize(F);
-  for (int f = 0; f < F; ++f) {
-    MirrorFrame& m = res.mirror[f];
+  mirror_.resize(F_);
+  for (int f = 0; f < F_; ++f) {
+    MirrorFrame& m = mirror_[f];
     m.commanded_tilt_rad = proj.patterns[f].tilt_rad;
     m.commanded_piston_m = proj.piston_for_phase(proj.patterns[f].phase_rad);
     Rng rng(hash_coords({scene.seed, 0x4d454d53ull, std::uint64_t(f)}));  // "MEMS"
@@ -162,16 +169,143 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     m.tilt_rad = m.commanded_tilt_rad + 1e-6 * (proj.tilt_drift_urad_per_s * t + proj.tilt_jitter_urad * rng.normal());
     m.piston_m = m.commanded_piston_m + 1e-9 * (proj.piston_drift_nm_per_s * t + proj.piston_jitter_nm * rng.normal());
   }
-  tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
-  Progress progress("render", 2L * H + 2L * F, opt.progress);
+}
 
-  // 1. Geometry pass: trace every supersample once; keep what the frames need.
-  const auto t_trace = Clock::now();
-  std::vector<Sample> samples[2];
-  std::vector<long> ray_rows[2] = {std::vector<long>(H, 0), std::vector<long>(H, 0)};
+double StackRenderer::sun_in_band(double chief) const {
+  if (sun_table_.size() == 1) return sun_table_[0];
+  const double u = chief / sun_table_step_;
+  const int i = std::min(int(u), int(sun_table_.size()) - 2);
+  return sun_table_[i] + (u - i) * (sun_table_[i + 1] - sun_table_[i]);
+}
+
+StackRenderer::PoseSet StackRenderer::poses_at(double t) const {
+  PoseSet ps;
+  const Pose world_from_device = scene_.device_motion.at(t);
   for (int c = 0; c < 2; ++c) {
-    samples[c].assign(std::size_t(W) * H * nss, Sample{Eigen::Vector3f::Zero(), 0.f, {0.f, 0.f}});
-    CameraTruth& tr = res.truth[c];
+    ps.world_from_cam[c] = world_from_device * device_from_cam_[c];
+    ps.cam_from_world[c] = ps.world_from_cam[c].inverse();
+  }
+  const Pose world_from_projector = world_from_device * rig_.device_from_projector;
+  ps.projector_from_world = world_from_projector.inverse();
+  ps.projector_center = world_from_projector.translation();
+  for (const auto& o : scene_.objects) {
+    ps.world_from_object.push_back(o.motion.at(t));
+    ps.object_from_world.push_back(ps.world_from_object.back().inverse());
+  }
+  return ps;
+}
+
+// Is the world point x (with unit normal n facing the viewer) lit by the projector?
+// Returns the mean irradiance (W/m^2, fringe factor 1), 0 when facing away or shadowed.
+double StackRenderer::projector_irradiance(const RayScene& rays, const PoseSet& ps, const Eigen::Vector3d& x,
+                                           const Eigen::Vector3d& n, double t, long& count) const {
+  const Eigen::Vector3d xp = ps.projector_from_world * x;
+  const Eigen::Vector3d np = ps.projector_from_world.linear() * n;
+  const double e = calib::mean_irradiance(rig_.projector, xp, np);
+  if (e <= 0) return 0;
+  const Eigen::Vector3d to = ps.projector_center - x;
+  const double dist = to.norm();
+  const float eps = 1e-5f * float(1.0 + x.norm());
+  ++count;
+  if (rays.occluded(x.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps, t)) return 0;
+  return e;
+}
+
+// Shading frame at a hit: the normal, and the object's local x axis (else y) projected into the
+// tangent plane as the anisotropy direction (brushing); surface coordinates in metres along
+// those axes in the object frame; the spatially varying material resolved there.
+materials::SurfacePoint StackRenderer::surface_point(const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
+                                                     const Eigen::Vector3d& nrm, double footprint_m) const {
+  const auto& obj = scene_.objects[mesh];
+  const materials::Material& mat = scene_.materials[obj.material_id - 1];
+  const Eigen::Matrix3d Rw = ps.world_from_object[mesh].linear();
+  Eigen::Vector3d t = Rw.col(0) - nrm * nrm.dot(Rw.col(0));
+  if (t.norm() < 1e-3) t = Rw.col(1) - nrm * nrm.dot(Rw.col(1));
+  const materials::Frame frame = materials::make_frame(nrm, t.normalized());
+  const Eigen::Vector3d local = ps.object_from_world[mesh] * X;
+  const Eigen::Vector2d uv(local.dot(Rw.transpose() * frame.t), local.dot(Rw.transpose() * frame.b));
+  return materials::at_surface_point(mat.bsdf, frame, uv, hash_coords({0x5a7fu, std::uint64_t(obj.id)}), footprint_m);
+}
+
+std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
+                                                 const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
+                                                 const Eigen::Vector3d& wo, double path_m, double rate) const {
+  // Surface micro-height (object-local, hashed by the object), the path from the projector
+  // centre and the path back to the camera centre.
+  const double hgt = micro_height(speckle_, std::uint64_t(object), ps.object_from_world[mesh] * X);
+  const double path = hgt * (wi.dot(nrm) + wo.dot(nrm)) + (X - ps.projector_center).norm() + path_m;
+  const double phase = std::fmod(k_laser_ * path, 2.0 * M_PI);
+  return std::polar(float(std::sqrt(rate)), float(phase));
+}
+
+void StackRenderer::interreflect(const RayScene& rays, const PoseSet& ps, double t, int c, int x, int y, int sub,
+                                 const Eigen::Vector3d& X0, const Eigen::Vector3d& n0,
+                                 const materials::SurfacePoint& sp0, const Eigen::Vector3d& wo0, double path0,
+                                 double cos4, Rng& rng, std::vector<IndirectSample>& out, float* sun_cell,
+                                 long& count) const {
+  const int depth = scene_.render.interreflection_depth;
+  // Only surfaces with a specular or glossy lobe start or continue a chain; diffuse-only ones
+  // (Lambertian, Oren-Nayar) end it, and their multi-bounce light is left out.
+  auto chains = [](const materials::Bsdf& b) {
+    return !std::holds_alternative<materials::Lambertian>(b) && !std::holds_alternative<materials::OrenNayar>(b);
+  };
+  if (depth <= 0 || !chains(sp0.bsdf)) return;
+  const Eigen::Vector3d& to_sun = scene_.sun.direction_to_sun;
+  // One BSDF sample per vertex: it picks a delta lobe (MLI film, cover glass, mirror) or the
+  // glossy part with their probabilities and weights the choice, so a chain never branches.
+  Eigen::Vector3d X = X0, nrm = n0, wo = wo0;
+  materials::SurfacePoint sp = sp0;
+  double thr = 1.0, path = path0;
+  for (int d = 0; d < depth && chains(sp.bsdf); ++d) {
+    const materials::BsdfSample bs = materials::sample(sp.bsdf, sp.frame, wo, rng.uniform(), rng.uniform(), rng.uniform());
+    thr *= bs.weight;
+    if (!(thr > 1e-4)) return;
+    const Eigen::Vector3d wi = bs.wi;
+    const float eps = 1e-5f * float(1.0 + X.norm());
+    ++count;
+    const Hit h = rays.intersect(X.cast<float>(), wi.cast<float>(), eps, 1e30f, t);
+    if (!h.valid) return;
+    X = X + double(h.t) * wi;
+    nrm = rays.shading_normal(h, t).cast<double>();
+    if (nrm.dot(wi) > 0) nrm = -nrm;
+    sp = surface_point(ps, h.mesh, X, nrm, 0.0);
+    const Eigen::Vector3d& sn = sp.frame.n;
+    wo = -wi;
+    path += double(h.t);
+    if (sun_cell && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
+      ++count;
+      const float e2 = 1e-5f * float(1.0 + X.norm());
+      if (!rays.occluded(X.cast<float>(), to_sun.cast<float>(), e2, 1e30f, t))
+        *sun_cell += float(thr * materials::eval(sp.bsdf, sp.frame, to_sun, wo) * sn.dot(to_sun) *
+                           sun_in_band(chief_[c](x, y)) * sun_e_per_radiance_ * cos4);
+    }
+    const double e = sn.dot(ps.projector_center - X) > 0 ? projector_irradiance(rays, ps, X, sn, t, count) : 0.0;
+    if (e <= 0) continue;
+    const Eigen::Vector3d wl = (ps.projector_center - X).normalized();
+    const double rate = thr * materials::eval(sp.bsdf, sp.frame, wl, wo) * e * e_per_radiance_ * cos4 *
+                        laser_filter_[c](x, y);
+    if (!(rate > 0)) continue;
+    IndirectSample is{std::uint32_t(x * nss_ + sub), {(ps.projector_from_world * X).cast<float>(), float(rate), {0.f, 0.f}}};
+    if (speckle_.enabled) is.s.field = surface_field(scene_.objects[h.mesh].id, ps, h.mesh, X, nrm, wl, wo, path, rate);
+    out.push_back(is);
+  }
+}
+
+void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth,
+                          long& count) {
+  const int W = W_, H = H_, n = n_, nss = n_ * n_;
+  const auto& K = K_[c];
+  out.samples.assign(std::size_t(W) * H * nss, Sample{Eigen::Vector3f::Zero(), 0.f, {0.f, 0.f}});
+  out.indirect.assign(H, {});
+  out.sun = ImageF(W, H, 0.f);
+  const bool sun = scene_.sun.enabled;
+  const Eigen::Vector3d to_sun = scene_.sun.direction_to_sun;
+  // Sunlight per supersample, blurred by the incoherent (Airy) PSF before pixel integration.
+  std::vector<float> sun_grid(sun ? std::size_t(W) * n * H * n : 0, 0.f);
+  ImageU8 pure_px(W, H, 0);
+  Image<int> mesh_px(W, H, -1);
+  if (truth) {
+    CameraTruth& tr = *truth;
     tr.depth = ImageF(W, H);
     tr.nx = ImageF(W, H);
     tr.ny = ImageF(W, H);
@@ -179,216 +313,217 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     tr.object_id = ImageU16(W, H);
     tr.material_id = ImageU16(W, H);
     tr.valid = ImageU8(W, H);
-    const CameraSetup& cam = cams[c];
-    const CameraSetup& other = cams[1 - c];
-    const Pose other_from_world = other.world_from_cam.inverse();
-    const Pose cam_from_world = cam.world_from_cam.inverse();
-    const Eigen::Vector3d origin = cam.world_from_cam.translation();
-    const Eigen::Matrix3d R = cam.world_from_cam.linear();
-    // Sunlight per supersample, blurred by the incoherent (Airy) PSF before pixel integration.
-    std::vector<float> sun_grid(scene.sun.enabled ? std::size_t(W) * n * H * n : 0, 0.f);
-    ImageU8 pure_px(W, H, 0);
-    Image<int> mesh_px(W, H, -1);
-    arena.execute([&] {
-      tbb::parallel_for(0, H, [&](int y) {
-        long row_rays = 0;
-        for (int x = 0; x < W; ++x) {
-          // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
-          // A pixel is "pure" when every supersample sees the same lit object: only then does
-          // it have one true depth (mixed pixels at occlusion edges do not).
-          int first_mesh = -2;
-          bool pure = true;
-          int sp_mesh = -1;
-          Eigen::Vector3d sp_normal = Eigen::Vector3d::Zero();
-          materials::SurfacePoint sp_cache;
-          for (int sy = 0; sy < n; ++sy)
-            for (int sx = 0; sx < n; ++sx) {
-              const Eigen::Vector2d px(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n);
-              const Eigen::Vector3d dc = calib::unproject(cam.K, px).normalized();
-              const Eigen::Vector3d dw = R * dc;
-              Sample& s = samples[c][(std::size_t(y) * W + x) * nss + sy * n + sx];
-              const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>());
-              ++row_rays;
-              if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
-              if (!h.valid || h.mesh != first_mesh) pure = false;
-              if (!h.valid) continue;
-              const Eigen::Vector3d X = origin + double(h.t) * dw;
-              Eigen::Vector3d nrm = rays.shading_normal(h).cast<double>();
-              if (nrm.dot(dw) > 0) nrm = -nrm;
-              // The material at this point: spatially varying parts (MLI wrinkles, solar-cell
-              // grid lines) resolved from the object-local surface coordinates and the object,
-              // never from the capture seed. Lighting uses its (possibly wrinkled) normal.
-              const auto& obj = scene.objects[h.mesh];
-              // Resolved once per pixel and flat facet: the wrinkle field varies over millimetres,
-              // a pixel covers at most 0.5 mm in the working range, and grid lines are box-filtered
-              // over the pixel's footprint.
-              if (h.mesh != sp_mesh || (nrm - sp_normal).squaredNorm() > 1e-12) {
-                sp_cache = surface_point(obj, scene.materials[obj.material_id - 1], h.mesh, X, nrm, double(h.t) / cam.K.fx);
-                sp_mesh = h.mesh;
-                sp_normal = nrm;
-              }
-              const materials::SurfacePoint& sp = sp_cache;
-              const Eigen::Vector3d& sn = sp.frame.n;
-              if (scene.sun.enabled && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
-                // Incoherent sunlight: shadowed, reflected through the BRDF, in-band through
-                // this pixel's filter cone; no speckle.
-                const float eps = 1e-5f * float(1.0 + X.norm());
-                ++row_rays;
-                if (!rays.occluded(X.cast<float>(), to_sun.cast<float>(), eps, 1e30f)) {
-                  const double L = materials::eval(sp.bsdf, sp.frame, to_sun, -dw) * sn.dot(to_sun) *
-                                   sun_in_band(chief[c](x, y));
-                  sun_grid[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] =
-                      float(L * sun_e_per_radiance * std::pow(dc.z(), 4));
-                }
-              }
-              const double e = sn.dot(sh.projector_center_world - X) > 0 ? projector_irradiance(sh, X, sn, row_rays) : 0.0;
-              if (e <= 0) {
-                pure = false;
-                continue;
-              }
-              const Eigen::Vector3d wi = (sh.projector_center_world - X).normalized();
-              const double radiance = materials::eval(sp.bsdf, sp.frame, wi, -dw) * e;
-              const double cos4 = std::pow(dc.z(), 4);
-              s.xp = (sh.projector_from_world * X).cast<float>();
-              s.rate = float(radiance * sh.e_per_radiance * cos4 * laser_filter[c](x, y));
-              if (speckle.enabled) {
-                // Surface micro-height (object-local, hashed by the object), the path from the
-                // projector centre and the path to this camera's centre (= t, unit ray).
-                const double hgt = micro_height(speckle, std::uint64_t(obj.id), object_from_world[h.mesh] * X);
-                const double path = hgt * (wi.dot(nrm) + (-dw).dot(nrm)) + (X - sh.projector_center_world).norm() +
-                                    double(h.t);
-                const double phase = std::fmod(k_laser * path, 2.0 * M_PI);
-                s.field = std::polar(float(std::sqrt(double(s.rate))), float(phase));
+  }
+  std::vector<long> row_count(H, 0);
+  arena_.execute([&] {
+    tbb::parallel_for(0, H, [&](int y) {
+      const double t = row_time(y);
+      const PoseSet ps = poses_at(t);
+      const Eigen::Vector3d origin = ps.world_from_cam[c].translation();
+      const Eigen::Matrix3d R = ps.world_from_cam[c].linear();
+      long rc = 0;
+      for (int x = 0; x < W; ++x) {
+        // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
+        // A pixel is "pure" when every supersample sees the same lit object: only then does
+        // it have one true depth (mixed pixels at occlusion edges do not).
+        int first_mesh = -2;
+        bool pure = true;
+        int sp_mesh = -1;
+        Eigen::Vector3d sp_normal = Eigen::Vector3d::Zero();
+        materials::SurfacePoint sp_cache;
+        for (int sy = 0; sy < n; ++sy)
+          for (int sx = 0; sx < n; ++sx) {
+            const int sub = sy * n + sx;
+            const Eigen::Vector2d px(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n);
+            const Eigen::Vector3d dc = calib::unproject(K, px).normalized();
+            const Eigen::Vector3d dw = R * dc;
+            Sample& s = out.samples[(std::size_t(y) * W + x) * nss + sub];
+            const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>(), 0.f, 1e30f, t);
+            ++rc;
+            if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
+            if (!h.valid || h.mesh != first_mesh) pure = false;
+            if (!h.valid) continue;
+            const Eigen::Vector3d X = origin + double(h.t) * dw;
+            Eigen::Vector3d nrm = rays.shading_normal(h, t).cast<double>();
+            if (nrm.dot(dw) > 0) nrm = -nrm;
+            // The material at this point: spatially varying parts (MLI wrinkles, solar-cell
+            // grid lines) resolved from the object-local surface coordinates and the object,
+            // never from the capture seed. Lighting uses its (possibly wrinkled) normal.
+            // Resolved once per pixel and flat facet: the wrinkle field varies over millimetres,
+            // a pixel covers at most 0.5 mm in the working range, and grid lines are box-filtered
+            // over the pixel's footprint.
+            if (h.mesh != sp_mesh || (nrm - sp_normal).squaredNorm() > 1e-12) {
+              sp_cache = surface_point(ps, h.mesh, X, nrm, double(h.t) / K.fx);
+              sp_mesh = h.mesh;
+              sp_normal = nrm;
+            }
+            const materials::SurfacePoint& sp = sp_cache;
+            const Eigen::Vector3d& sn = sp.frame.n;
+            const double cos4 = std::pow(dc.z(), 4);
+            float* sun_cell = sun ? &sun_grid[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] : nullptr;
+            if (sun && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
+              // Incoherent sunlight: shadowed, reflected through the BRDF, in-band through
+              // this pixel's filter cone; no speckle.
+              const float eps = 1e-5f * float(1.0 + X.norm());
+              ++rc;
+              if (!rays.occluded(X.cast<float>(), to_sun.cast<float>(), eps, 1e30f, t)) {
+                const double L = materials::eval(sp.bsdf, sp.frame, to_sun, -dw) * sn.dot(to_sun) *
+                                 sun_in_band(chief_[c](x, y));
+                *sun_cell = float(L * sun_e_per_radiance_ * cos4);
               }
             }
-          pure_px(x, y) = pure ? 1 : 0;
-          mesh_px(x, y) = first_mesh;
-          // Truth: the ray through the pixel centre.
-          const Eigen::Vector3d dc = calib::unproject(cam.K, Eigen::Vector2d(x, y)).normalized();
-          const Eigen::Vector3d dw = R * dc;
-          const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>());
-          ++row_rays;
-          if (!h.valid) continue;
-          const Eigen::Vector3d X = origin + double(h.t) * dw;
-          Eigen::Vector3d nrm = rays.shading_normal(h).cast<double>();
-          if (nrm.dot(dw) > 0) nrm = -nrm;
-          const Eigen::Vector3d Xc = cam_from_world * X;
-          const Eigen::Vector3d nc = cam_from_world.linear() * nrm;
-          tr.depth(x, y) = float(Xc.z());
-          tr.nx(x, y) = float(nc.x());
-          tr.ny(x, y) = float(nc.y());
-          tr.nz(x, y) = float(nc.z());
-          tr.object_id(x, y) = static_cast<unsigned short>(scene.objects[h.mesh].id);
-          tr.material_id(x, y) = static_cast<unsigned short>(scene.objects[h.mesh].material_id);
-          bool ok = Xc.z() >= rig.z_min_m && Xc.z() <= rig.z_max_m && projector_irradiance(sh, X, nrm, row_rays) > 0;
-          if (ok) {
-            const Eigen::Vector3d Xo = other_from_world * X;
-            ok = Xo.z() > 0;
-            if (ok) {
-              const Eigen::Vector2d po = calib::project<double>(other.K, Xo);
-              ok = po.x() >= 0.5 && po.x() <= other.K.width - 1.5 && po.y() >= 0.5 &&
-                   po.y() <= other.K.height - 1.5;
+            if (scene_.render.interreflection_depth > 0) {
+              // The chain's samples are fixed per supersample (not drawn per capture or instant),
+              // so a static scene renders the same estimate every time, as the light is.
+              Rng rng(hash_coords({0x1e7e'4f1ecull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(x), std::uint64_t(sub)}));
+              interreflect(rays, ps, t, c, x, y, sub, X, nrm, sp, -dw, double(h.t), cos4, rng, out.indirect[y],
+                           sun_cell, rc);
             }
-            if (ok) {
-              const Eigen::Vector3d oo = other.world_from_cam.translation();
-              const Eigen::Vector3d to = X - oo;
-              const double dist = to.norm();
-              const float eps = 1e-5f * float(1.0 + dist);
-              ok = !rays.occluded(oo.cast<float>(), (to / dist).cast<float>(), 0.f, float(dist) - eps);
-              ++row_rays;
+            const double e = sn.dot(ps.projector_center - X) > 0 ? projector_irradiance(rays, ps, X, sn, t, rc) : 0.0;
+            if (e <= 0) {
+              pure = false;
+              continue;
             }
+            const Eigen::Vector3d wi = (ps.projector_center - X).normalized();
+            const double radiance = materials::eval(sp.bsdf, sp.frame, wi, -dw) * e;
+            s.xp = (ps.projector_from_world * X).cast<float>();
+            s.rate = float(radiance * e_per_radiance_ * cos4 * laser_filter_[c](x, y));
+            if (speckle_.enabled)
+              s.field = surface_field(scene_.objects[h.mesh].id, ps, h.mesh, X, nrm, wi, -dw, double(h.t), double(s.rate));
           }
-          tr.valid(x, y) = ok ? 255 : 0;
+        pure_px(x, y) = pure ? 1 : 0;
+        mesh_px(x, y) = first_mesh;
+        if (!truth) continue;
+        // Truth: the ray through the pixel centre.
+        CameraTruth& tr = *truth;
+        const Eigen::Vector3d dc = calib::unproject(K, Eigen::Vector2d(x, y)).normalized();
+        const Eigen::Vector3d dw = R * dc;
+        const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>(), 0.f, 1e30f, t);
+        ++rc;
+        if (!h.valid) continue;
+        const Eigen::Vector3d X = origin + double(h.t) * dw;
+        Eigen::Vector3d nrm = rays.shading_normal(h, t).cast<double>();
+        if (nrm.dot(dw) > 0) nrm = -nrm;
+        const Eigen::Vector3d Xc = ps.cam_from_world[c] * X;
+        const Eigen::Vector3d nc = ps.cam_from_world[c].linear() * nrm;
+        tr.depth(x, y) = float(Xc.z());
+        tr.nx(x, y) = float(nc.x());
+        tr.ny(x, y) = float(nc.y());
+        tr.nz(x, y) = float(nc.z());
+        tr.object_id(x, y) = static_cast<unsigned short>(scene_.objects[h.mesh].id);
+        tr.material_id(x, y) = static_cast<unsigned short>(scene_.objects[h.mesh].material_id);
+        bool ok = Xc.z() >= rig_.z_min_m && Xc.z() <= rig_.z_max_m && projector_irradiance(rays, ps, X, nrm, t, rc) > 0;
+        if (ok) {
+          const Eigen::Vector3d Xo = ps.cam_from_world[1 - c] * X;
+          ok = Xo.z() > 0;
+          if (ok) {
+            const Eigen::Vector2d po = calib::project<double>(K_[1 - c], Xo);
+            ok = po.x() >= 0.5 && po.x() <= K_[1 - c].width - 1.5 && po.y() >= 0.5 && po.y() <= K_[1 - c].height - 1.5;
+          }
+          if (ok) {
+            const Eigen::Vector3d oo = ps.world_from_cam[1 - c].translation();
+            const Eigen::Vector3d to = X - oo;
+            const double dist = to.norm();
+            const float eps = 1e-5f * float(1.0 + dist);
+            ok = !rays.occluded(oo.cast<float>(), (to / dist).cast<float>(), 0.f, float(dist) - eps, t);
+            ++rc;
+          }
         }
-        ray_rows[c][y] = row_rays;
-        progress.add();
-      });
+        tr.valid(x, y) = ok ? 255 : 0;
+      }
+      row_count[y] = rc;
+      if (progress_) progress_->add();
     });
-    if (scene.sun.enabled) {
-      OtfFilter(W * n, H * n, rig.sensor.pitch_um * 1e-6 / n, rig.filter.centre_nm * 1e-9, rig.f_number).apply(sun_grid);
-      for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) {
-          double sum = 0;
-          for (int k = 0; k < nss; ++k) sum += sun_grid[std::size_t(y * n + k / n) * (W * n) + (x * n + k % n)];
-          sun_rate[c](x, y) = float(sum / nss);
-        }
-    }
-    // Rectification interpolates over 2x2 raw pixels, so a pixel next to a mixed one has no
-    // clean code either: the truth mask keeps pixels whose 3x3 neighbourhood is pure and on
-    // one object.
+  });
+  for (long r : row_count) count += r;
+  if (sun) {
+    OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number).apply(sun_grid);
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
-        if (!tr.valid(x, y)) continue;
-        bool clean = true;
-        for (int dy = -1; dy <= 1 && clean; ++dy)
-          for (int dx = -1; dx <= 1 && clean; ++dx) {
-            const int xx = std::clamp(x + dx, 0, W - 1), yy = std::clamp(y + dy, 0, H - 1);
-            clean = pure_px(xx, yy) && mesh_px(xx, yy) == mesh_px(x, y);
-          }
-        if (!clean) tr.valid(x, y) = 0;
+        double sum = 0;
+        for (int k = 0; k < nss; ++k) sum += sun_grid[std::size_t(y * n + k / n) * (W * n) + (x * n + k % n)];
+        out.sun(x, y) = float(sum / nss);
       }
   }
-  res.timings_ms["trace"] = ms_since(t_trace);
-  for (int c = 0; c < 2; ++c)
-    for (long r : ray_rows[c]) res.rays += r;
+  if (!truth) return;
+  // Rectification interpolates over 2x2 raw pixels, so a pixel next to a mixed one has no
+  // clean code either: the truth mask keeps pixels whose 3x3 neighbourhood is pure and on
+  // one object.
+  CameraTruth& tr = *truth;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      if (!tr.valid(x, y)) continue;
+      bool clean = true;
+      for (int dy = -1; dy <= 1 && clean; ++dy)
+        for (int dx = -1; dx <= 1 && clean; ++dx) {
+          const int xx = std::clamp(x + dx, 0, W - 1), yy = std::clamp(y + dy, 0, H - 1);
+          clean = pure_px(xx, yy) && mesh_px(xx, yy) == mesh_px(x, y);
+        }
+      if (!clean) tr.valid(x, y) = 0;
+    }
+}
 
+// The noise-free signal rate of the given frames from one instant, from the exact two-source
+// path difference. |x-p1| - |x-p2| = 2 x.(p2-p1) / (|x-p1| + |x-p2|) for p1 = -p2, which keeps
+// full precision in single-precision hit points.
+void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames, std::vector<ImageF> out[2]) {
+  const int W = W_, H = H_, n = n_, nss = nss_;
+  const auto& proj = rig_.projector;
   // Fringe visibility against the path difference of the two arms, |gamma| = exp(-|dL|/L_c);
   // below 1e-4 the first order is exact in float and spares the exponential.
   auto coherence = [&](double dpath) {
-    const double x = std::abs(dpath) / rig.laser.coherence_length_m;
-    return x < 1e-4 ? 1.0 - x : coherence_visibility(rig.laser, dpath);
+    const double x = std::abs(dpath) / rig_.laser.coherence_length_m;
+    return x < 1e-4 ? 1.0 - x : coherence_visibility(rig_.laser, dpath);
   };
-
-  // 2. Shading pass: the noise-free signal rate of every frame, from the exact two-source
-  // path difference. |x-p1| - |x-p2| = 2 x.(p2-p1) / (|x-p1| + |x-p2|) for p1 = -p2, which
-  // keeps full precision in single-precision hit points.
-  const auto t_shade = Clock::now();
-  std::vector<ImageF> rate[2];
-  for (int c = 0; c < 2; ++c) rate[c].assign(F, ImageF(W, H));
-  if (speckle.enabled) {
+  for (int c = 0; c < 2; ++c)
+    for (int f : frames) out[c][f] = ImageF(W, H);
+  if (speckle_.enabled) {
     // Coherent: per camera and per source separation (frequency), the field of each source
     // through the pupil; the phase steps of that frequency differ only by the piston phase
     // between the two sources, so they reuse both fields.
     std::map<double, std::vector<int>> by_tilt;
-    for (int f = 0; f < F; ++f) by_tilt[res.mirror[f].tilt_rad].push_back(f);
+    for (int f : frames) by_tilt[mirror_[f].tilt_rad].push_back(f);
     std::vector<std::pair<int, double>> jobs;
     for (int c = 0; c < 2; ++c)
-      for (const auto& [tilt, frames] : by_tilt) jobs.push_back({c, tilt});
-    const double pitch = rig.sensor.pitch_um * 1e-6 / n;
-    const PupilFilter pupil(W * n, H * n, pitch, lambda_laser, rig.f_number);
-    arena.execute([&] {
+      for (const auto& [tilt, fs] : by_tilt) jobs.push_back({c, tilt});
+    arena_.execute([&] {
       tbb::parallel_for(0, int(jobs.size()), [&](int j) {
         const int c = jobs[j].first;
         const double tilt = jobs[j].second;
         calib::FringeSources src = calib::fringe_sources(proj, tilt, 0.0);
-        src.k = k_laser;
+        src.k = k_laser_;
         const int gw = W * n;
-        Field f1(std::size_t(gw) * H * n), f2(f1.size());
+        Field f1(std::size_t(gw) * H * n, {0.f, 0.f}), f2(f1.size(), {0.f, 0.f});
         std::vector<float> vis(f1.size(), 0.f);  // visibility of the cross term per supersample
-        for (int y = 0; y < H; ++y)
+        // Path from each source relative to the centre, in a cancellation-free form:
+        // |x - p| - |x| = (|p|^2 - 2 x.p) / (|x - p| + |x|).
+        auto add = [&](const Sample& sm, std::size_t g) {
+          const Eigen::Vector3d xp = sm.xp.cast<double>();
+          const double r0 = xp.norm();
+          auto rel = [&](const Eigen::Vector3d& p) { return (p.squaredNorm() - 2 * xp.dot(p)) / ((xp - p).norm() + r0); };
+          const float amp = float(M_SQRT1_2);
+          const double r1 = rel(src.p1), r2 = rel(src.p2);
+          f1[g] += sm.field * std::polar(amp, float(src.k * r1));
+          f2[g] += sm.field * std::polar(amp, float(src.k * r2));
+          // Paths of different lengths share the supersample: the direct one sets the
+          // visibility of the cross term (the chains' own arm difference is close to it).
+          if (vis[g] == 0.f) vis[g] = float(src.visibility * coherence(r1 - r2));
+        };
+        for (int y = 0; y < H; ++y) {
           for (int x = 0; x < W; ++x)
             for (int k = 0; k < nss; ++k) {
-              const Sample& sm = samples[c][(std::size_t(y) * W + x) * nss + k];
-              const std::size_t g = std::size_t(y * n + k / n) * gw + (x * n + k % n);
-              if (sm.rate <= 0) {
-                f1[g] = f2[g] = 0;
-                continue;
-              }
-              // Path from each source relative to the centre, in a cancellation-free form:
-              // |x - p| - |x| = (|p|^2 - 2 x.p) / (|x - p| + |x|).
-              const Eigen::Vector3d xp = sm.xp.cast<double>();
-              const double r0 = xp.norm();
-              auto rel = [&](const Eigen::Vector3d& p) { return (p.squaredNorm() - 2 * xp.dot(p)) / ((xp - p).norm() + r0); };
-              const float amp = float(M_SQRT1_2);
-              const double r1 = rel(src.p1), r2 = rel(src.p2);
-              f1[g] = sm.field * std::polar(amp, float(src.k * r1));
-              f2[g] = sm.field * std::polar(amp, float(src.k * r2));
-              vis[g] = float(src.visibility * coherence(r1 - r2));
+              const Sample& sm = inst[c].samples[(std::size_t(y) * W + x) * nss + k];
+              if (sm.rate > 0) add(sm, std::size_t(y * n + k / n) * gw + (x * n + k % n));
             }
-        pupil.apply(f1);
-        pupil.apply(f2);
+          for (const IndirectSample& is : inst[c].indirect[y]) {
+            const int x = int(is.k) / nss, k = int(is.k) % nss;
+            add(is.s, std::size_t(y * n + k / n) * gw + (x * n + k % n));
+          }
+        }
+        pupil_->apply(f1);
+        pupil_->apply(f2);
         for (int f : by_tilt.at(tilt)) {
-          const std::complex<float> piston = std::polar(1.0f, float(proj.phase_for_piston(res.mirror[f].piston_m)));
+          const std::complex<float> piston = std::polar(1.0f, float(proj.phase_for_piston(mirror_[f].piston_m)));
           for (int y = 0; y < H; ++y)
             for (int x = 0; x < W; ++x) {
               double sum = 0;
@@ -397,86 +532,187 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
                 const std::complex<float> a = f1[g], b = f2[g];
                 sum += std::norm(a) + std::norm(b) + 2.0f * vis[g] * (a * std::conj(b) * piston).real();
               }
-              rate[c][f](x, y) = float(sum / nss);
+              out[c][f](x, y) = float(sum / nss);
             }
         }
       });
     });
-    progress.add(2L * F);
-  }
-  for (int f = 0; f < F && !speckle.enabled; ++f) {
-    calib::FringeSources src = calib::fringe_sources(proj, res.mirror[f].tilt_rad, res.mirror[f].piston_m);
-    src.k = k_laser;
-    const Eigen::Vector3d d21 = src.p2 - src.p1;
-    for (int c = 0; c < 2; ++c) {
-      arena.execute([&] {
-        tbb::parallel_for(0, H, [&](int y) {
-          for (int x = 0; x < W; ++x) {
-            double sum = 0;
-            const Sample* s = &samples[c][(std::size_t(y) * W + x) * nss];
-            for (int k = 0; k < nss; ++k) {
-              if (s[k].rate <= 0) continue;
-              const Eigen::Vector3d xp = s[k].xp.cast<double>();
-              const double dpath = 2.0 * xp.dot(d21) / ((xp - src.p1).norm() + (xp - src.p2).norm());
-              const double vis = src.visibility * coherence(dpath);
-              sum += double(s[k].rate) * (1.0 + vis * std::cos(src.k * dpath + src.phase0));
+    if (progress_) progress_->add(2L * long(frames.size()));
+  } else {
+    for (int f : frames) {
+      calib::FringeSources src = calib::fringe_sources(proj, mirror_[f].tilt_rad, mirror_[f].piston_m);
+      src.k = k_laser_;
+      const Eigen::Vector3d d21 = src.p2 - src.p1;
+      auto term = [&](const Sample& s) {
+        const Eigen::Vector3d xp = s.xp.cast<double>();
+        const double dpath = 2.0 * xp.dot(d21) / ((xp - src.p1).norm() + (xp - src.p2).norm());
+        const double vis = src.visibility * coherence(dpath);
+        return double(s.rate) * (1.0 + vis * std::cos(src.k * dpath + src.phase0));
+      };
+      for (int c = 0; c < 2; ++c) {
+        arena_.execute([&] {
+          tbb::parallel_for(0, H, [&](int y) {
+            for (int x = 0; x < W; ++x) {
+              double sum = 0;
+              const Sample* s = &inst[c].samples[(std::size_t(y) * W + x) * nss];
+              for (int k = 0; k < nss; ++k)
+                if (s[k].rate > 0) sum += term(s[k]);
+              out[c][f](x, y) = float(sum / nss);
             }
-            rate[c][f](x, y) = float(sum / nss);
-          }
+            // Chains add incoherently per supersample, in a fixed order.
+            for (const IndirectSample& is : inst[c].indirect[y]) {
+              float& px = out[c][f](int(is.k) / nss, y);
+              px = float(double(px) + term(is.s) / nss);
+            }
+          });
         });
-      });
-      progress.add();
+        if (progress_) progress_->add();
+      }
     }
   }
-  if (scene.sun.enabled)
+  if (scene_.sun.enabled)
     for (int c = 0; c < 2; ++c)
-      for (auto& im : rate[c])
-        for (std::size_t i = 0; i < im.size(); ++i) im.data[i] += sun_rate[c].data[i];
-  res.timings_ms["shade"] = ms_since(t_shade);
+      for (int f : frames)
+        for (std::size_t i = 0; i < out[c][f].size(); ++i) out[c][f].data[i] += inst[c].sun.data[i];
+}
 
-  // 3. One exposure for the stack, then the sensor chain with hashed noise streams.
-  const auto t_sensor = Clock::now();
-  {
-    std::vector<float> all;
-    all.reserve(std::size_t(2) * F * W * H);
+RenderResult StackRenderer::run() {
+  const auto t_start = Clock::now();
+  RenderResult res;
+  const auto& rig = rig_;
+  const auto& proj = rig.projector;
+  const int W = W_, H = H_, F = F_;
+  const bool motion = scene_.has_motion();
+  const int S = motion ? scene_.render.motion_samples : 1;
+  const double readout = rig.sensor.rolling_shutter_readout_s;
+  res.mirror = mirror_;
+  std::vector<int> all_frames = opt_.frames;
+  if (all_frames.empty())
+    for (int f = 0; f < F; ++f) all_frames.push_back(f);
+  for (int f : all_frames)
+    if (f < 0 || f >= F) throw std::invalid_argument("render: frame index " + std::to_string(f) + " out of range");
+  const long nf = long(all_frames.size());
+  // Progress: the t = 0 pass (trace + shade), then under motion every frame's instants and the
+  // truth pass.
+  const bool meter = !motion || rig.sensor.fixed_exposure_s <= 0;
+  long units = meter ? 2L * H + 2L * nf : 0;
+  if (motion) units += nf * S * (2L * H + 2) + 2L * H;
+  progress_ = std::make_unique<Progress>("render", units, opt_.progress);
+
+  // 1. The scene at t = 0 with every pattern: the whole stack of a static scene, or the
+  // metering capture of a moving one (the auto-exposure of a real camera meters on the
+  // capture before).
+  std::vector<ImageF> rate[2];
+  for (int c = 0; c < 2; ++c) rate[c].assign(F, ImageF(W, H));
+  std::vector<MovingMesh> moving;
+  for (const auto& o : scene_.objects) moving.push_back({o.mesh, o.motion});
+  auto t0 = Clock::now();
+  if (meter) {
+    std::vector<mesh::TriangleMesh> world;
+    for (const auto& o : scene_.objects) {
+      mesh::TriangleMesh m = o.mesh;
+      m.transform(o.world_from_object);
+      world.push_back(std::move(m));
+    }
+    const RayScene rays(std::move(world));
+    res.timings_ms["build_bvh"] = ms_since(t0);
+    t0 = Clock::now();
+    Instant inst[2];
     for (int c = 0; c < 2; ++c)
-      for (const auto& im : rate[c]) all.insert(all.end(), im.data.begin(), im.data.end());
+      trace(rays, c, [](int) { return 0.0; }, inst[c], motion ? nullptr : &res.truth[c], res.rays);
+    res.timings_ms["trace"] = ms_since(t0);
+    t0 = Clock::now();
+    shade(inst, all_frames, rate);
+    res.timings_ms["shade"] = ms_since(t0);
+  }
+  double exposure = rig.sensor.fixed_exposure_s;
+  if (meter) {
+    std::vector<float> all;
+    all.reserve(std::size_t(2) * nf * W * H);
+    for (int c = 0; c < 2; ++c)
+      for (int f : all_frames) all.insert(all.end(), rate[c][f].data.begin(), rate[c][f].data.end());
     const std::size_t k = std::min(all.size() - 1,
         std::size_t(std::floor(rig.sensor.autoexposure_percentile / 100.0 * double(all.size() - 1))));
     std::nth_element(all.begin(), all.begin() + k, all.end());
     res.percentile_rate_e_per_s = all[k];
+    exposure = auto_exposure(rig.sensor, res.percentile_rate_e_per_s);
   }
-  const double exposure = auto_exposure(rig.sensor, res.percentile_rate_e_per_s);
   const double period = std::max(10e-3, exposure + 2e-3);
+  // Row y of frame f is exposed over [f period + readout y / H, ... + exposure].
+  auto row_start = [&](int f, int y) { return f * period + readout * y / H; };
+  const int mid_frame = F / 2;
+  const double t_end = row_start(F - 1, H - 1) + exposure;
+
+  // 2. Under motion: every frame is the mean of S instants at the midpoints of S equal parts of
+  // its exposure, each traced with the geometry and the rig at that time; the truth is traced
+  // at mid-exposure of the middle frame.
+  if (motion) {
+    t0 = Clock::now();
+    const RayScene rays(moving, 0.0, t_end);
+    res.timings_ms["build_bvh_motion"] = ms_since(t0);
+    double t_trace = 0, t_shade = 0;
+    std::vector<Image<double>> acc[2];
+    for (int c = 0; c < 2; ++c) acc[c].assign(F, Image<double>(W, H, 0.0));
+    for (int f : all_frames)
+      for (int s = 0; s < S; ++s) {
+        auto tt = Clock::now();
+        Instant inst[2];
+        const double u = (s + 0.5) / S * exposure;
+        for (int c = 0; c < 2; ++c)
+          trace(rays, c, [&](int y) { return row_start(f, y) + u; }, inst[c], nullptr, res.rays);
+        t_trace += ms_since(tt);
+        tt = Clock::now();
+        std::vector<ImageF> one[2];
+        for (int c = 0; c < 2; ++c) one[c].resize(F);
+        shade(inst, {f}, one);
+        for (int c = 0; c < 2; ++c)
+          for (std::size_t i = 0; i < one[c][f].size(); ++i) acc[c][f].data[i] += double(one[c][f].data[i]);
+        t_shade += ms_since(tt);
+      }
+    for (int c = 0; c < 2; ++c)
+      for (int f : all_frames)
+        for (std::size_t i = 0; i < rate[c][f].size(); ++i) rate[c][f].data[i] = float(acc[c][f].data[i] / S);
+    auto tt = Clock::now();
+    for (int c = 0; c < 2; ++c) {
+      Instant scratch;
+      trace(rays, c, [&](int y) { return row_start(mid_frame, y) + 0.5 * exposure; }, scratch, &res.truth[c], res.rays);
+    }
+    t_trace += ms_since(tt);
+    res.timings_ms["trace_motion"] = t_trace;
+    res.timings_ms["shade_motion"] = t_shade;
+  }
+
+  // 3. The sensor chain with hashed noise streams.
+  const auto t_sensor = Clock::now();
   for (int c = 0; c < 2; ++c) {
     auto& out = c == 0 ? res.left : res.right;
     out.assign(F, ImageU16(W, H));
-    arena.execute([&] {
-      tbb::parallel_for(0, F * H, [&](int fy) {
-        const int f = fy / H, y = fy % H;
+    arena_.execute([&] {
+      tbb::parallel_for(0, int(nf) * H, [&](int fy) {
+        const int f = all_frames[fy / H], y = fy % H;
         for (int x = 0; x < W; ++x) {
-          Rng rng(hash_coords({scene.seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
+          Rng rng(hash_coords({scene_.seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
           out[f](x, y) = expose_pixel(rig.sensor, rate[c][f](x, y), exposure, rng, pixel_fpn(rig.sensor, std::uint64_t(c), x, y));
         }
       });
     });
   }
   res.timings_ms["sensor"] = ms_since(t_sensor);
-  if (opt.keep_signal) {
+  if (opt_.keep_signal) {
     res.signal[0] = std::move(rate[0]);
     res.signal[1] = std::move(rate[1]);
   }
-  progress.finish();
+  progress_->finish();
 
   StackMeta& m = res.meta;
   m.source = "sim";
-  m.seed = scene.seed;
+  m.seed = scene_.seed;
   m.width = W;
   m.height = H;
   m.bit_depth = rig.sensor.bit_depth;
   m.exposure_s = exposure;
   m.frame_period_s = period;
-  m.wavelength_m = lambda_laser;
+  m.wavelength_m = lambda_laser_;
   for (int f = 0; f < F; ++f) {
     FrameInfo fi;
     fi.index = f;
@@ -488,21 +724,34 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
     fi.projector.phase_rad = proj.patterns[f].phase_rad;
     m.frames.push_back(fi);
   }
-  m.extra = {{"scene", scene.file},
+  m.extra = {{"scene", scene_.file},
              {"rig", rig.name},
-             {"supersampling", n},
-             {"speckle", speckle.enabled},
-             {"laser_wavelength_nm", lambda_laser * 1e9},
+             {"supersampling", n_},
+             {"speckle", speckle_.enabled},
+             {"interreflection_depth", scene_.render.interreflection_depth},
+             {"laser_wavelength_nm", lambda_laser_ * 1e9},
              {"telecentric", rig.telecentric},
+             {"rolling_shutter_readout_s", readout},
+             {"motion", motion},
+             {"motion_samples", S},
+             {"truth_time_s", motion ? row_start(mid_frame, 0) + 0.5 * exposure : 0.0},
              {"brightest_rate_e_per_s", res.percentile_rate_e_per_s}};
-  if (scene.sun.enabled)
-    m.extra["sun"] = {{"direction_to_sun_world", {to_sun.x(), to_sun.y(), to_sun.z()}},
-                      {"spectrum", scene.sun.spectrum},
-                      {"scale", scene.sun.scale},
-                      {"in_band_irradiance_on_axis_w_m2", sun_table.empty() ? 0.0 : sun_table[0]}};
+  if (scene_.sun.enabled)
+    m.extra["sun"] = {{"direction_to_sun_world", {scene_.sun.direction_to_sun.x(), scene_.sun.direction_to_sun.y(),
+                                                   scene_.sun.direction_to_sun.z()}},
+                      {"spectrum", scene_.sun.spectrum},
+                      {"scale", scene_.sun.scale},
+                      {"in_band_irradiance_on_axis_w_m2", sun_table_.empty() ? 0.0 : sun_table_[0]}};
   res.calib = calib::calibration_from_rig(rig);
   res.timings_ms["total"] = ms_since(t_start);
   return res;
+}
+
+}  // namespace
+
+RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
+  StackRenderer r(scene, opt);
+  return r.run();
 }
 
 void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r) {
@@ -532,10 +781,23 @@ void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, c
     objs.push_back({{"name", o.name}, {"id", o.id}, {"type", o.type}, {"material", o.material},
                     {"world_from_object", pose_to_json(o.world_from_object)}});
   poses["objects"] = objs;
+  // Per frame at mid-exposure (row 0 under a rolling shutter): where the rig and every object
+  // were. The trajectories themselves follow.
   nlohmann::json frames = nlohmann::json::array();
-  for (const auto& f : r.meta.frames)
-    frames.push_back({{"index", f.index}, {"time_s", f.timestamp_s + 0.5 * f.exposure_s},
-                      {"world_from_rig", pose_to_json(scene.world_from_left())}});
+  for (const auto& f : r.meta.frames) {
+    const double t = f.timestamp_s + 0.5 * f.exposure_s;
+    const Pose world_from_device = scene.device_motion.at(t);
+    nlohmann::json fo = nlohmann::json::array();
+    for (const auto& o : scene.objects) fo.push_back({{"id", o.id}, {"world_from_object", pose_to_json(o.motion.at(t))}});
+    frames.push_back({{"index", f.index}, {"time_s", t},
+                      {"world_from_rig", pose_to_json(world_from_device * scene.rig.device_from_left)},
+                      {"world_from_device", pose_to_json(world_from_device)},
+                      {"objects", fo}});
+  }
+  nlohmann::json traj = {{"device", scene.device_motion.to_json()}};
+  for (const auto& o : scene.objects) traj[o.name] = o.motion.to_json();
+  poses["trajectories"] = traj;
+  poses["truth_time_s"] = r.meta.extra.value("truth_time_s", 0.0);
   poses["frames"] = frames;
   write_json(truth / "poses.json", poses);
   nlohmann::json mats = nlohmann::json::array();

@@ -33,6 +33,9 @@ struct SensorParams {
   double autoexposure_fraction = 0.9;    // target of the brightest pixels, of full scale
   double autoexposure_percentile = 99.9;
   double fixed_exposure_s = 0;           // > 0 disables auto-exposure
+  // Rolling shutter: row y starts its exposure rolling_shutter_readout_s * y / height after
+  // row 0. 0 is a global shutter.
+  double rolling_shutter_readout_s = 0;
   // Fixed-pattern noise (EMVA 1288 release 4.0, spatial non-uniformity): per-pixel maps frozen for
   // a camera, not redrawn per frame. 0 disables them (the default keeps renders unchanged).
   double prnu_percent = 0;  // photo-response non-uniformity: sigma of the per-pixel gain, %

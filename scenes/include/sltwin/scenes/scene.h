@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "sltwin/calib/rig.h"
+#include "sltwin/core/trajectory.h"
 #include "sltwin/materials/material.h"
 #include "sltwin/mesh/mesh.h"
 
@@ -14,7 +15,8 @@ struct SceneObject {
   std::string name;
   std::string type;  // plane | box | sphere | ring | pyramid | mesh
   int id = 0;        // 1-based; 0 means "no object" in the truth id images
-  Pose world_from_object = Pose::Identity();
+  Pose world_from_object = Pose::Identity();  // at t = 0
+  Trajectory motion;                          // world_from_object(t); fixed unless `motion:` is given
   std::string material;
   int material_id = 0;  // 1-based index into Scene::materials
   mesh::TriangleMesh mesh;  // in the object frame
@@ -28,6 +30,10 @@ struct RenderSettings {
   bool speckle = false;
   double speckle_cell_um = 20;           // micro-height cell on the surface
   double speckle_height_range_um = 3.24; // micro-heights uniform in [0, range)
+  // Specular and glossy chains from the camera (bounces), with next-event estimation toward
+  // the projector and the sun at every vertex; 0 renders direct light only.
+  int interreflection_depth = 3;
+  int motion_samples = 4;                // instants per exposure under motion (1: mid-exposure only)
   void check() const;
 };
 
@@ -45,7 +51,8 @@ struct Scene {
   std::string file;
   std::uint64_t seed = 1;
   calib::RigDefinition rig;
-  Pose world_from_device = Pose::Identity();
+  Pose world_from_device = Pose::Identity();  // at t = 0
+  Trajectory device_motion;                   // world_from_device(t)
   std::vector<SceneObject> objects;
   std::vector<materials::Material> materials;
   RenderSettings render;
@@ -54,6 +61,14 @@ struct Scene {
   Pose world_from_left() const { return world_from_device * rig.device_from_left; }
   Pose world_from_right() const { return world_from_device * rig.device_from_right; }
   Pose world_from_projector() const { return world_from_device * rig.device_from_projector; }
+  // True when any object or the rig has a `motion:` section (even at zero velocity): the
+  // renderer then exposes every frame at its own time.
+  bool has_motion() const {
+    if (device_motion.has_motion_section()) return true;
+    for (const auto& o : objects)
+      if (o.motion.has_motion_section()) return true;
+    return false;
+  }
 };
 
 // Loads and validates a scene; every error names the file, line and field.

@@ -6,6 +6,7 @@
 #include <memory>
 #include <vector>
 
+#include "sltwin/core/trajectory.h"
 #include "sltwin/mesh/mesh.h"
 
 namespace sltwin::sim {
@@ -18,27 +19,46 @@ struct Hit {
   float u = 0, v = 0; // barycentrics of vertices 1 and 2
 };
 
+// A mesh in its object frame and where the object is over time.
+struct MovingMesh {
+  mesh::TriangleMesh object_mesh;
+  Trajectory world_from_object;
+};
+
 class RayScene {
  public:
   explicit RayScene(std::vector<mesh::TriangleMesh> world_meshes);
+  // Geometry over the capture window [t0_s, t1_s] (Embree motion blur). A static object is one
+  // world-space mesh, exactly as in the static constructor; a moving one gets vertex time steps
+  // about every `step_s` (at most 129), with linear interpolation between them and the shading
+  // normal rotated by the trajectory at the ray's time.
+  RayScene(const std::vector<MovingMesh>& meshes, double t0_s, double t1_s, double step_s = 1e-3);
   ~RayScene();
   RayScene(const RayScene&) = delete;
   RayScene& operator=(const RayScene&) = delete;
 
   // Closest hit along o + t d, t in (tnear, tfar); d must be unit length.
+  // time_s is ignored by static geometry.
   Hit intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear = 0,
-                float tfar = 1e30f) const;
-  bool occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear, float tfar) const;
+                float tfar = 1e30f, double time_s = 0) const;
+  bool occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear, float tfar,
+                double time_s = 0) const;
 
-  const mesh::TriangleMesh& mesh(int i) const { return meshes_[i]; }
   int mesh_count() const { return int(meshes_.size()); }
-  // Interpolated unit shading normal at a hit.
-  Eigen::Vector3f shading_normal(const Hit& h) const;
-  Eigen::Vector3f geometric_normal(const Hit& h) const;
+  bool moving(int i) const { return moving_[i] != 0; }
+  // Interpolated unit shading normal at a hit, in the world frame at time_s.
+  Eigen::Vector3f shading_normal(const Hit& h, double time_s = 0) const;
+  Eigen::Vector3f geometric_normal(const Hit& h, double time_s = 0) const;
 
  private:
   struct Impl;
+  void add_geometry(std::size_t i, const std::vector<std::vector<Eigen::Vector3f>>& steps);
+  float ray_time(double time_s) const;
+  // World-space meshes for static objects, object-frame meshes for moving ones.
   std::vector<mesh::TriangleMesh> meshes_;
+  std::vector<Trajectory> traj_;
+  std::vector<char> moving_;
+  double t0_ = 0, t1_ = 1;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -18,6 +18,9 @@ struct RenderOptions {
   int threads = 0;           // 0: all hardware threads. Output does not depend on it.
   bool keep_signal = false;  // keep the noise-free signal rates (e-/s) of every frame
   bool progress = true;
+  // Only these frame indices are shaded and exposed (the others stay zero); empty: all. For
+  // studies and tests that need a few frames of a long motion capture.
+  std::vector<int> frames;
 };
 
 struct CameraTruth {
