@@ -12,6 +12,7 @@ endfunction()
 
 sltwin_test(test_core LABEL unit SOURCES unit/test_core.cpp LIBS sltwin::core)
 sltwin_test(test_calib LABEL unit SOURCES unit/test_calib.cpp LIBS sltwin::calib opencv_core)
+sltwin_test(test_calibrate LABEL unit SOURCES unit/test_calibrate.cpp LIBS sltwin::calib sltwin::core)
 sltwin_test(test_mesh LABEL unit SOURCES unit/test_mesh.cpp LIBS sltwin::mesh sltwin::scenes)
 sltwin_test(test_recon LABEL unit SOURCES unit/test_recon.cpp LIBS sltwin::recon)
 # Physics checks against closed forms (PHYSICS.md): ctest -L physics
