@@ -288,20 +288,34 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
   struct Variant {
     std::string name;
     bool speckle, sun;
+    int interreflection_depth;
+    bool motion;
   };
-  const std::vector<Variant> variants = {{"incoherent, projector shadows", false, false},
-                                         {"+ speckle", true, false},
-                                         {"+ speckle + sun (shadowed)", true, true}};
+  // The two targets are the third row (static, speckle, sun, shadows) and the last
+  // (motion blur and interreflection depth 3 on top).
+  const std::vector<Variant> variants = {{"incoherent, projector shadows", false, false, 0, false},
+                                         {"+ speckle", true, false, 0, false},
+                                         {"+ speckle + sun (shadowed)", true, true, 0, false},
+                                         {"+ speckle + sun + interreflection depth 3", true, true, 3, false},
+                                         {"+ speckle + sun + interreflection 3 + motion blur", true, true, 3, true}};
   nlohmann::json rows = nlohmann::json::array();
   double base_ms = 0;
   for (const Variant& v : variants) {
     scenes::Scene sc = base;
     sc.render.speckle = v.speckle;
+    sc.render.interreflection_depth = v.interreflection_depth;
     if (v.sun && !sc.sun.enabled) {
       sc.sun.enabled = true;
       sc.sun.direction_to_sun = Eigen::Vector3d(0.4, -0.6, -1.0).normalized();
     }
     if (!v.sun) sc.sun.enabled = false;
+    // Motion: the rig approaching at 40 mm/s (the paper's Fig. 4 speed), unless the scene
+    // already moves.
+    if (v.motion && !sc.has_motion()) sc.device_motion = Trajectory::constant_velocity(sc.world_from_device, {0, 0, 0.04}, {0, 0, 0});
+    if (!v.motion && sc.has_motion()) {
+      sc.device_motion = Trajectory::fixed(sc.world_from_device);
+      for (auto& o : sc.objects) o.motion = Trajectory::fixed(o.world_from_object);
+    }
     sim::RenderOptions ro;
     ro.threads = threads;
     ro.progress = false;
@@ -314,10 +328,13 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
     }
     const double med = median(ms);
     if (rows.empty()) base_ms = med;
-    const double trace_ms = last.timings_ms["trace"].get<double>();
+    const double trace_ms = last.timings_ms.value("trace", 0.0) + last.timings_ms.value("trace_motion", 0.0);
     rows.push_back({{"variant", v.name},
                     {"speckle", v.speckle},
                     {"sun", v.sun},
+                    {"interreflection_depth", v.interreflection_depth},
+                    {"motion_blur", v.motion},
+                    {"motion_samples", v.motion ? sc.render.motion_samples : 1},
                     {"render_stack_ms_median", med},
                     {"relative_to_first", med / base_ms},
                     {"rays", last.rays},
@@ -333,9 +350,10 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
   j["image_size"] = {base.rig.left.width, base.rig.left.height};
   j["supersampling"] = base.render.supersampling;
   j["variants"] = rows;
-  j["not_implemented"] = {"motion blur", "interreflection"};
+  j["targets_ms"] = {{"static speckle sun shadows", 1000}, {"motion blur + interreflection 3", 4000}};
   j["note"] = "render_stack_ms: render() of the whole stack (both cameras, all frames, truth), not writing it; "
-              "mrays_per_s_trace: camera, shadow and visibility rays over the geometry pass's wall time";
+              "mrays_per_s_trace: camera, shadow, visibility and interreflection rays over the geometry passes' wall time "
+              "(metering and motion instants together)";
   return j;
 }
 #endif

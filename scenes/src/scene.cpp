@@ -20,8 +20,8 @@ void RenderSettings::check() const {
     throw std::invalid_argument("render.speckle_height_range_um: must be in (0, 1000]");
   if (interreflection_depth < 0 || interreflection_depth > 8)
     throw std::invalid_argument("render.interreflection_depth: must be 0..8");
-  if (motion_samples < 1 || motion_samples > 64)
-    throw std::invalid_argument("render.motion_samples: must be 1..64");
+  if (motion_samples < 0 || motion_samples > 64)
+    throw std::invalid_argument("render.motion_samples: must be 0 (auto) or 1..64");
 }
 
 namespace {
@@ -141,7 +141,11 @@ Scene load_scene(const std::string& path) {
     sec->opt("speckle", s.render.speckle);
     sec->opt("speckle_cell_um", s.render.speckle_cell_um);
     sec->opt("speckle_height_range_um", s.render.speckle_height_range_um);
-    sec->opt("motion_samples", s.render.motion_samples);
+    if (sec->has("motion_samples") && sec->node()["motion_samples"].IsScalar() &&
+        sec->node()["motion_samples"].as<std::string>() == "auto")
+      sec->get<std::string>("motion_samples");  // marks the key as read; 0 is auto
+    else
+      sec->opt("motion_samples", s.render.motion_samples);
     sec->opt("interreflection_depth", s.render.interreflection_depth);
     sec->finish();
     try {

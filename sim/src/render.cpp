@@ -89,6 +89,9 @@ class StackRenderer {
                     std::vector<IndirectSample>& out, float* sun_cell, long& count) const;
   void shade(const Instant inst[2], const std::vector<int>& frames, std::vector<ImageF> out[2]);
   double sun_in_band(double chief) const;
+  // The largest image displacement (px) of any object's bounding-box corner or centre during
+  // one exposure, over the frames and both cameras.
+  double max_blur_px(const std::vector<int>& frames, double period, double exposure) const;
 
   const scenes::Scene& scene_;
   const calib::RigDefinition& rig_;
@@ -105,6 +108,9 @@ class StackRenderer {
   std::vector<MirrorFrame> mirror_;
   tbb::task_arena arena_;
   std::unique_ptr<Progress> progress_;
+  // Under motion every instant traces the same camera rays: their camera-frame unit directions
+  // per supersample, computed once (undistortion is a Newton solve).
+  std::vector<Eigen::Vector3d> ray_dirs_[2];
 };
 
 StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& opt)
@@ -176,6 +182,36 @@ double StackRenderer::sun_in_band(double chief) const {
   const double u = chief / sun_table_step_;
   const int i = std::min(int(u), int(sun_table_.size()) - 2);
   return sun_table_[i] + (u - i) * (sun_table_[i + 1] - sun_table_[i]);
+}
+
+double StackRenderer::max_blur_px(const std::vector<int>& frames, double period, double exposure) const {
+  std::vector<std::vector<Eigen::Vector3d>> probes;
+  for (const auto& o : scene_.objects) {
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e30), hi = -lo;
+    for (const auto& p : o.mesh.positions) {
+      lo = lo.cwiseMin(p.cast<double>());
+      hi = hi.cwiseMax(p.cast<double>());
+    }
+    std::vector<Eigen::Vector3d> pts{0.5 * (lo + hi)};
+    for (int k = 0; k < 8; ++k) pts.push_back({k & 1 ? hi.x() : lo.x(), k & 2 ? hi.y() : lo.y(), k & 4 ? hi.z() : lo.z()});
+    probes.push_back(pts);
+  }
+  double worst = 0;
+  for (int f : frames) {
+    const PoseSet a = poses_at(f * period), b = poses_at(f * period + exposure);
+    for (int c = 0; c < 2; ++c)
+      for (std::size_t o = 0; o < probes.size(); ++o)
+        for (const auto& p : probes[o]) {
+          const Eigen::Vector3d xa = a.cam_from_world[c] * (a.world_from_object[o] * p);
+          const Eigen::Vector3d xb = b.cam_from_world[c] * (b.world_from_object[o] * p);
+          if (xa.z() <= 0 || xb.z() <= 0) continue;
+          const Eigen::Vector2d pa = calib::project<double>(K_[c], xa), pb = calib::project<double>(K_[c], xb);
+          // Points far outside the image (corners of a large backdrop) do not count.
+          if (std::abs(pa.x() - 0.5 * W_) > W_ || std::abs(pa.y() - 0.5 * H_) > H_) continue;
+          worst = std::max(worst, (pb - pa).norm());
+        }
+  }
+  return worst;
 }
 
 StackRenderer::PoseSet StackRenderer::poses_at(double t) const {
@@ -334,8 +370,10 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
         for (int sy = 0; sy < n; ++sy)
           for (int sx = 0; sx < n; ++sx) {
             const int sub = sy * n + sx;
-            const Eigen::Vector2d px(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n);
-            const Eigen::Vector3d dc = calib::unproject(K, px).normalized();
+            const Eigen::Vector3d dc =
+                ray_dirs_[c].empty()
+                    ? calib::unproject(K, Eigen::Vector2d(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n)).normalized()
+                    : ray_dirs_[c][(std::size_t(y) * W + x) * nss + sub];
             const Eigen::Vector3d dw = R * dc;
             Sample& s = out.samples[(std::size_t(y) * W + x) * nss + sub];
             const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>(), 0.f, 1e30f, t);
@@ -583,7 +621,7 @@ RenderResult StackRenderer::run() {
   const auto& proj = rig.projector;
   const int W = W_, H = H_, F = F_;
   const bool motion = scene_.has_motion();
-  const int S = motion ? scene_.render.motion_samples : 1;
+  int S = motion ? scene_.render.motion_samples : 1;
   const double readout = rig.sensor.rolling_shutter_readout_s;
   res.mirror = mirror_;
   std::vector<int> all_frames = opt_.frames;
@@ -592,12 +630,10 @@ RenderResult StackRenderer::run() {
   for (int f : all_frames)
     if (f < 0 || f >= F) throw std::invalid_argument("render: frame index " + std::to_string(f) + " out of range");
   const long nf = long(all_frames.size());
-  // Progress: the t = 0 pass (trace + shade), then under motion every frame's instants and the
-  // truth pass.
+  // Progress: the t = 0 pass (trace + shade); under motion a second bar counts every frame's
+  // instants and the truth pass.
   const bool meter = !motion || rig.sensor.fixed_exposure_s <= 0;
-  long units = meter ? 2L * H + 2L * nf : 0;
-  if (motion) units += nf * S * (2L * H + 2) + 2L * H;
-  progress_ = std::make_unique<Progress>("render", units, opt_.progress);
+  if (meter) progress_ = std::make_unique<Progress>(motion ? "render (metering)" : "render", 2L * H + 2L * nf, opt_.progress);
 
   // 1. The scene at t = 0 with every pattern: the whole stack of a static scene, or the
   // metering capture of a moving one (the auto-exposure of a real camera meters on the
@@ -642,12 +678,31 @@ RenderResult StackRenderer::run() {
   auto row_start = [&](int f, int y) { return f * period + readout * y / H; };
   const int mid_frame = F / 2;
   const double t_end = row_start(F - 1, H - 1) + exposure;
+  double blur_px = 0;
+  if (motion) {
+    blur_px = max_blur_px(all_frames, period, exposure);
+    if (S == 0) S = std::clamp(int(std::ceil(blur_px / 0.5)), 1, 16);
+    if (progress_) progress_->finish();
+    progress_ = std::make_unique<Progress>("render (motion, " + std::to_string(S) + " instants per frame)",
+                                           nf * S * (2L * H + 2) + 2L * H, opt_.progress);
+  }
 
   // 2. Under motion: every frame is the mean of S instants at the midpoints of S equal parts of
   // its exposure, each traced with the geometry and the rig at that time; the truth is traced
   // at mid-exposure of the middle frame.
   if (motion) {
     t0 = Clock::now();
+    for (int c = 0; c < 2; ++c) {
+      ray_dirs_[c].resize(std::size_t(W) * H * nss_);
+      arena_.execute([&] {
+        tbb::parallel_for(0, H, [&](int y) {
+          for (int x = 0; x < W; ++x)
+            for (int k = 0; k < nss_; ++k)
+              ray_dirs_[c][(std::size_t(y) * W + x) * nss_ + k] =
+                  calib::unproject(K_[c], Eigen::Vector2d(x - 0.5 + (k % n_ + 0.5) / n_, y - 0.5 + (k / n_ + 0.5) / n_)).normalized();
+        });
+      });
+    }
     const RayScene rays(moving, 0.0, t_end);
     res.timings_ms["build_bvh_motion"] = ms_since(t0);
     double t_trace = 0, t_shade = 0;
@@ -734,6 +789,7 @@ RenderResult StackRenderer::run() {
              {"rolling_shutter_readout_s", readout},
              {"motion", motion},
              {"motion_samples", S},
+             {"max_blur_px", blur_px},
              {"truth_time_s", motion ? row_start(mid_frame, 0) + 0.5 * exposure : 0.0},
              {"brightest_rate_e_per_s", res.percentile_rate_e_per_s}};
   if (scene_.sun.enabled)

@@ -102,6 +102,9 @@ TEST_CASE("bad input exits 2, names file and field, leaves no output") {
         {"sun.yaml", "sun: {direction_to_sun: [0, 0, -1], spectrum: AM2}\n", "sun.spectrum"},
         {"cell.yaml", "render: {speckle: true, speckle_cell_um: -1}\n", "render.speckle_cell_um"},
         {"mems.yaml", "projector: {tilt_jitter_urad: -5}\n", "projector.tilt_jitter_urad"},
+        {"bounces.yaml", "render: {interreflection_depth: 12}\n", "render.interreflection_depth"},
+        {"instants.yaml", "render: {motion_samples: -2}\n", "render.motion_samples"},
+        {"shutter.yaml", "sensor: {rolling_shutter_readout_s: 1}\n", "sensor.rolling_shutter_readout_s"},
     };
     for (const auto& c : cases) {
       INFO(c.file);
@@ -120,6 +123,26 @@ TEST_CASE("bad input exits 2, names file and field, leaves no output") {
     CHECK(r.code == 2);
     CHECK_THAT(r.err, Catch::Contains("bad_metal.yaml") && Catch::Contains("alpha"));
     CHECK(no_output(out));
+  }
+  SECTION("bad trajectories") {
+    const struct {
+      const char *file, *object_motion, *field;
+    } cases[] = {
+        {"fast.yaml", "{velocity_m_s: [1000, 0, 0]}", "objects[0].motion.velocity_m_s"},
+        {"order.yaml", "{waypoints: [{t_s: 0.1, position: [0, 0, 0.6]}, {t_s: 0.05, position: [0, 0, 0.7]}]}",
+         "objects[0].motion.waypoints[1].t_s"},
+        {"one.yaml", "{waypoints: [{t_s: 0, position: [0, 0, 0.6]}]}", "objects[0].motion.waypoints"},
+        {"typo.yaml", "{velocity: [0, 0, 1]}", "objects[0].motion.velocity"},
+    };
+    for (const auto& c : cases) {
+      INFO(c.file);
+      const auto s = write_scene(c.file, kHead + "objects:\n  - {name: a, type: plane, size: [1, 1], "
+                                                 "material: white_plastic, motion: " + c.object_motion + "}\n");
+      const Run r = run("render " + s + " --out " + out.string());
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains(c.file) && Catch::Contains(c.field));
+      CHECK(no_output(out));
+    }
   }
   SECTION("missing glTF file") {
     const auto s = write_scene("nogltf.yaml", kHead + "objects:\n  - {name: a, type: mesh, file: gone.gltf, "

@@ -33,7 +33,9 @@ struct RenderSettings {
   // Specular and glossy chains from the camera (bounces), with next-event estimation toward
   // the projector and the sun at every vertex; 0 renders direct light only.
   int interreflection_depth = 3;
-  int motion_samples = 4;                // instants per exposure under motion (1: mid-exposure only)
+  // Instants per exposure under motion: 0 (auto) spaces them at most 0.5 px of image motion
+  // apart (1, at mid-exposure, when the scene moves less than that during one exposure).
+  int motion_samples = 0;
   void check() const;
 };
 
