@@ -1,7 +1,10 @@
-add_library(sltwin_sim src/ray_scene.cpp src/render.cpp src/spectral.cpp src/speckle.cpp)
+add_library(sltwin_sim src/ray_scene.cpp src/render.cpp src/spectral.cpp src/speckle.cpp src/calib_targets.cpp)
 add_library(sltwin::sim ALIAS sltwin_sim)
 target_include_directories(sltwin_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# Single-precision FFTW for the speckle and OTF image-plane filters.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(FFTW3F REQUIRED IMPORTED_TARGET fftw3f)
 target_link_libraries(sltwin_sim
   PUBLIC sltwin::core sltwin::calib sltwin::scenes sltwin::materials
-  PRIVATE embree TBB::tbb opencv_core)
+  PRIVATE embree TBB::tbb opencv_core PkgConfig::FFTW3F)
 sltwin_target_defaults(sltwin_sim)

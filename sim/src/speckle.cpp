@@ -1,7 +1,12 @@
 #include "sltwin/sim/speckle.h"
 
+#include <algorithm>
 #include <cmath>
+#include <fftw3.h>
+#include <mutex>
+#include <new>
 #include <opencv2/core.hpp>
+#include <stdexcept>
 
 #include "sltwin/core/rng.h"
 
@@ -13,48 +18,175 @@ double micro_height(const SpeckleParams& p, std::uint64_t object_id, const Eigen
   return p.height_range_m * rng.uniform();
 }
 
-PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number) : w_(w), h_(h) {
+namespace {
+
+using cfloat = std::complex<float>;  // layout-compatible with fftwf_complex
+
+fftwf_complex* fc(cfloat* p) { return reinterpret_cast<fftwf_complex*>(p); }
+
+// FFTW's planner (plan creation and destruction) is not thread-safe; executing a plan on new
+// arrays is, so the filters' apply() can run concurrently.
+std::mutex& planner_mutex() {
+  static std::mutex m;
+  return m;
+}
+
+class Plan {
+ public:
+  explicit Plan(fftwf_plan p) : p_(p) {}
+  ~Plan() {
+    const std::lock_guard lock(planner_mutex());
+    fftwf_destroy_plan(p_);
+  }
+  Plan(const Plan&) = delete;
+  Plan& operator=(const Plan&) = delete;
+  void c2c(cfloat* in, cfloat* out) const { fftwf_execute_dft(p_, fc(in), fc(out)); }
+  void r2c(float* in, cfloat* out) const { fftwf_execute_dft_r2c(p_, in, fc(out)); }
+  void c2r(cfloat* in, float* out) const { fftwf_execute_dft_c2r(p_, fc(in), out); }
+
+ private:
+  fftwf_plan p_;
+};
+
+// FFTW_ESTIMATE plans in milliseconds and picks the same algorithm on every run, so a render is
+// reproducible bit for bit. FFTW_MEASURE's plans run about 20 % faster but take 0.3-0.7 s per
+// filter the first time in a process, more than the 20 pupil filterings of a render save.
+template <class Create>
+Plan make_plan(Create create) {
+  const std::lock_guard lock(planner_mutex());
+  const fftwf_plan p = create(FFTW_ESTIMATE);
+  if (!p) throw std::runtime_error("speckle: FFTW planning failed");
+  return Plan(p);
+}
+
+// Scratch aligned to 64 bytes, more than FFTW's SIMD needs: a plan made on such arrays runs on
+// any other of them.
+constexpr std::align_val_t kAlign{64};
+struct AlignedDelete {
+  void operator()(void* p) const { ::operator delete(p, kAlign); }
+};
+template <class T>
+using Buffer = std::unique_ptr<T[], AlignedDelete>;
+template <class T>
+Buffer<T> buffer(std::size_t n) {
+  return Buffer<T>(static_cast<T*>(::operator new(n * sizeof(T), kAlign)));
+}
+
+// Row stride of a scratch array: a multiple of 64 bytes, so every row keeps that alignment,
+// and an odd number of cache lines, so that the transposes' strided accesses (the FFT sizes
+// are mostly 2^k 3^l) do not all fall into the same cache set.
+template <class T>
+std::size_t stride(int n) {
+  const std::size_t lines = (std::size_t(n) * sizeof(T) + 63) / 64;
+  return (lines | 1) * 64 / sizeof(T);
+}
+
+// An out-of-place complex transform of length n that leaves its input intact (the row passes
+// keep the zeros of their input rows).
+Plan c2c_plan(int n, int sign) {
+  const auto a = buffer<cfloat>(n), b = buffer<cfloat>(n);
+  return make_plan([&](unsigned fl) { return fftwf_plan_dft_1d(n, fc(a.get()), fc(b.get()), sign, fl | FFTW_PRESERVE_INPUT); });
+}
+
+int padded_size(int n, double pitch_m, double wavelength_m, double f_number) {
   // Pad by the PSF's reach (eight first-zero radii) so the circular convolution does not wrap.
   const int pad = int(std::ceil(8 * 1.22 * wavelength_m * f_number / pitch_m));
-  pw_ = cv::getOptimalDFTSize(w + pad);
-  ph_ = cv::getOptimalDFTSize(h + pad);
+  return cv::getOptimalDFTSize(n + pad);
+}
+
+// Both filters run the 2-D FFT row by row and column by column, pruned to what they pass: the
+// row transforms of the h image rows (the padding rows below are zero, or repeat the last row),
+// the passed spectrum columns (40 % of them for the pupil, 80 % of the half spectrum for the
+// OTF at the renderer's sampling) moved into a column-major band so each column transform is
+// contiguous, and the inverse row transforms of only the h rows read out. The rows go in
+// blocks: the band is written and read in runs of kBlock rows while the block is in cache.
+constexpr int kBlock = 16;
+
+// band[j * ldb + r] = rows[r * ldr + cols[j]] for the n rows of a block, and back.
+template <class T>
+void to_band(const T* rows, std::size_t ldr, int n, const std::vector<int>& cols, T* band, std::size_t ldb) {
+  for (std::size_t j = 0; j < cols.size(); ++j)
+    for (int r = 0; r < n; ++r) band[j * ldb + r] = rows[r * ldr + cols[j]];
+}
+template <class T>
+void from_band(const T* band, std::size_t ldb, int n, const std::vector<int>& cols, T* rows, std::size_t ldr) {
+  for (std::size_t j = 0; j < cols.size(); ++j)
+    for (int r = 0; r < n; ++r) rows[r * ldr + cols[j]] = band[j * ldb + r];
+}
+
+}  // namespace
+
+struct PupilFilter::Plans {
+  Plan row_fwd, row_inv, col_fwd, col_inv;
+};
+
+PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number)
+    : w_(w), h_(h), pw_(padded_size(w, pitch_m, wavelength_m, f_number)), ph_(padded_size(h, pitch_m, wavelength_m, f_number)) {
   // Coherent cutoff NA / lambda = 1 / (2 lambda F#) in the image plane (cycles/m): the amplitude
   // PSF is the jinc with its first zero at 1.22 lambda F#.
   const double cutoff = 0.5 / (wavelength_m * f_number);
-  mask_.assign(std::size_t(pw_) * ph_, 0);
-  long inside = 0;
-  for (int v = 0; v < ph_; ++v) {
+  const auto inside = [&](int u, int v) {
+    const double fx = (u <= pw_ / 2 ? u : u - pw_) / (pw_ * pitch_m);
     const double fy = (v <= ph_ / 2 ? v : v - ph_) / (ph_ * pitch_m);
-    for (int u = 0; u < pw_; ++u) {
-      const double fx = (u <= pw_ / 2 ? u : u - pw_) / (pw_ * pitch_m);
-      const bool in = fx * fx + fy * fy < cutoff * cutoff;
-      mask_[std::size_t(v) * pw_ + u] = in;
-      inside += in;
-    }
+    return fx * fx + fy * fy < cutoff * cutoff;
+  };
+  // In a column the disc is |fy| below a bound: the rows from v = 0 up and from v = ph - 1
+  // down (fy of v and ph - v differ only in sign), and none if v = 0 is outside.
+  long passed = 0;
+  for (int u = 0; u < pw_; ++u) {
+    if (!inside(u, 0)) continue;
+    int lo = 1, hi = ph_;
+    while (lo < ph_ && inside(u, lo)) ++lo;
+    while (hi > lo && inside(u, hi - 1)) --hi;
+    cols_.push_back(u);
+    lo_.push_back(lo);
+    hi_.push_back(hi);
+    passed += lo + (ph_ - hi);
   }
-  frac_ = double(inside) / (double(pw_) * ph_);
+  frac_ = double(passed) / (double(pw_) * ph_);
+  // Inverse with 1/N, and 1/sqrt(passed fraction) on the amplitude: the mean intensity of a
+  // random-phase field is kept.
+  scale_ = float(1.0 / std::sqrt(frac_) / (double(pw_) * ph_));
+
+  plans_.reset(new Plans{c2c_plan(pw_, FFTW_FORWARD), c2c_plan(pw_, FFTW_BACKWARD), c2c_plan(ph_, FFTW_FORWARD),
+                         c2c_plan(ph_, FFTW_BACKWARD)});
 }
 
 void PupilFilter::apply(Field& f) const {
-  cv::Mat m(ph_, pw_, CV_32FC2, cv::Scalar(0, 0));
-  for (int y = 0; y < h_; ++y) {
-    auto* row = m.ptr<std::complex<float>>(y);
-    for (int x = 0; x < w_; ++x) row[x] = f[std::size_t(y) * w_ + x];
+  const std::size_t nc = cols_.size(), ldb = stride<cfloat>(ph_), ldr = stride<cfloat>(pw_);
+  const auto band = buffer<cfloat>(nc * ldb);  // the passed columns, each contiguous
+  const auto in = buffer<cfloat>(kBlock * ldr), out = buffer<cfloat>(kBlock * ldr);
+  // Rows, zero padded on the right (the pad stays zero: only the image part is copied in).
+  std::fill_n(in.get(), kBlock * ldr, cfloat(0));
+  for (int y0 = 0; y0 < h_; y0 += kBlock) {
+    const int n = std::min(kBlock, h_ - y0);
+    for (int r = 0; r < n; ++r) {
+      std::copy_n(&f[std::size_t(y0 + r) * w_], w_, &in[r * ldr]);
+      plans_->row_fwd.c2c(&in[r * ldr], &out[r * ldr]);
+    }
+    to_band(out.get(), ldr, n, cols_, &band[y0], ldb);
   }
-  cv::dft(m, m, cv::DFT_COMPLEX_OUTPUT);
-  for (int v = 0; v < ph_; ++v) {
-    auto* row = m.ptr<std::complex<float>>(v);
-    const unsigned char* mk = &mask_[std::size_t(v) * pw_];
-    for (int u = 0; u < pw_; ++u)
-      if (!mk[u]) row[u] = 0;
+  // Columns: zero padding below, the pupil with the scale, back; out of place through a
+  // one-column scratch, as FFTW's in-place transforms are slower.
+  const auto col = buffer<cfloat>(ph_);
+  for (std::size_t j = 0; j < nc; ++j) {
+    cfloat* c = &band[j * ldb];
+    std::fill(c + h_, c + ph_, cfloat(0));
+    plans_->col_fwd.c2c(c, col.get());
+    for (int v = 0; v < lo_[j]; ++v) col[v] *= scale_;
+    std::fill(&col[lo_[j]], &col[hi_[j]], cfloat(0));
+    for (int v = hi_[j]; v < ph_; ++v) col[v] *= scale_;
+    plans_->col_inv.c2c(col.get(), c);
   }
-  // Inverse with 1/N, and 1/sqrt(passed fraction) on the amplitude: the mean intensity of a
-  // random-phase field is kept.
-  cv::dft(m, m, cv::DFT_INVERSE | cv::DFT_SCALE);
-  const float s = float(1.0 / std::sqrt(frac_));
-  for (int y = 0; y < h_; ++y) {
-    const auto* row = m.ptr<std::complex<float>>(y);
-    for (int x = 0; x < w_; ++x) f[std::size_t(y) * w_ + x] = row[x] * s;
+  // Rows back, only the h that are read out; their spectra are zero outside the band.
+  std::fill_n(in.get(), kBlock * ldr, cfloat(0));
+  for (int y0 = 0; y0 < h_; y0 += kBlock) {
+    const int n = std::min(kBlock, h_ - y0);
+    from_band(&band[y0], ldb, n, cols_, in.get(), ldr);
+    for (int r = 0; r < n; ++r) {
+      plans_->row_inv.c2c(&in[r * ldr], &out[r * ldr]);
+      std::copy_n(&out[r * ldr], w_, &f[std::size_t(y0 + r) * w_]);
+    }
   }
 }
 
@@ -64,38 +196,74 @@ double OtfFilter::otf(double nu, double wavelength_m, double f_number) {
   return 2.0 / 3.14159265358979323846 * (std::acos(u) - u * std::sqrt(1 - u * u));
 }
 
-OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number) : w_(w), h_(h) {
-  const int pad = int(std::ceil(8 * 1.22 * wavelength_m * f_number / pitch_m));
-  pw_ = cv::getOptimalDFTSize(w + pad);
-  ph_ = cv::getOptimalDFTSize(h + pad);
-  otf_.assign(std::size_t(pw_) * ph_, 0.f);
-  for (int v = 0; v < ph_; ++v) {
-    const double fy = (v <= ph_ / 2 ? v : v - ph_) / (ph_ * pitch_m);
-    for (int u = 0; u < pw_; ++u) {
-      const double fx = (u <= pw_ / 2 ? u : u - pw_) / (pw_ * pitch_m);
-      otf_[std::size_t(v) * pw_ + u] = float(otf(std::hypot(fx, fy), wavelength_m, f_number));
+struct OtfFilter::Plans {
+  Plan row_fwd, row_inv, col_fwd, col_inv;
+};
+
+OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number)
+    : w_(w), h_(h), pw_(padded_size(w, pitch_m, wavelength_m, f_number)), ph_(padded_size(h, pitch_m, wavelength_m, f_number)) {
+  // Real input: the half spectrum u <= pw/2. The OTF falls with |nu|, so its support is the
+  // columns from u = 0 up to the first zero on the fy = 0 row.
+  const int nh = pw_ / 2 + 1, nv = ph_ / 2 + 1;
+  const double inv_n = 1.0 / (double(pw_) * ph_);  // the inverse DFT's 1/N, applied here
+  for (int u = 0; u < nh && otf(u / (pw_ * pitch_m), wavelength_m, f_number) > 0; ++u) cols_.push_back(u);
+  otf_.assign(cols_.size() * nv, 0.f);
+  for (const int u : cols_) {  // u = 0, 1, ..., so also the column's index
+    const double fx = u / (pw_ * pitch_m);
+    for (int v = 0; v < nv; ++v) {
+      const double fy = v / (ph_ * pitch_m);
+      const double t = otf(std::sqrt(fx * fx + fy * fy), wavelength_m, f_number);
+      if (t == 0) break;  // and zero for the larger |fy|
+      otf_[std::size_t(u) * nv + v] = float(t * inv_n);
     }
   }
+
+  const auto c = buffer<cfloat>(nh);
+  const auto r = buffer<float>(pw_);
+  plans_.reset(new Plans{
+      make_plan([&](unsigned fl) { return fftwf_plan_dft_r2c_1d(pw_, r.get(), fc(c.get()), fl); }),
+      make_plan([&](unsigned fl) { return fftwf_plan_dft_c2r_1d(pw_, fc(c.get()), r.get(), fl); }),
+      c2c_plan(ph_, FFTW_FORWARD), c2c_plan(ph_, FFTW_BACKWARD)});
 }
 
 void OtfFilter::apply(std::vector<float>& image) const {
-  // Edge-replicated padding: a uniform image stays uniform up to its border.
-  cv::Mat m(ph_, pw_, CV_32FC2);
-  for (int y = 0; y < ph_; ++y) {
-    auto* row = m.ptr<std::complex<float>>(y);
-    const int yy = std::min(y, h_ - 1);
-    for (int x = 0; x < pw_; ++x) row[x] = image[std::size_t(yy) * w_ + std::min(x, w_ - 1)];
+  const int nh = pw_ / 2 + 1, nv = ph_ / 2 + 1;
+  const std::size_t nc = cols_.size(), ldb = stride<cfloat>(ph_), ldr = stride<float>(pw_), ldh = stride<cfloat>(nh);
+  const auto band = buffer<cfloat>(nc * ldb);
+  const auto re = buffer<float>(kBlock * ldr);
+  const auto spec = buffer<cfloat>(kBlock * ldh);
+  // Edge-replicated padding: a uniform image stays uniform up to its border. The padding rows
+  // below repeat the last image row, so their spectra are its spectrum.
+  for (int y0 = 0; y0 < h_; y0 += kBlock) {
+    const int n = std::min(kBlock, h_ - y0);
+    for (int r = 0; r < n; ++r) {
+      const float* src = &image[std::size_t(y0 + r) * w_];
+      float* d = &re[r * ldr];
+      std::fill(std::copy_n(src, w_, d), d + pw_, src[w_ - 1]);
+      plans_->row_fwd.r2c(d, &spec[r * ldh]);
+    }
+    to_band(spec.get(), ldh, n, cols_, &band[y0], ldb);
   }
-  cv::dft(m, m, cv::DFT_COMPLEX_OUTPUT);
-  for (int v = 0; v < ph_; ++v) {
-    auto* row = m.ptr<std::complex<float>>(v);
-    const float* o = &otf_[std::size_t(v) * pw_];
-    for (int u = 0; u < pw_; ++u) row[u] *= o[u];
+  // Columns: the padding rows, the OTF with the 1/N, back.
+  const auto col = buffer<cfloat>(ph_);
+  for (std::size_t j = 0; j < nc; ++j) {
+    cfloat* c = &band[j * ldb];
+    std::fill(c + h_, c + ph_, c[h_ - 1]);
+    plans_->col_fwd.c2c(c, col.get());
+    const float* o = &otf_[j * nv];
+    for (int v = 0; v < nv; ++v) col[v] *= o[v];
+    for (int v = nv; v < ph_; ++v) col[v] *= o[ph_ - v];  // the OTF is even in fy
+    plans_->col_inv.c2c(col.get(), c);
   }
-  cv::dft(m, m, cv::DFT_INVERSE | cv::DFT_SCALE);
-  for (int y = 0; y < h_; ++y) {
-    const auto* row = m.ptr<std::complex<float>>(y);
-    for (int x = 0; x < w_; ++x) image[std::size_t(y) * w_ + x] = row[x].real();
+  // Rows back, only the h that are read out (c2r overwrites its input: rebuilt per row).
+  for (int y0 = 0; y0 < h_; y0 += kBlock) {
+    const int n = std::min(kBlock, h_ - y0);
+    for (int r = 0; r < n; ++r) std::fill_n(&spec[r * ldh], nh, cfloat(0));
+    from_band(&band[y0], ldb, n, cols_, spec.get(), ldh);
+    for (int r = 0; r < n; ++r) {
+      plans_->row_inv.c2r(&spec[r * ldh], &re[r * ldr]);
+      std::copy_n(&re[r * ldr], w_, &image[std::size_t(y0 + r) * w_]);
+    }
   }
 }
 

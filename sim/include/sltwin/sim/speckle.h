@@ -16,6 +16,7 @@
 #pragma once
 #include <complex>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
@@ -49,9 +50,13 @@ class PupilFilter {
   int height() const { return h_; }
 
  private:
+  struct Plans;  // FFTW plans, made once (planning is slow and not thread-safe; execution is)
   int w_, h_, pw_, ph_;
   double frac_;
-  std::vector<unsigned char> mask_;  // pw_ x ph_, 1 inside the pupil
+  float scale_;                      // 1/sqrt(frac_) on the amplitude times the inverse DFT's 1/N
+  std::vector<int> cols_;            // spectrum columns u the pupil passes in some row
+  std::vector<int> lo_, hi_;         // per passed column: rows v < lo or v >= hi are inside the pupil
+  std::shared_ptr<const Plans> plans_;
 };
 
 // Incoherent imaging through the same circular pupil: multiplies the spectrum of an intensity
@@ -65,8 +70,11 @@ class OtfFilter {
   static double otf(double nu_cycles_per_m, double wavelength_m, double f_number);
 
  private:
+  struct Plans;
   int w_, h_, pw_, ph_;
-  std::vector<float> otf_;  // pw_ x ph_
+  std::vector<int> cols_;   // columns u <= pw_/2 of the half spectrum where the OTF is nonzero
+  std::vector<float> otf_;  // per passed column, rows v <= ph_/2 (the OTF is even in v), times 1/N
+  std::shared_ptr<const Plans> plans_;
 };
 
 // Speckle statistics helpers (PHYSICS.md closed forms).
