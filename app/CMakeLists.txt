@@ -1,4 +1,4 @@
-add_executable(sltwin main.cpp bench.cpp)
+add_executable(sltwin main.cpp bench.cpp calibrate.cpp)
 target_link_libraries(sltwin PRIVATE sltwin::core sltwin::calib sltwin::recon sltwin::eval CLI11::CLI11 TBB::tbb)
 if(SLTWIN_WITH_SIM)
   target_link_libraries(sltwin PRIVATE sltwin::sim sltwin::scenes)

@@ -7,10 +7,12 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include "sltwin/calib/stereo.h"
 #include "bench.h"
+#include "calibrate.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
@@ -165,6 +167,21 @@ int main(int argc, char** argv) {
   ReconArgs ba;
   int bench_repeats = 15;
   bool bench_json = false;
+  app::CalibrateArgs ca;
+  auto* calib_cmd = app.add_subcommand("calibrate", "Zhang stereo calibration from board images (real or rendered)");
+  calib_cmd->add_option("images", ca.images, "IMAGES_DIR with left/*.png and right/*.png (same names)");
+  calib_cmd->add_option("--board", ca.board, "board YAML (calib/boards/)")->required();
+  calib_cmd->add_option("--out", ca.out, "calibration to write (OpenCV YAML); calib_report.json goes beside it")->required();
+  calib_cmd->add_option("--render", ca.render_rig, "render the views from this camera definition first");
+  calib_cmd->add_option("--truth", ca.truth, "true calibration to compare with (default with --render: the rig's)");
+  calib_cmd->add_option("--views", ca.views, "rendered views")->capture_default_str();
+  calib_cmd->add_option("--seed", ca.seed, "pose set and capture seed")->capture_default_str();
+  calib_cmd->add_option("--range", ca.range, "board depths NEAR FAR for rendered views (m)")->expected(2);
+  calib_cmd->add_option("--max-tilt", ca.max_tilt_deg, "largest board tilt of rendered views (deg)")->capture_default_str();
+  calib_cmd->add_flag("--zero-k3", ca.zero_k3, "hold k3 at 0");
+  calib_cmd->add_flag("--zero-tangential", ca.zero_tangential, "hold p1, p2 at 0");
+  calib_cmd->add_option("--threads", ca.threads, "worker threads (0 = all)");
+
   auto* bench = app.add_subcommand("bench", "benchmarks (JSON output)");
   auto* bench_recon = bench->add_subcommand("recon", "time the reconstruction pipeline on a stack");
   bench->require_subcommand(1);
@@ -197,6 +214,9 @@ int main(int argc, char** argv) {
   demo->add_option("--out", demo_out, "output directory")->capture_default_str();
   demo->add_option("--scene", demo_scene, "scene (default: scenes/satellite_mockup.yaml)");
   demo->add_option("--threads", da.threads, "worker threads (0 = all)");
+  bool demo_calibrate = true;
+  demo->add_flag("--calibrate,!--no-calibrate", demo_calibrate,
+                 "calibrate from rendered boards and reconstruct with the estimate (default on)");
 #endif
 
   try {
@@ -236,10 +256,39 @@ int main(int argc, char** argv) {
       const sim::RenderResult r = sim::render(scene, ro);
       sim::write_stack(out / "stack", scene, r);
       const double t_render = seconds_since(t0);
-      const ReconRun rr = run_recon(out / "stack", "", da.opt);
-      recon::write_recon_files(out.tmp(), rr.result, rr.calib, da.opt, provenance(demo_out + "/stack", ""));
+      // The hardware path: calibrate the rig from rendered board views, reconstruct with the
+      // estimate; the reconstruction with the true calibration is kept for comparison.
+      std::optional<app::CalibrateResult> cr;
+      std::string calib_file;
+      double t_calib = 0;
+      if (demo_calibrate) {
+        const auto tc = std::chrono::steady_clock::now();
+        app::CalibrateArgs ca_demo;
+        ca_demo.board = std::string(SLTWIN_DATA_DIR) + "/calib/boards/checker_9x7_10mm.yaml";
+        ca_demo.out = (out / "calibration/calib.yaml").string();
+        ca_demo.rig = &scene.rig;
+        ca_demo.views = 32;
+        ca_demo.max_tilt_deg = 60;
+        ca_demo.zero_k3 = true;
+        ca_demo.seed = scene.seed;
+        ca_demo.threads = da.threads;
+        cr = app::run_calibrate(ca_demo);
+        calib_file = ca_demo.out;
+        t_calib = seconds_since(tc);
+      }
+      const ReconRun rr = run_recon(out / "stack", calib_file, da.opt);
+      recon::write_recon_files(out.tmp(), rr.result, rr.calib, da.opt, provenance(demo_out + "/stack", calib_file));
       const nlohmann::json e = eval::evaluate(out.tmp(), out / "stack");
       write_json(out / "eval.json", e);
+      nlohmann::json e_true;
+      if (cr) {
+        const ReconRun rt = run_recon(out / "stack", "", da.opt);
+        const fs::path dir = out / "recon_true_calibration";
+        fs::create_directories(dir);
+        recon::write_recon_files(dir, rt.result, rt.calib, da.opt, provenance(demo_out + "/stack", ""));
+        e_true = eval::evaluate(dir, out / "stack");
+        write_json(dir / "eval.json", e_true);
+      }
       // Quick looks for a report: a raw frame, the depth map and the signed depth error.
       write_preview_png(out / "preview_left_000.png", r.left[0], (1 << r.meta.bit_depth) - 1);
       const ImageF& depth = rr.result.depth;
@@ -275,7 +324,28 @@ int main(int argc, char** argv) {
          << "| disparity error | bias " << fmt(e["disparity_bias_px"].get<double>()) << " px, RMS "
          << fmt(e["disparity_rms_px"].get<double>()) << " px |\n"
          << "| pixel-locking (worst bin mean) | " << fmt(e["pixel_locking"]["max_abs_bin_mean_px"].get<double>())
-         << " px |\n\n"
+         << " px |\n";
+      if (cr) {
+        const auto& rep = cr->report;
+        const auto& t = rep["truth_comparison"];
+        md << "| calibration | " << rep["views_used"].get<int>() << " of " << rep["views_total"].get<int>()
+           << " rendered board views, stereo RMS " << fmt(rep["rms_px"]["stereo"].get<double>()) << " px, "
+           << fmt(t_calib, 1) << " s |\n"
+           << "| calibration errors | fx " << fmt(t["left"]["fx_error_percent"].get<double>()) << " % / "
+           << fmt(t["right"]["fx_error_percent"].get<double>()) << " %, baseline "
+           << fmt(t["baseline_error_percent"].get<double>()) << " %, relative rotation "
+           << fmt(t["relative_rotation_error_mrad"].get<double>()) << " mrad (yaw "
+           << fmt(t["relative_yaw_error_mrad"].get<double>()) << ") |\n"
+           << "| trueness with the estimate | ";
+        for (const auto& p : t["trueness"])
+          md << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["bias_percent"].get<double>()) << " %; ";
+        md << " of distance |\n"
+           << "| with the true calibration | depth bias " << fmt(e_true["depth_bias_mm"].get<double>()) << " mm, RMSE "
+           << fmt(e_true["depth_rmse_mm"].get<double>()) << " mm, coverage " << fmt(e_true["coverage"].get<double>())
+           << " |\n";
+      }
+      md << "\n"
+         << "The reconstruction above uses " << (cr ? "the calibration estimated from rendered boards (`calibration/`: calib.yaml, calib_report.json, calib_images/)" : "the true calibration") << ".\n\n"
          << "Files: `stack/` (the Stack: stack.json, calib.yaml, left/, right/, truth/), `cloud.ply` "
             "(organized, left-camera frame, m), `depth.exr` (z on the raw left grid, m), `disparity.exr`, "
             "`score.exr`, `recon.json` (timings, counts, rectification), `eval.json`; previews "
@@ -288,6 +358,24 @@ int main(int argc, char** argv) {
       return 0;
     }
 #endif
+    if (calib_cmd->parsed()) {
+      const app::CalibrateResult r = app::run_calibrate(ca);
+      const auto& rms = r.report["rms_px"];
+      std::fprintf(stderr, "calibrated from %d of %d views: RMS left %.4f, right %.4f, stereo %.4f px, baseline %.5f m -> %s\n",
+                   r.report["views_used"].get<int>(), r.report["views_total"].get<int>(), rms["left"].get<double>(),
+                   rms["right"].get<double>(), rms["stereo"].get<double>(), r.calibration.T.norm(), ca.out.c_str());
+      if (r.report.contains("truth_comparison")) {
+        const auto& t = r.report["truth_comparison"];
+        std::fprintf(stderr, "vs truth: fx %+.4f %% / %+.4f %%, baseline %+.4f %%, rotation %.3f mrad (yaw %+.3f)\n",
+                     t["left"]["fx_error_percent"].get<double>(), t["right"]["fx_error_percent"].get<double>(),
+                     t["baseline_error_percent"].get<double>(), t["relative_rotation_error_mrad"].get<double>(),
+                     t["relative_yaw_error_mrad"].get<double>());
+        for (const auto& p : t["trueness"])
+          std::fprintf(stderr, "  trueness at %.2f m: %+.4f %% of distance (spread %.4f %%)\n", p["z_m"].get<double>(),
+                       p["bias_percent"].get<double>(), p["spread_percent"].get<double>());
+      }
+      return 0;
+    }
     if (rec->parsed()) {
       finish_recon_options(ra);
       const ReconRun r = run_recon(ra.stack, ra.calib, ra.opt);

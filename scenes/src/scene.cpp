@@ -11,6 +11,12 @@ namespace sltwin::scenes {
 
 std::string scenes_dir() { return std::string(SLTWIN_DATA_DIR) + "/scenes"; }
 
+materials::Material board_material(const calib::Board& board) {
+  return {"board_print", "matte print (white " + std::to_string(board.albedo_white) + ", black " +
+                             std::to_string(board.albedo_black) + ")",
+          materials::Lambertian{board.albedo_white}};
+}
+
 void RenderSettings::check() const {
   if (supersampling < 1 || supersampling > 16)
     throw std::invalid_argument("render.supersampling: must be 1..16");
@@ -32,11 +38,28 @@ double positive(const YamlReader& r, const std::string& key) {
   return v;
 }
 
+}  // namespace
+
+mesh::TriangleMesh make_board_mesh(const calib::Board& board) {
+  const Eigen::Vector2d size = calib::board_size_m(board), origin = calib::board_origin_m(board);
+  mesh::TriangleMesh m = mesh::make_plane(size.x(), size.y());
+  const Eigen::Vector3f shift(float(origin.x() + 0.5 * size.x()), float(origin.y() + 0.5 * size.y()), 0.f);
+  for (auto& p : m.positions) p += shift;
+  return m;
+}
+
+namespace {
+
 SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
   SceneObject obj;
   obj.name = o.get<std::string>("name");
   obj.type = o.get<std::string>("type");
-  obj.material = o.get<std::string>("material");
+  if (obj.type == "board") {
+    if (o.has("material")) o.fail("material", "a board's reflectance is its print: remove 'material'");
+    obj.material = "board_print";
+  } else {
+    obj.material = o.get<std::string>("material");
+  }
   if (auto p = o.opt_child("pose")) obj.world_from_object = read_pose(*p);
   obj.motion = Trajectory::fixed(obj.world_from_object);
   if (auto m = o.opt_child("motion")) {
@@ -74,6 +97,14 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
     const double b = positive(o, "base"), h = positive(o, "height");
     obj.mesh = mesh::make_pyramid(b, h);
     d << "pyramid base " << b << " m, height " << h << " m";
+  } else if (obj.type == "board") {
+    const std::string f = o.get<std::string>("board");
+    const std::string path = resolve_relative(scene_file, f).string();
+    if (!std::filesystem::exists(path)) o.fail("board", "board file '" + path + "' does not exist");
+    auto board = std::make_shared<calib::Board>(calib::load_board(path));
+    obj.mesh = make_board_mesh(*board);
+    obj.board = std::move(board);
+    d << "board " << f;
   } else if (obj.type == "mesh") {
     const std::string f = o.get<std::string>("file");
     const std::string path = resolve_relative(scene_file, f).string();
@@ -88,7 +119,7 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
     d << "mesh " << f << " (" << obj.mesh.triangles.size() << " triangles)";
   } else {
     o.fail("type", "unknown object type '" + obj.type +
-                       "' (plane, box, sphere, ring, pyramid, mesh)");
+                       "' (plane, box, sphere, ring, pyramid, mesh, board)");
   }
   obj.description = d.str();
   o.finish();
@@ -169,6 +200,10 @@ Scene load_scene(const std::string& path) {
     int mid = 0;
     for (std::size_t i = 0; i < s.materials.size(); ++i)
       if (s.materials[i].name == obj.material) mid = int(i) + 1;
+    if (!mid && obj.board) {
+      s.materials.push_back(board_material(*obj.board));
+      mid = int(s.materials.size());
+    }
     if (!mid) {
       s.materials.push_back(materials::find_material(obj.material, material_dirs, path,
                                                      o.field("material"), o.line("material")));

@@ -260,7 +260,11 @@ materials::SurfacePoint StackRenderer::surface_point(const PoseSet& ps, int mesh
   const materials::Frame frame = materials::make_frame(nrm, t.normalized());
   const Eigen::Vector3d local = ps.object_from_world[mesh] * X;
   const Eigen::Vector2d uv(local.dot(Rw.transpose() * frame.t), local.dot(Rw.transpose() * frame.b));
-  return materials::at_surface_point(mat.bsdf, frame, uv, hash_coords({0x5a7fu, std::uint64_t(obj.id)}), footprint_m);
+  materials::SurfacePoint sp =
+      materials::at_surface_point(mat.bsdf, frame, uv, hash_coords({0x5a7fu, std::uint64_t(obj.id)}), footprint_m);
+  // A calibration board's print, looked up at the board-frame point.
+  if (obj.board) sp.bsdf = materials::Lambertian{calib::board_albedo(*obj.board, local.head<2>())};
+  return sp;
 }
 
 std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
@@ -390,7 +394,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             // Resolved once per pixel and flat facet: the wrinkle field varies over millimetres,
             // a pixel covers at most 0.5 mm in the working range, and grid lines are box-filtered
             // over the pixel's footprint.
-            if (h.mesh != sp_mesh || (nrm - sp_normal).squaredNorm() > 1e-12) {
+            if (h.mesh != sp_mesh || (nrm - sp_normal).squaredNorm() > 1e-12 || scene_.objects[h.mesh].board) {
               sp_cache = surface_point(ps, h.mesh, X, nrm, double(h.t) / K.fx);
               sp_mesh = h.mesh;
               sp_normal = nrm;

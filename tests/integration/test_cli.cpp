@@ -144,6 +144,47 @@ TEST_CASE("bad input exits 2, names file and field, leaves no output") {
       CHECK(no_output(out));
     }
   }
+  SECTION("calibrate: no corners, too few views, mixed image sizes, missing right image") {
+    const std::string board = std::string(SLTWIN_DATA_DIR) + "/calib/boards/checker_9x7_10mm.yaml";
+    auto images = [&](const std::string& name, int n, int w_right) {
+      const fs::path d = kTmp / name;
+      fs::create_directories(d / "left");
+      fs::create_directories(d / "right");
+      for (int i = 0; i < n; ++i) {
+        const std::string f = "00" + std::to_string(i) + ".png";
+        write_png16(d / "left" / f, ImageU16(500, 500, 800));
+        write_png16(d / "right" / f, ImageU16(w_right, 500, 800));
+      }
+      return d;
+    };
+    const fs::path cal = out / "calib.yaml";
+    {
+      const Run r = run("calibrate " + images("blank", 6, 500).string() + " --board " + board + " --out " + cal.string());
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains("views") && Catch::Contains("board not found"));
+      CHECK(no_output(out));
+    }
+    {
+      const Run r = run("calibrate " + images("sizes", 2, 400).string() + " --board " + board + " --out " + cal.string());
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains("right/000.png") && Catch::Contains("image_size") && Catch::Contains("400x500"));
+      CHECK(no_output(out));
+    }
+    {
+      const fs::path d = images("unpaired", 2, 500);
+      fs::remove(d / "right" / "001.png");
+      const Run r = run("calibrate " + d.string() + " --board " + board + " --out " + cal.string());
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains("right/001.png") && Catch::Contains("missing"));
+      CHECK(no_output(out));
+    }
+    {
+      const Run r = run("calibrate " + (kTmp / "nowhere").string() + " --board " + board + " --out " + cal.string());
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains("IMAGES_DIR"));
+      CHECK(no_output(out));
+    }
+  }
   SECTION("missing glTF file") {
     const auto s = write_scene("nogltf.yaml", kHead + "objects:\n  - {name: a, type: mesh, file: gone.gltf, "
                                                       "material: white_plastic}\n");

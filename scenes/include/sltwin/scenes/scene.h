@@ -1,9 +1,11 @@
 // Scene description: plain data loaded from YAML (schema in scenes/README.md).
 #pragma once
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "sltwin/calib/board.h"
 #include "sltwin/calib/rig.h"
 #include "sltwin/core/trajectory.h"
 #include "sltwin/materials/material.h"
@@ -20,6 +22,9 @@ struct SceneObject {
   std::string material;
   int material_id = 0;  // 1-based index into Scene::materials
   mesh::TriangleMesh mesh;  // in the object frame
+  // type board: the printed calibration target (the object frame is the board frame); its
+  // albedo comes from the print over the Lambertian "board_print" material.
+  std::shared_ptr<const calib::Board> board;
   std::string description;  // resolved parameters, for reports
 };
 
@@ -79,5 +84,10 @@ Scene load_scene(const std::string& path);
 std::string resolved_yaml(const Scene& s);
 // Directory of the shipped scenes.
 std::string scenes_dir();
+
+// The board object: a rectangle spanning the board (margin included) in the board frame's
+// z = 0, and its base material (the print's albedo is looked up per point by the renderer).
+mesh::TriangleMesh make_board_mesh(const calib::Board& board);
+materials::Material board_material(const calib::Board& board);
 
 }  // namespace sltwin::scenes

@@ -1,0 +1,191 @@
+#include "calibrate.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <map>
+
+#include "sltwin/calib/compare.h"
+#include "sltwin/calib/zhang.h"
+#include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
+#ifdef SLTWIN_HAVE_SIM
+#include "sltwin/sim/calib_targets.h"
+#endif
+
+namespace fs = std::filesystem;
+
+namespace sltwin::app {
+
+namespace {
+
+// Pairs left/NAME.png with right/NAME.png; every image must have one size.
+std::vector<calib::ViewPair> load_pairs(const fs::path& dir) {
+  const fs::path l = dir / "left", r = dir / "right";
+  for (const fs::path& d : {l, r})
+    if (!fs::is_directory(d))
+      throw InputError(dir.string(), "IMAGES_DIR", "expected sub-directories left/ and right/ with PNG images; " +
+                                                       d.string() + " is missing");
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(l))
+    if (e.path().extension() == ".png") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  if (names.empty()) throw InputError(l.string(), "IMAGES_DIR", "no .png images in left/");
+  std::vector<calib::ViewPair> views;
+  int w = -1, h = -1;
+  std::string first;
+  for (const auto& n : names) {
+    if (!fs::exists(r / n)) throw InputError((r / n).string(), "IMAGES_DIR", "right image missing for left/" + n);
+    calib::ViewPair v;
+    v.name = fs::path(n).stem().string();
+    v.left = read_png16(l / n);
+    v.right = read_png16(r / n);
+    for (const auto& [img, p] : {std::pair{&v.left, l / n}, std::pair{&v.right, r / n}}) {
+      if (w < 0) {
+        w = img->width;
+        h = img->height;
+        first = p.string();
+      }
+      if (img->width != w || img->height != h)
+        throw InputError(p.string(), "image_size", "image is " + std::to_string(img->width) + "x" +
+                                                       std::to_string(img->height) + ", but " + first + " is " +
+                                                       std::to_string(w) + "x" + std::to_string(h));
+    }
+    views.push_back(std::move(v));
+  }
+  return views;
+}
+
+nlohmann::json camera_json(const calib::CameraIntrinsics& c) {
+  return {{"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy},
+          {"dist_k1_k2_p1_p2_k3", {c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]}}};
+}
+
+nlohmann::json std_json(const calib::CameraReport& c) {
+  const char* names[9] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"};
+  nlohmann::json j;
+  for (int i = 0; i < 9; ++i) j[names[i]] = c.std_dev[i];
+  return j;
+}
+
+nlohmann::json nan_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+
+}  // namespace
+
+CalibrateResult run_calibrate(const CalibrateArgs& a) {
+  if (a.board.empty()) throw InputError("<options>", "board", "give --board BOARD.yaml");
+  if (a.out.empty()) throw InputError("<options>", "out", "give --out calib.yaml");
+  const bool render = !a.render_rig.empty() || a.rig;
+  if (!a.images.empty() == render)
+    throw InputError("<options>", "IMAGES_DIR", "give either IMAGES_DIR or --render RIG.yaml");
+  if (a.views < 5 || a.views > 500) throw InputError("<options>", "views", "must be 5..500");
+  auto board = std::make_shared<calib::Board>(calib::load_board(a.board));
+  const fs::path out = fs::absolute(a.out);
+  const fs::path out_dir = out.parent_path();
+  CalibrateResult res;
+  nlohmann::json rep;
+  rep["board"] = fs::absolute(a.board).string();
+  fs::path images = a.images;
+  if (!a.truth.empty()) res.truth = calib::read_calibration(a.truth);
+  if (render) {
+#ifdef SLTWIN_HAVE_SIM
+    const calib::RigDefinition rig = a.rig ? *a.rig : calib::load_rig(a.render_rig);
+    const calib::StereoCalibration truth = calib::calibration_from_rig(rig);
+    if (!res.truth) res.truth = truth;
+    calib::PoseSetOptions po;
+    po.count = a.views;
+    po.seed = a.seed;
+    po.max_tilt_deg = a.max_tilt_deg;
+    if (!a.range.empty()) {
+      if (a.range.size() != 2 || !(a.range[0] > 0 && a.range[1] > a.range[0]))
+        throw InputError("<options>", "range", "expected NEAR FAR in metres, NEAR < FAR");
+      po.z_min_m = a.range[0];
+      po.z_max_m = a.range[1];
+    }
+    std::vector<Pose> poses;
+    try {
+      poses = calib::calibration_poses(truth, *board, po);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(a.board, "poses", e.what());
+    }
+    sim::RenderOptions ro;
+    ro.threads = a.threads;
+    const sim::CalibrationCapture cap = sim::render_calibration_views(rig, board, poses, a.seed, ro);
+    // The images go through the same loader as real ones.
+    fs::create_directories(out_dir);
+    images = out_dir / "calib_images";
+    OutputDir img(images);
+    fs::create_directories(img / "left");
+    fs::create_directories(img / "right");
+    nlohmann::json pj = nlohmann::json::array();
+    for (std::size_t i = 0; i < cap.views.size(); ++i) {
+      write_png16(img / ("left/" + cap.views[i].name + ".png"), cap.views[i].left);
+      write_png16(img / ("right/" + cap.views[i].name + ".png"), cap.views[i].right);
+      pj.push_back({{"name", cap.views[i].name}, {"left_from_board", pose_to_json(poses[i])},
+                    {"exposure_s", cap.exposures_s[i]}});
+    }
+    const std::string rig_name = a.rig ? rig.name : fs::absolute(a.render_rig).string();
+    write_json(img / "poses.json", {{"views", pj}, {"rig", rig_name}, {"seed", a.seed}});
+    calib::write_calibration(img / "truth_calib.yaml", truth);
+    img.commit();
+    rep["rendered"] = {{"rig", rig_name}, {"views", a.views}, {"seed", a.seed},
+                       {"board_depth_range_m", {po.z_min_m, po.z_max_m}}, {"max_tilt_deg", po.max_tilt_deg},
+                       {"images", images.string()},
+                       {"illumination", "flood: the projector with fringe visibility 0, no speckle"}};
+#else
+    throw InputError("<options>", "render", "built without the simulator: calibrate from IMAGES_DIR");
+#endif
+  }
+  const std::vector<calib::ViewPair> pairs = load_pairs(images);
+  rep["images"] = fs::absolute(images).string();
+  calib::CalibrateOptions co;
+  co.zero_k3 = a.zero_k3;
+  co.zero_tangential = a.zero_tangential;
+  std::vector<calib::DetectionPair> det;
+  for (const auto& v : pairs) det.push_back({v.name, calib::detect_corners(v.left, *board), calib::detect_corners(v.right, *board)});
+  const int W = pairs[0].left.width, H = pairs[0].left.height;
+  const calib::CalibrationReport cr = calib::calibrate_stereo(det, *board, W, H, co);
+  res.calibration = cr.calibration;
+  rep["image_size"] = {W, H};
+  rep["views_total"] = int(pairs.size());
+  rep["views_used"] = cr.views_used();
+  rep["rms_px"] = {{"left", cr.left.rms_px}, {"right", cr.right.rms_px}, {"stereo", cr.stereo_rms_px}};
+  rep["std_dev"] = {{"left", std_json(cr.left)}, {"right", std_json(cr.right)}};
+  nlohmann::json views = nlohmann::json::array(), rejected = nlohmann::json::array();
+  for (const auto& v : cr.views) {
+    views.push_back({{"name", v.name}, {"used", v.used}, {"rms_left_px", nan_null(v.rms_left_px)},
+                     {"rms_right_px", nan_null(v.rms_right_px)}, {"stereo_rms_left_px", nan_null(v.stereo_rms_left_px)},
+                     {"stereo_rms_right_px", nan_null(v.stereo_rms_right_px)}, {"reason", v.reason}});
+    if (!v.used) rejected.push_back({{"name", v.name}, {"reason", v.reason}});
+  }
+  rep["per_view"] = views;
+  rep["rejected"] = rejected;
+  const auto& c = cr.calibration;
+  rep["calibration"] = {{"left", camera_json(c.left)}, {"right", camera_json(c.right)},
+                        {"baseline_m", c.T.norm()}, {"T_m", {c.T.x(), c.T.y(), c.T.z()}}};
+  // Cross-validation (mrcal style): two solves from the even and the odd views, and how far
+  // their projections differ over the image at 0.8 m.
+  {
+    std::vector<calib::DetectionPair> even, odd;
+    for (std::size_t i = 0; i < det.size(); ++i) (i % 2 ? odd : even).push_back(det[i]);
+    try {
+      const auto ca = calib::calibrate_stereo(even, *board, W, H, co);
+      const auto cb = calib::calibrate_stereo(odd, *board, W, H, co);
+      const calib::CrossValidation x = calib::projection_difference(ca.calibration, cb.calibration, 0.8);
+      rep["cross_validation"] = {{"views", {even.size(), odd.size()}}, {"depth_m", 0.8},
+                                 {"left_rms_px", x.left_rms_px}, {"left_max_px", x.left_max_px},
+                                 {"right_rms_px", x.right_rms_px}, {"right_max_px", x.right_max_px}};
+    } catch (const InputError& e) {
+      rep["cross_validation"] = {{"skipped", e.what()}};
+    }
+  }
+  if (res.truth) rep["truth_comparison"] = calib::to_json(calib::compare_calibrations(c, *res.truth));
+  res.report = rep;
+  fs::create_directories(out_dir);
+  const fs::path tmp = out_dir / (".tmp-" + out.filename().string());
+  calib::write_calibration(tmp, c);
+  write_json(out_dir / "calib_report.json", rep);
+  fs::rename(tmp, out);
+  return res;
+}
+
+}  // namespace sltwin::app

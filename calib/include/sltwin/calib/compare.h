@@ -1,0 +1,54 @@
+// An estimated stereo calibration against the true one (a rendered rig's, or a reference
+// calibration): what each parameter error is, and the depth bias it causes.
+#pragma once
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "sltwin/calib/stereo.h"
+
+namespace sltwin::calib {
+
+struct CameraErrors {
+  double fx_percent = 0, fy_percent = 0;  // (est - true) / true
+  double cx_px = 0, cy_px = 0;            // est - true
+  // Rays through a 21 x 21 grid of true pixels, projected by the estimated camera: RMS and max
+  // distance to where they started (all intrinsics), and the same with only the distortion
+  // coefficients estimated (true K).
+  double projection_rms_px = 0, projection_max_px = 0;
+  double distortion_rms_px = 0, distortion_max_px = 0;
+};
+
+struct PlaneTrueness {
+  double z_m = 0;
+  int points = 0;             // grid points seen by both true cameras
+  double bias_percent = 0;    // mean (z_est - z) / z
+  double spread_percent = 0;  // RMS of (z_est - z) / z about the mean (flatness)
+};
+
+struct CalibrationErrors {
+  CameraErrors left, right;
+  double baseline_percent = 0;
+  double rotation_mrad = 0;  // angle of R_est R_true^T
+  // Rotation vector of R_est R_true^T in the left frame (mrad): x pitch, y yaw, z roll.
+  Eigen::Vector3d rotation_vector_mrad = Eigen::Vector3d::Zero();
+  double translation_direction_mrad = 0;  // angle between T_est and T_true
+  std::vector<PlaneTrueness> trueness;
+};
+
+// Depth trueness: a grid of points on each fronto-parallel plane z (left camera frame) is
+// imaged by the true rig and triangulated (midpoint of the two rays) with the estimated one.
+CalibrationErrors compare_calibrations(const StereoCalibration& estimated, const StereoCalibration& truth,
+                                       const std::vector<double>& plane_depths_m = {0.45, 0.6, 0.9, 1.3});
+nlohmann::json to_json(const CalibrationErrors& e);
+
+// Projection difference between two calibrations of the same camera over its image (the
+// cross-validation of two solves from disjoint view sets): rays through a 21 x 21 pixel grid
+// of `a` at depth z_m, projected by `b`, with `b`'s stereo frame aligned to `a`'s through the
+// left camera. Returns {RMS, max} in px for the left and the right camera.
+struct CrossValidation {
+  double left_rms_px = 0, left_max_px = 0, right_rms_px = 0, right_max_px = 0;
+};
+CrossValidation projection_difference(const StereoCalibration& a, const StereoCalibration& b, double z_m);
+
+}  // namespace sltwin::calib

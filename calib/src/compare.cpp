@@ -1,0 +1,151 @@
+#include "sltwin/calib/compare.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+
+namespace sltwin::calib {
+
+namespace {
+
+template <class F>
+void pixel_grid(const CameraIntrinsics& c, F&& f) {
+  constexpr int n = 21;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) f(Eigen::Vector2d((c.width - 1) * i / double(n - 1), (c.height - 1) * j / double(n - 1)));
+}
+
+CameraErrors camera_errors(const CameraIntrinsics& est, const CameraIntrinsics& tru) {
+  CameraErrors e;
+  e.fx_percent = 100 * (est.fx - tru.fx) / tru.fx;
+  e.fy_percent = 100 * (est.fy - tru.fy) / tru.fy;
+  e.cx_px = est.cx - tru.cx;
+  e.cy_px = est.cy - tru.cy;
+  CameraIntrinsics dist_only = tru;
+  dist_only.dist = est.dist;
+  double s_all = 0, s_dist = 0;
+  int n = 0;
+  pixel_grid(tru, [&](const Eigen::Vector2d& p) {
+    const Eigen::Vector3d ray = unproject(tru, p);
+    const double a = (project<double>(est, ray) - p).norm(), d = (project<double>(dist_only, ray) - p).norm();
+    s_all += a * a;
+    s_dist += d * d;
+    e.projection_max_px = std::max(e.projection_max_px, a);
+    e.distortion_max_px = std::max(e.distortion_max_px, d);
+    ++n;
+  });
+  e.projection_rms_px = std::sqrt(s_all / n);
+  e.distortion_rms_px = std::sqrt(s_dist / n);
+  return e;
+}
+
+bool inside(const CameraIntrinsics& c, const Eigen::Vector2d& p) {
+  return p.x() >= 0 && p.y() >= 0 && p.x() <= c.width - 1 && p.y() <= c.height - 1;
+}
+
+// Midpoint of the closest approach of two rays o1 + s d1 and o2 + t d2.
+Eigen::Vector3d midpoint(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1, const Eigen::Vector3d& o2,
+                         const Eigen::Vector3d& d2) {
+  const Eigen::Vector3d w = o1 - o2;
+  const double a = d1.dot(d1), b = d1.dot(d2), c = d2.dot(d2), d = d1.dot(w), e = d2.dot(w);
+  const double den = a * c - b * b;
+  const double s = (b * e - c * d) / den, t = (a * e - b * d) / den;
+  return 0.5 * (o1 + s * d1 + o2 + t * d2);
+}
+
+}  // namespace
+
+CalibrationErrors compare_calibrations(const StereoCalibration& est, const StereoCalibration& tru,
+                                       const std::vector<double>& depths) {
+  CalibrationErrors e;
+  e.left = camera_errors(est.left, tru.left);
+  e.right = camera_errors(est.right, tru.right);
+  e.baseline_percent = 100 * (est.T.norm() - tru.T.norm()) / tru.T.norm();
+  const Eigen::AngleAxisd dr(est.R * tru.R.transpose());
+  e.rotation_mrad = 1e3 * dr.angle();
+  e.rotation_vector_mrad = 1e3 * dr.angle() * dr.axis();
+  e.translation_direction_mrad = 1e3 * std::acos(std::clamp(est.T.normalized().dot(tru.T.normalized()), -1.0, 1.0));
+  // Right camera centre and ray directions in the left frame: X_r = R X_l + T.
+  const Eigen::Vector3d c_est = -est.R.transpose() * est.T;
+  for (double z : depths) {
+    PlaneTrueness pt;
+    pt.z_m = z;
+    std::vector<double> rel;
+    constexpr int n = 41;
+    const double half = 0.5 * z * tru.left.width / tru.left.fx;  // the left camera's field at z
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const Eigen::Vector3d X(half * (2.0 * i / (n - 1) - 1), half * (2.0 * j / (n - 1) - 1), z);
+        const Eigen::Vector3d Xr = tru.R * X + tru.T;
+        if (Xr.z() <= 0) continue;
+        const Eigen::Vector2d pl = project<double>(tru.left, X), pr = project<double>(tru.right, Xr);
+        if (!inside(tru.left, pl) || !inside(tru.right, pr)) continue;
+        const Eigen::Vector3d dl = unproject(est.left, pl);
+        const Eigen::Vector3d dr_ = est.R.transpose() * unproject(est.right, pr);
+        rel.push_back((midpoint(Eigen::Vector3d::Zero(), dl, c_est, dr_).z() - z) / z);
+      }
+    pt.points = int(rel.size());
+    if (!rel.empty()) {
+      double m = 0, v = 0;
+      for (double r : rel) m += r;
+      m /= rel.size();
+      for (double r : rel) v += (r - m) * (r - m);
+      pt.bias_percent = 100 * m;
+      pt.spread_percent = 100 * std::sqrt(v / rel.size());
+    }
+    e.trueness.push_back(pt);
+  }
+  return e;
+}
+
+nlohmann::json to_json(const CalibrationErrors& e) {
+  auto cam = [](const CameraErrors& c) {
+    return nlohmann::json{{"fx_error_percent", c.fx_percent},       {"fy_error_percent", c.fy_percent},
+                          {"cx_error_px", c.cx_px},                 {"cy_error_px", c.cy_px},
+                          {"projection_rms_px", c.projection_rms_px}, {"projection_max_px", c.projection_max_px},
+                          {"distortion_projection_rms_px", c.distortion_rms_px},
+                          {"distortion_projection_max_px", c.distortion_max_px}};
+  };
+  nlohmann::json t = nlohmann::json::array();
+  for (const auto& p : e.trueness)
+    t.push_back({{"z_m", p.z_m}, {"points", p.points}, {"bias_percent", p.bias_percent}, {"spread_percent", p.spread_percent}});
+  return {{"left", cam(e.left)},
+          {"right", cam(e.right)},
+          {"baseline_error_percent", e.baseline_percent},
+          {"relative_rotation_error_mrad", e.rotation_mrad},
+          {"relative_rotation_vector_mrad", {e.rotation_vector_mrad.x(), e.rotation_vector_mrad.y(), e.rotation_vector_mrad.z()}},
+          {"relative_yaw_error_mrad", e.rotation_vector_mrad.y()},
+          {"translation_direction_error_mrad", e.translation_direction_mrad},
+          {"trueness", t},
+          {"note", "trueness: a 41 x 41 grid on each fronto-parallel plane (left frame) imaged by the true rig, "
+                   "triangulated with the estimated calibration (ray midpoints); bias = mean (z_est - z) / z"}};
+}
+
+CrossValidation projection_difference(const StereoCalibration& a, const StereoCalibration& b, double z) {
+  CrossValidation cv;
+  double sl = 0, sr = 0;
+  int nl = 0, nr = 0;
+  pixel_grid(a.left, [&](const Eigen::Vector2d& p) {
+    const Eigen::Vector3d X = unproject(a.left, p) * z;  // unit z
+    const double dl = (project<double>(b.left, X) - p).norm();
+    sl += dl * dl;
+    cv.left_max_px = std::max(cv.left_max_px, dl);
+    ++nl;
+  });
+  pixel_grid(a.right, [&](const Eigen::Vector2d& p) {
+    // The point at depth z (left frame) on the right pixel's ray in calibration a.
+    const Eigen::Vector3d d = a.R.transpose() * unproject(a.right, p);
+    const Eigen::Vector3d c = -a.R.transpose() * a.T;
+    const Eigen::Vector3d X = c + d * ((z - c.z()) / d.z());
+    const Eigen::Vector3d Xb = b.R * X + b.T;
+    const double dr = (project<double>(b.right, Xb) - p).norm();
+    sr += dr * dr;
+    cv.right_max_px = std::max(cv.right_max_px, dr);
+    ++nr;
+  });
+  cv.left_rms_px = std::sqrt(sl / nl);
+  cv.right_rms_px = std::sqrt(sr / nr);
+  return cv;
+}
+
+}  // namespace sltwin::calib
