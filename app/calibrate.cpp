@@ -8,7 +8,9 @@
 #include "sltwin/calib/zhang.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
+#include "sltwin/recon/recon.h"
 #ifdef SLTWIN_HAVE_SIM
+#include "sltwin/scenes/scene.h"
 #include "sltwin/sim/calib_targets.h"
 #endif
 
@@ -66,6 +68,62 @@ nlohmann::json std_json(const calib::CameraReport& c) {
   for (int i = 0; i < 9; ++i) j[names[i]] = c.std_dev[i];
   return j;
 }
+
+#ifdef SLTWIN_HAVE_SIM
+// Trueness through the whole hardware path: a white plane facing the left camera at each depth
+// is rendered with the rig's noise, reconstructed with the estimated and with the true
+// calibration, and the mean relative depth error over the pixels with one true depth reported.
+nlohmann::json plane_trueness_via_recon(const calib::RigDefinition& rig, const calib::StereoCalibration& est,
+                                        std::uint64_t seed, int threads) {
+  const calib::StereoCalibration tru = calib::calibration_from_rig(rig);
+  nlohmann::json out = nlohmann::json::array();
+  recon::ReconOptions ro;
+  ro.z_min_m = 0.4;
+  ro.z_max_m = 1.5;
+  ro.threads = threads;
+  for (double z : {0.45, 0.6, 0.9, 1.3}) {
+    scenes::Scene s;
+    s.file = "<trueness plane>";
+    s.seed = seed;
+    s.rig = rig;
+    s.rig.z_min_m = ro.z_min_m;
+    s.rig.z_max_m = ro.z_max_m;
+    s.materials = {materials::find_material("white_plastic", {materials::library_dir()}, "<trueness plane>", "material", -1)};
+    scenes::SceneObject o;
+    o.name = "plane";
+    o.type = "plane";
+    o.id = 1;
+    o.material = "white_plastic";
+    o.material_id = 1;
+    o.mesh = mesh::make_plane(2.0, 2.0);
+    o.world_from_object = s.world_from_left() * Pose(Eigen::Translation3d(0, 0, z));
+    o.motion = Trajectory::fixed(o.world_from_object);
+    s.objects = {o};
+    sim::RenderOptions rop;
+    rop.threads = threads;
+    rop.progress = false;
+    sim::RenderResult r = sim::render(s, rop);
+    Stack st;
+    st.meta = r.meta;
+    st.left = std::move(r.left);
+    st.right = std::move(r.right);
+    nlohmann::json row = {{"z_m", z}};
+    for (const auto& [name, cal] : {std::pair{"estimated", &est}, std::pair{"true", &tru}}) {
+      const recon::ReconResult rr = recon::reconstruct(st, *cal, ro);
+      double sum = 0;
+      long n = 0;
+      for (std::size_t i = 0; i < rr.depth.size(); ++i)
+        if (rr.depth.data[i] > 0 && r.truth[0].valid.data[i]) {
+          sum += (rr.depth.data[i] - r.truth[0].depth.data[i]) / r.truth[0].depth.data[i];
+          ++n;
+        }
+      row[std::string(name) + "_calibration"] = {{"bias_percent", n ? 100 * sum / n : 0.0}, {"pixels", n}};
+    }
+    out.push_back(row);
+  }
+  return out;
+}
+#endif
 
 nlohmann::json nan_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 
@@ -173,12 +231,23 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
       const calib::CrossValidation x = calib::projection_difference(ca.calibration, cb.calibration, 0.8);
       rep["cross_validation"] = {{"views", {even.size(), odd.size()}}, {"depth_m", 0.8},
                                  {"left_rms_px", x.left_rms_px}, {"left_max_px", x.left_max_px},
-                                 {"right_rms_px", x.right_rms_px}, {"right_max_px", x.right_max_px}};
+                                 {"right_rms_px", x.right_rms_px}, {"right_max_px", x.right_max_px},
+                                 {"left_rotation_aligned_rms_px", x.left_aligned_rms_px},
+                                 {"right_rotation_aligned_rms_px", x.right_aligned_rms_px}};
     } catch (const InputError& e) {
       rep["cross_validation"] = {{"skipped", e.what()}};
     }
   }
   if (res.truth) rep["truth_comparison"] = calib::to_json(calib::compare_calibrations(c, *res.truth));
+#ifdef SLTWIN_HAVE_SIM
+  if (render) {
+    const calib::RigDefinition rig = a.rig ? *a.rig : calib::load_rig(a.render_rig);
+    rep["truth_comparison"]["trueness_via_recon"] = plane_trueness_via_recon(rig, c, a.seed, a.threads);
+    rep["truth_comparison"]["trueness_via_recon_note"] =
+        "white plane facing the left camera, rendered with the rig's noise (no speckle), reconstructed with the "
+        "estimated and with the true calibration; bias = mean (z_rec - z_true) / z_true over pixels with one true depth";
+  }
+#endif
   res.report = rep;
   fs::create_directories(out_dir);
   const fs::path tmp = out_dir / (".tmp-" + out.filename().string());

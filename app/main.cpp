@@ -340,6 +340,11 @@ int main(int argc, char** argv) {
         for (const auto& p : t["trueness"])
           md << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["bias_percent"].get<double>()) << " %; ";
         md << " of distance |\n"
+           << "| rendered planes reconstructed with the estimate | ";
+        for (const auto& p : t["trueness_via_recon"])
+          md << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["estimated_calibration"]["bias_percent"].get<double>())
+             << " % (true calibration " << fmt(p["true_calibration"]["bias_percent"].get<double>()) << " %); ";
+        md << " |\n"
            << "| with the true calibration | depth bias " << fmt(e_true["depth_bias_mm"].get<double>()) << " mm, RMSE "
            << fmt(e_true["depth_rmse_mm"].get<double>()) << " mm, coverage " << fmt(e_true["coverage"].get<double>())
            << " |\n";
@@ -373,6 +378,11 @@ int main(int argc, char** argv) {
         for (const auto& p : t["trueness"])
           std::fprintf(stderr, "  trueness at %.2f m: %+.4f %% of distance (spread %.4f %%)\n", p["z_m"].get<double>(),
                        p["bias_percent"].get<double>(), p["spread_percent"].get<double>());
+        if (t.contains("trueness_via_recon"))
+          for (const auto& p : t["trueness_via_recon"])
+            std::fprintf(stderr, "  rendered plane at %.2f m, reconstructed: %+.4f %% (true calibration %+.4f %%)\n",
+                         p["z_m"].get<double>(), p["estimated_calibration"]["bias_percent"].get<double>(),
+                         p["true_calibration"]["bias_percent"].get<double>());
       }
       return 0;
     }

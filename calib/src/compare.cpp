@@ -1,6 +1,7 @@
 #include "sltwin/calib/compare.h"
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 
@@ -121,6 +122,31 @@ nlohmann::json to_json(const CalibrationErrors& e) {
                    "triangulated with the estimated calibration (ray midpoints); bias = mean (z_est - z) / z"}};
 }
 
+namespace {
+
+// RMS over the grid of |project_b(R ray_a) - p| with R the rotation taking a's unit rays
+// closest to b's (Kabsch).
+double aligned_rms(const CameraIntrinsics& a, const CameraIntrinsics& b) {
+  std::vector<Eigen::Vector2d> px;
+  std::vector<Eigen::Vector3d> ua, ub;
+  pixel_grid(a, [&](const Eigen::Vector2d& p) {
+    px.push_back(p);
+    ua.push_back(unproject(a, p).normalized());
+    ub.push_back(unproject(b, p).normalized());
+  });
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < ua.size(); ++i) M += ub[i] * ua[i].transpose();
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  const Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();
+  double s = 0;
+  for (std::size_t i = 0; i < ua.size(); ++i) s += (project<double>(b, Eigen::Vector3d(R * ua[i])) - px[i]).squaredNorm();
+  return std::sqrt(s / ua.size());
+}
+
+}  // namespace
+
 CrossValidation projection_difference(const StereoCalibration& a, const StereoCalibration& b, double z) {
   CrossValidation cv;
   double sl = 0, sr = 0;
@@ -145,6 +171,8 @@ CrossValidation projection_difference(const StereoCalibration& a, const StereoCa
   });
   cv.left_rms_px = std::sqrt(sl / nl);
   cv.right_rms_px = std::sqrt(sr / nr);
+  cv.left_aligned_rms_px = aligned_rms(a.left, b.left);
+  cv.right_aligned_rms_px = aligned_rms(a.right, b.right);
   return cv;
 }
 

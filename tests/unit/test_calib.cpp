@@ -6,6 +6,7 @@
 #include <random>
 
 #include "sltwin/calib/camera.h"
+#include "sltwin/calib/compare.h"
 #include "sltwin/calib/rig.h"
 #include "sltwin/calib/stereo.h"
 #include "sltwin/core/error.h"
@@ -120,4 +121,31 @@ TEST_CASE("bad calibration files name the field") {
   }
   CHECK_THROWS_WITH(read_calibration(p), Catch::Contains("D1"));
   CHECK_THROWS_AS(read_calibration(fs::path(SLTWIN_TEST_TMP) / "nope.yaml"), InputError);
+}
+
+TEST_CASE("calibration comparison: zero for the truth, depth bias follows f and baseline errors") {
+  const calib::StereoCalibration t = calib::calibration_from_rig(calib::load_rig(std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml"));
+  const calib::CalibrationErrors same = calib::compare_calibrations(t, t);
+  CHECK(same.rotation_mrad == Approx(0).margin(1e-9));
+  CHECK(same.left.projection_rms_px == Approx(0).margin(1e-9));
+  for (const auto& p : same.trueness) {
+    CHECK(p.points > 500);
+    CHECK(p.bias_percent == Approx(0).margin(1e-7));
+  }
+  // Depth is f b / d: a baseline estimated 0.1 % long reads every depth 0.1 % far.
+  calib::StereoCalibration longer = t;
+  longer.T *= 1.001;
+  const calib::CalibrationErrors e = calib::compare_calibrations(longer, t);
+  CHECK(e.baseline_percent == Approx(0.1).epsilon(1e-9));
+  for (const auto& p : e.trueness) CHECK(p.bias_percent == Approx(0.1).epsilon(1e-6));
+  // Cross-validation of a calibration with itself, and with a copy whose left principal point
+  // and rotation trade against each other: the aligned difference stays small.
+  const calib::CrossValidation cv0 = calib::projection_difference(t, t, 0.8);
+  CHECK(cv0.left_rms_px == Approx(0).margin(1e-9));
+  CHECK(cv0.right_aligned_rms_px == Approx(0).margin(1e-6));
+  calib::StereoCalibration shifted = t;
+  shifted.left.cx += 3.0;
+  const calib::CrossValidation cv1 = calib::projection_difference(t, shifted, 0.8);
+  CHECK(cv1.left_rms_px == Approx(3.0).epsilon(0.05));
+  CHECK(cv1.left_aligned_rms_px < 0.05);
 }

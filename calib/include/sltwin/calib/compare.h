@@ -42,12 +42,15 @@ CalibrationErrors compare_calibrations(const StereoCalibration& estimated, const
                                        const std::vector<double>& plane_depths_m = {0.45, 0.6, 0.9, 1.3});
 nlohmann::json to_json(const CalibrationErrors& e);
 
-// Projection difference between two calibrations of the same camera over its image (the
+// Projection difference between two calibrations of the same rig over the image (the
 // cross-validation of two solves from disjoint view sets): rays through a 21 x 21 pixel grid
 // of `a` at depth z_m, projected by `b`, with `b`'s stereo frame aligned to `a`'s through the
-// left camera. Returns {RMS, max} in px for the left and the right camera.
+// left camera; RMS and max in px per camera. The "aligned" values first rotate each of b's
+// cameras onto a's (the rotation that best maps a's rays onto b's, as mrcal fits it), which
+// takes out the principal-point/rotation trade-off and leaves the intrinsics' disagreement.
 struct CrossValidation {
   double left_rms_px = 0, left_max_px = 0, right_rms_px = 0, right_max_px = 0;
+  double left_aligned_rms_px = 0, right_aligned_rms_px = 0;
 };
 CrossValidation projection_difference(const StereoCalibration& a, const StereoCalibration& b, double z_m);
 
