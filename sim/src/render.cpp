@@ -564,18 +564,31 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
         }
         pupil_->apply(f1);
         pupil_->apply(f2);
-        for (int f : by_tilt.at(tilt)) {
-          const std::complex<float> piston = std::polar(1.0f, float(proj.phase_for_piston(mirror_[f].piston_m)));
-          for (int y = 0; y < H; ++y)
+        // The phase steps of this frequency differ only by the piston phase e^{i phi}, and the
+        // pixel's intensity is linear in it: sum_k |a|^2 + |b|^2 + 2 V Re(a b* e^{i phi}) =
+        // P + 2 Re(Q e^{i phi}). P and Q are summed over the supersamples once per frequency.
+        std::vector<double> P(std::size_t(W) * H);
+        std::vector<std::complex<double>> Q(P.size());
+        for (int y = 0; y < H; ++y)
+          for (int sy = 0; sy < n; ++sy) {
+            const std::size_t row = std::size_t(y * n + sy) * gw;
             for (int x = 0; x < W; ++x) {
-              double sum = 0;
-              for (int k = 0; k < nss; ++k) {
-                const std::size_t g = std::size_t(y * n + k / n) * gw + (x * n + k % n);
+              double p = 0;
+              std::complex<double> q = 0;
+              for (int sx = 0; sx < n; ++sx) {
+                const std::size_t g = row + x * n + sx;
                 const std::complex<float> a = f1[g], b = f2[g];
-                sum += std::norm(a) + std::norm(b) + 2.0f * vis[g] * (a * std::conj(b) * piston).real();
+                p += double(std::norm(a)) + double(std::norm(b));
+                q += double(vis[g]) * std::complex<double>(a * std::conj(b));
               }
-              out[c][f](x, y) = float(sum / nss);
+              P[std::size_t(y) * W + x] += p;
+              Q[std::size_t(y) * W + x] += q;
             }
+          }
+        for (int f : by_tilt.at(tilt)) {
+          const std::complex<double> piston = std::polar(1.0, proj.phase_for_piston(mirror_[f].piston_m));
+          float* o = out[c][f].data.data();
+          for (std::size_t i = 0; i < P.size(); ++i) o[i] = float((P[i] + 2.0 * (Q[i] * piston).real()) / nss);
         }
       });
     });
