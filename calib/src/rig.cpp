@@ -194,6 +194,9 @@ RigDefinition load_rig(const std::string& path) {
   rig.transmission = lens.get<double>("transmission");
   if (!(rig.transmission > 0 && rig.transmission <= 1)) lens.fail("transmission", "must be in (0, 1]");
   lens.opt("telecentric", rig.telecentric);
+  lens.opt("focus_distance_m", rig.focus_distance_m);
+  if (!(rig.focus_distance_m == 0 || (rig.focus_distance_m >= 0.05 && rig.focus_distance_m <= 1000)))
+    lens.fail("focus_distance_m", "must be 0 (all in focus) or in [0.05, 1000] m");
   lens.finish();
   // Optional sections; absent, the defaults of FilterParams and LaserParams apply.
   if (auto sec = r.opt_child("filter")) read_filter(*sec, rig.filter);

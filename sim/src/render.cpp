@@ -68,6 +68,8 @@ class StackRenderer {
     std::vector<Sample> samples;                       // direct light, W * H * nss
     std::vector<std::vector<IndirectSample>> indirect;  // per row
     ImageF sun;                                        // incoherent sunlight (e-/s per pixel)
+    // Thin-lens defocus W20 (waves) of each supersample's first hit; empty when all is in focus.
+    std::vector<float> defocus;
   };
   using RowTime = std::function<double(int)>;
 
@@ -111,7 +113,35 @@ class StackRenderer {
   // Under motion every instant traces the same camera rays: their camera-frame unit directions
   // per supersample, computed once (undistortion is a Newton solve).
   std::vector<Eigen::Vector3d> ray_dirs_[2];
+  // W20 per unit of (1/z - 1/focus) in waves, per camera: A^2 / (8 lambda), A = f / F#.
+  double defocus_per_inv_m_[2] = {0, 0};
 };
+
+// Defocus layers: W20 quantised to 1/32 wave (a phase error of at most pi/32 at the pupil
+// edge); each layer of a grid is filtered with its own pupil or OTF and the results summed,
+// which is exact for the quantised depths because imaging is linear (in the field for coherent
+// light, in intensity for incoherent light).
+template <class T, class Filter>
+void filter_by_defocus_layer(std::vector<T>& grid, const std::vector<float>& defocus, Filter&& filter) {
+  if (defocus.empty()) {
+    filter(grid, 0.0);
+    return;
+  }
+  std::map<int, int> layers;
+  for (std::size_t i = 0; i < grid.size(); ++i)
+    if (grid[i] != T(0)) ++layers[int(std::lround(defocus[i] * 32))];
+  if (layers.size() <= 1) {
+    filter(grid, layers.empty() ? 0.0 : layers.begin()->first / 32.0);
+    return;
+  }
+  std::vector<T> sum(grid.size(), T(0)), part(grid.size());
+  for (const auto& [q, count] : layers) {
+    for (std::size_t i = 0; i < grid.size(); ++i) part[i] = int(std::lround(defocus[i] * 32)) == q ? grid[i] : T(0);
+    filter(part, q / 32.0);
+    for (std::size_t i = 0; i < grid.size(); ++i) sum[i] += part[i];
+  }
+  grid.swap(sum);
+}
 
 StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& opt)
     : scene_(scene), rig_(scene.rig), opt_(opt), arena_(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic) {
@@ -157,6 +187,11 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
         for (int y = 0; y < H_; ++y)
           for (int x = 0; x < W_; ++x) chief_[c](x, y) = float(chief_ray_angle(K_[c], false, Eigen::Vector2d(x, y)));
   }
+  if (rig.focus_distance_m > 0)
+    for (int c = 0; c < 2; ++c) {
+      const double aperture = K_[c].fx * rig.sensor.pitch_um * 1e-6 / rig.f_number;
+      defocus_per_inv_m_[c] = aperture * aperture / (8 * lambda_laser_);
+    }
   speckle_.enabled = scene.render.speckle;
   speckle_.cell_m = scene.render.speckle_cell_um * 1e-6;
   speckle_.height_range_m = scene.render.speckle_height_range_um * 1e-6;
@@ -338,6 +373,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
   out.samples.assign(std::size_t(W) * H * nss, Sample{Eigen::Vector3f::Zero(), 0.f, {0.f, 0.f}});
   out.indirect.assign(H, {});
   out.sun = ImageF(W, H, 0.f);
+  out.defocus.assign(defocus_per_inv_m_[c] > 0 ? std::size_t(W) * n * H * n : 0, 0.f);
   const bool sun = scene_.sun.enabled;
   const Eigen::Vector3d to_sun = scene_.sun.direction_to_sun;
   // Sunlight per supersample, blurred by the incoherent (Airy) PSF before pixel integration.
@@ -388,6 +424,9 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             const Eigen::Vector3d X = origin + double(h.t) * dw;
             Eigen::Vector3d nrm = rays.shading_normal(h, t).cast<double>();
             if (nrm.dot(dw) > 0) nrm = -nrm;
+            if (!out.defocus.empty())
+              out.defocus[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] =
+                  float(defocus_per_inv_m_[c] * (1.0 / (double(h.t) * dc.z()) - 1.0 / rig_.focus_distance_m));
             // The material at this point: spatially varying parts (MLI wrinkles, solar-cell
             // grid lines) resolved from the object-local surface coordinates and the object,
             // never from the capture seed. Lighting uses its (possibly wrinkled) normal.
@@ -479,7 +518,9 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
   });
   for (long r : row_count) count += r;
   if (sun) {
-    OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number).apply(sun_grid);
+    filter_by_defocus_layer(sun_grid, out.defocus, [&](std::vector<float>& g, double w20) {
+      OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number, w20).apply(g);
+    });
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
         double sum = 0;
@@ -562,8 +603,9 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
             add(is.s, std::size_t(y * n + k / n) * gw + (x * n + k % n));
           }
         }
-        pupil_->apply(f1);
-        pupil_->apply(f2);
+        const auto pupil = [&](Field& g, double w20) { pupil_->apply(g, w20); };
+        filter_by_defocus_layer(f1, inst[c].defocus, pupil);
+        filter_by_defocus_layer(f2, inst[c].defocus, pupil);
         // The phase steps of this frequency differ only by the piston phase e^{i phi}, and the
         // pixel's intensity is linear in it: sum_k |a|^2 + |b|^2 + 2 V Re(a b* e^{i phi}) =
         // P + 2 Re(Q e^{i phi}). P and Q are summed over the supersamples once per frequency.

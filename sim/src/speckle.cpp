@@ -142,6 +142,12 @@ PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, doub
     lo_.push_back(lo);
     hi_.push_back(hi);
     passed += lo + (ph_ - hi);
+    const double fx = (u <= pw_ / 2 ? u : u - pw_) / (pw_ * pitch_m);
+    rho2_col_.push_back(fx * fx / (cutoff * cutoff));
+  }
+  for (int v = 0; v < ph_; ++v) {
+    const double fy = (v <= ph_ / 2 ? v : v - ph_) / (ph_ * pitch_m);
+    rho2_row_.push_back(fy * fy / (cutoff * cutoff));
   }
   frac_ = double(passed) / (double(pw_) * ph_);
   // Inverse with 1/N, and 1/sqrt(passed fraction) on the amplitude: the mean intensity of a
@@ -152,7 +158,7 @@ PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, doub
                          c2c_plan(ph_, FFTW_BACKWARD)});
 }
 
-void PupilFilter::apply(Field& f) const {
+void PupilFilter::apply(Field& f, double defocus_waves) const {
   const std::size_t nc = cols_.size(), ldb = stride<cfloat>(ph_), ldr = stride<cfloat>(pw_);
   const auto band = buffer<cfloat>(nc * ldb);  // the passed columns, each contiguous
   const auto in = buffer<cfloat>(kBlock * ldr), out = buffer<cfloat>(kBlock * ldr);
@@ -173,9 +179,17 @@ void PupilFilter::apply(Field& f) const {
     cfloat* c = &band[j * ldb];
     std::fill(c + h_, c + ph_, cfloat(0));
     plans_->col_fwd.c2c(c, col.get());
-    for (int v = 0; v < lo_[j]; ++v) col[v] *= scale_;
+    if (defocus_waves == 0) {
+      for (int v = 0; v < lo_[j]; ++v) col[v] *= scale_;
+      for (int v = hi_[j]; v < ph_; ++v) col[v] *= scale_;
+    } else {
+      const auto defocus = [&](int v) {
+        return std::polar(double(scale_), 2 * M_PI * defocus_waves * (rho2_col_[j] + rho2_row_[v]));
+      };
+      for (int v = 0; v < lo_[j]; ++v) col[v] *= cfloat(defocus(v));
+      for (int v = hi_[j]; v < ph_; ++v) col[v] *= cfloat(defocus(v));
+    }
     std::fill(&col[lo_[j]], &col[hi_[j]], cfloat(0));
-    for (int v = hi_[j]; v < ph_; ++v) col[v] *= scale_;
     plans_->col_inv.c2c(col.get(), c);
   }
   // Rows back, only the h that are read out; their spectra are zero outside the band.
@@ -196,11 +210,31 @@ double OtfFilter::otf(double nu, double wavelength_m, double f_number) {
   return 2.0 / 3.14159265358979323846 * (std::acos(u) - u * std::sqrt(1 - u * u));
 }
 
+double OtfFilter::otf_defocus(double nu, double wavelength_m, double f_number, double w) {
+  if (w == 0) return otf(nu, wavelength_m, f_number);
+  // Unit pupils shifted by +-s/2, s = 2 nu / (incoherent cutoff): their overlap spans
+  // |x1| <= 1 - s/2, with half-height sqrt(1 - (|x1| + s/2)^2); the defocus phase difference
+  // across it is 4 pi W20 s x1. With x1 + s/2 = sin(t) the square-root end is smooth:
+  // OTF = (2/pi) integral_{asin(s/2)}^{pi/2} 2 cos^2(t) cos(4 pi W20 s (sin t - s/2)) dt.
+  const double s = 2 * std::abs(nu) * wavelength_m * f_number;
+  if (s >= 2) return 0;
+  const double t0 = std::asin(0.5 * s), t1 = 0.5 * M_PI;
+  constexpr int n = 512;  // Simpson, even
+  double sum = 0;
+  for (int i = 0; i <= n; ++i) {
+    const double t = t0 + (t1 - t0) * i / n;
+    const double c = std::cos(t);
+    const double f = 2 * c * c * std::cos(4 * M_PI * w * s * (std::sin(t) - 0.5 * s));
+    sum += (i == 0 || i == n ? 1 : (i % 2 ? 4 : 2)) * f;
+  }
+  return 2 / M_PI * ((t1 - t0) / n / 3 * sum);
+}
+
 struct OtfFilter::Plans {
   Plan row_fwd, row_inv, col_fwd, col_inv;
 };
 
-OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number)
+OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number, double defocus_waves)
     : w_(w), h_(h), pw_(padded_size(w, pitch_m, wavelength_m, f_number)), ph_(padded_size(h, pitch_m, wavelength_m, f_number)) {
   // Real input: the half spectrum u <= pw/2. The OTF falls with |nu|, so its support is the
   // columns from u = 0 up to the first zero on the fy = 0 row.
@@ -208,12 +242,24 @@ OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f
   const double inv_n = 1.0 / (double(pw_) * ph_);  // the inverse DFT's 1/N, applied here
   for (int u = 0; u < nh && otf(u / (pw_ * pitch_m), wavelength_m, f_number) > 0; ++u) cols_.push_back(u);
   otf_.assign(cols_.size() * nv, 0.f);
+  // Defocused: the radial OTF tabulated over the support [0, 1/(lambda F#)] and interpolated.
+  const double nu_max = 1.0 / (wavelength_m * f_number);
+  std::vector<double> radial;
+  constexpr int kRadial = 2048;
+  if (defocus_waves != 0)
+    for (int i = 0; i <= kRadial; ++i) radial.push_back(otf_defocus(nu_max * i / kRadial, wavelength_m, f_number, defocus_waves));
   for (const int u : cols_) {  // u = 0, 1, ..., so also the column's index
     const double fx = u / (pw_ * pitch_m);
     for (int v = 0; v < nv; ++v) {
       const double fy = v / (ph_ * pitch_m);
-      const double t = otf(std::sqrt(fx * fx + fy * fy), wavelength_m, f_number);
-      if (t == 0) break;  // and zero for the larger |fy|
+      const double nu = std::sqrt(fx * fx + fy * fy);
+      double t = otf(nu, wavelength_m, f_number);
+      if (t == 0) break;  // outside the support, and so for the larger |fy|
+      if (!radial.empty()) {
+        const double q = std::min(nu / nu_max, 1.0) * kRadial;
+        const int i = std::min(int(q), kRadial - 1);
+        t = radial[i] + (q - i) * (radial[i + 1] - radial[i]);
+      }
       otf_[std::size_t(u) * nv + v] = float(t * inv_n);
     }
   }

@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -14,6 +15,7 @@
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
 #include "sltwin/sim/sensor.h"
+#include "sltwin/sim/speckle.h"
 #include "sltwin/sim/spectral.h"
 
 using namespace sltwin;
@@ -96,29 +98,29 @@ struct EdgeStats {
 
 // Rows H/5 .. 4H/5: the 50 % crossing of the falling occupancy and the spread of its derivative.
 constexpr int kRow0 = kEdgeRig / 5, kRow1 = 4 * kEdgeRig / 5, kRowMid = kEdgeRig / 2;
-EdgeStats edge_stats(const ImageF& r) {
+EdgeStats edge_stats(const ImageF& r, int row0 = kRow0, int row1 = kRow1, int half = 25, double m0_tol = 1e-3) {
   EdgeStats st;
   double sy = 0, sx = 0, syy = 0, sxy = 0;
   int rows = 0;
-  for (int y = kRow0; y < kRow1; ++y) {
+  for (int y = row0; y < row1; ++y) {
     int xc = -1;
     for (int x = 1; x < r.width - 1; ++x)
       if (r(x - 1, y) >= 0.5f && r(x, y) < 0.5f) {
         xc = x;
         break;
       }
-    REQUIRE(xc > 30);
-    REQUIRE(xc < r.width - 30);
+    REQUIRE(xc > half + 5);
+    REQUIRE(xc < r.width - half - 5);
     const double t = (r(xc - 1, y) - 0.5) / (r(xc - 1, y) - r(xc, y));
     const double xe = xc - 1 + t;
     double m0 = 0, m1 = 0, m2 = 0;
-    for (int x = xc - 25; x < xc + 25; ++x) {
+    for (int x = xc - half; x < xc + half; ++x) {
       const double q = double(r(x, y)) - double(r(x + 1, y));
       m0 += q;
       m1 += q * (x + 0.5);
       m2 += q * (x + 0.5) * (x + 0.5);
     }
-    CHECK(m0 == Approx(1.0).margin(1e-3));  // full occupancy on one side, none on the other
+    CHECK(m0 == Approx(1.0).margin(m0_tol));  // full occupancy on one side, none on the other
     st.variance += m2 / m0 - (m1 / m0) * (m1 / m0);
     st.centre += m1 / m0;
     sy += y;
@@ -126,7 +128,7 @@ EdgeStats edge_stats(const ImageF& r) {
     syy += double(y) * y;
     sxy += xe * y;
     ++rows;
-    if (y == kRowMid) st.x_mid = xe;
+    if (y == (row0 + row1) / 2) st.x_mid = xe;
   }
   st.variance /= rows;
   st.centre /= rows;
@@ -302,4 +304,55 @@ TEST_CASE("interreflection: a mirror shows R times the radiance of the plane it 
   INFO(n << " mirror pixels, worst relative error " << worst);
   CHECK(n > 200);
   CHECK(worst < 2e-3);
+}
+
+TEST_CASE("thin-lens defocus: the OTF reduces to the in-focus and to the geometric blur-circle limits", "[physics]") {
+  const double lambda = 810e-9, F = 5.6, nu_c = 1 / (lambda * F);
+  for (double u : {0.0, 0.1, 0.3, 0.6, 0.9})
+    CHECK(sim::OtfFilter::otf_defocus(u * nu_c, lambda, F, 0.0) == Approx(sim::OtfFilter::otf(u * nu_c, lambda, F)).margin(1e-9));
+  // At 8 waves of defocus geometric optics holds at low frequencies: the blur circle of diameter
+  // c = 8 lambda F# W20 has the OTF 2 J1(pi c nu) / (pi c nu) (its Fourier transform).
+  const double w20 = 8, c = 8 * lambda * F * w20;
+  double worst = 0;
+  for (double x = 0.5; x <= 3.5; x += 0.5) {
+    const double nu = x / (M_PI * c);
+    worst = std::max(worst, std::abs(sim::OtfFilter::otf_defocus(nu, lambda, F, w20) - 2 * std::cyl_bessel_j(1.0, x) / x));
+  }
+  INFO("worst difference from the geometric OTF " << worst);
+  CHECK(worst < 0.03);
+  // The OTF at zero frequency is 1 at any defocus (energy is kept).
+  CHECK(sim::OtfFilter::otf_defocus(0.0, lambda, F, 3.0) == Approx(1.0).margin(1e-6));
+}
+
+TEST_CASE("thin-lens defocus: a sunlit edge spreads by the geometric blur circle", "[physics]") {
+  // A white plane edge at 0.6 m lit by the sun only (the projector all but off), the lens
+  // focused at 0.15 m: W20 = A^2/(8 lambda) (1/z - 1/z_f) = 2.7 waves, blur circle c = f A |1/z - 1/z_f|.
+  // The spread of the occupancy derivative grows by the disc's variance R^2 / 4.
+  auto scene = [&](const std::string& name, double focus, bool reference) {
+    std::ostringstream o;
+    o << "rig:\n  camera: " << rig_file(0) << "\n"
+      << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: 0.004}\n"
+      << "projector: {power_w: 1.0e-9}\nrender: {supersampling: 3}\n"
+      << "sun: {direction_to_sun: [0, 0, -1]}\n"
+      << "objects:\n  - {name: p, type: plane, size: " << (reference ? "[2, 2]" : "[0.1, 0.3]")
+      << ", material: white_plastic, pose: {position: [" << (reference ? 0.0 : -0.1) << ", 0, " << kZ
+      << "], rotation_deg: [0, 0, " << kSlantDeg << "]}}\n";
+    scenes::Scene s = scene_from_text(name, o.str());
+    s.rig.focus_distance_m = focus;
+    return s;
+  };
+  const double focus = 0.15;
+  const scenes::Scene blurred = scene("defocus_edge", focus, false), sharp = scene("focus_edge", kZ, false);
+  const sim::RenderResult ref = render_signal(scene("defocus_ref", focus, true), {0});
+  // The defocused pupil's diffraction halo reaches past the blur circle: a wider window.
+  const EdgeStats b = edge_stats(occupancy(render_signal(blurred, {0}), ref), 100, 400, 60, 5e-3);
+  const EdgeStats s = edge_stats(occupancy(render_signal(sharp, {0}), render_signal(scene("focus_ref", kZ, true), {0})), 100, 400, 60, 5e-3);
+  const auto& K = blurred.rig.left;
+  const double f_m = K.fx * blurred.rig.sensor.pitch_um * 1e-6, A = f_m / blurred.rig.f_number;
+  const double z_axis = kZ / std::cos(std::atan(0.05 / 0.8));  // the plane along the toed-in axis, near enough
+  const double R_px = 0.5 * f_m * A * std::abs(1 / z_axis - 1 / focus) / (blurred.rig.sensor.pitch_um * 1e-6);
+  const double R_measured = std::sqrt(4 * (b.variance - s.variance));
+  INFO("blur circle radius " << R_measured << " px measured, " << R_px << " px geometric");
+  CHECK(R_px > 6);
+  CHECK(std::abs(R_measured / R_px - 1) < 0.1);
 }

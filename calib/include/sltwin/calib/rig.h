@@ -94,6 +94,9 @@ struct RigDefinition {
   // Image-side telecentric: every chief ray meets the sensor (and the filter) normally. When
   // false, the chief ray angle equals the pixel's field angle.
   bool telecentric = true;
+  // Thin-lens focus: objects at this distance (m, along the optical axis) are sharp; others
+  // get the defocus W20 = A^2/(8 lambda) (1/z - 1/focus) waves (A = f / F#). 0: all in focus.
+  double focus_distance_m = 0;
   FilterParams filter;
   LaserParams laser;
   SensorParams sensor;

@@ -44,7 +44,9 @@ using Field = std::vector<std::complex<float>>;
 class PupilFilter {
  public:
   PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number);
-  void apply(Field& f) const;                      // in place, w x h
+  // In place, w x h. defocus_waves W20 adds the thin-lens defocus phase 2 pi W20 (rho/rho_max)^2
+  // across the pupil (Goodman, Introduction to Fourier Optics, sec. 6.4).
+  void apply(Field& f, double defocus_waves = 0) const;
   double passed_fraction() const { return frac_; }  // disc area / sampled spectrum area
   int width() const { return w_; }
   int height() const { return h_; }
@@ -56,6 +58,7 @@ class PupilFilter {
   float scale_;                      // 1/sqrt(frac_) on the amplitude times the inverse DFT's 1/N
   std::vector<int> cols_;            // spectrum columns u the pupil passes in some row
   std::vector<int> lo_, hi_;         // per passed column: rows v < lo or v >= hi are inside the pupil
+  std::vector<double> rho2_col_, rho2_row_;  // (nu / cutoff)^2 of each passed column and of each row
   std::shared_ptr<const Plans> plans_;
 };
 
@@ -65,9 +68,13 @@ class PupilFilter {
 // the Airy intensity PSF. The mean is kept (OTF(0) = 1).
 class OtfFilter {
  public:
-  OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number);
+  // defocus_waves W20: the OTF of the defocused pupil (Hopkins 1955), by quadrature.
+  OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f_number, double defocus_waves = 0);
   void apply(std::vector<float>& image) const;  // in place, w x h, row-major
   static double otf(double nu_cycles_per_m, double wavelength_m, double f_number);
+  // With defocus: (1/pi) integral over the overlap of the two shifted unit pupils of
+  // cos(4 pi W20 x.s), s = 2 nu lambda F#; equal to otf() at W20 = 0.
+  static double otf_defocus(double nu_cycles_per_m, double wavelength_m, double f_number, double defocus_waves);
 
  private:
   struct Plans;
