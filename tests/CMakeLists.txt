@@ -15,6 +15,7 @@ sltwin_test(test_calib LABEL unit SOURCES unit/test_calib.cpp LIBS sltwin::calib
 sltwin_test(test_calibrate LABEL unit SOURCES unit/test_calibrate.cpp LIBS sltwin::calib sltwin::core)
 sltwin_test(test_mesh LABEL unit SOURCES unit/test_mesh.cpp LIBS sltwin::mesh sltwin::scenes)
 sltwin_test(test_recon LABEL unit SOURCES unit/test_recon.cpp LIBS sltwin::recon)
+sltwin_test(test_pose LABEL unit SOURCES unit/test_pose.cpp LIBS sltwin::pose sltwin::mesh)
 # Physics checks against closed forms (PHYSICS.md): ctest -L physics
 sltwin_test(test_materials LABEL physics SOURCES unit/test_materials.cpp LIBS sltwin::materials)
 

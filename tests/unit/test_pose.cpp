@@ -1,0 +1,290 @@
+#include <catch2/catch.hpp>
+#include <tbb/global_control.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <vector>
+
+#include "sltwin/core/rng.h"
+#include "sltwin/mesh/mesh.h"
+#include "sltwin/pose/icp.h"
+#include "sltwin/pose/model.h"
+
+using namespace sltwin;
+using namespace sltwin::pose;
+
+namespace {
+constexpr double kNoise = 50e-6;  // 3D Gaussian point noise, m
+
+Eigen::Vector3d random_unit(Rng& rng) {
+  return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized();
+}
+
+// A random pose of an object at `distance` in front of the camera (scene origin, looking
+// along +z) such that the camera sees it from the model-frame direction `view_dir`.
+Pose pose_seen_from(const Eigen::Vector3d& view_dir, double distance, Rng& rng) {
+  const Eigen::Vector3d t(0.05 * (rng.uniform() - 0.5), 0.05 * (rng.uniform() - 0.5), distance);
+  const Eigen::Vector3d to_cam = -t.normalized();
+  Pose p = Pose::Identity();
+  p.linear() = (Eigen::AngleAxisd(2 * M_PI * rng.uniform(), to_cam) *
+                Eigen::Quaterniond::FromTwoVectors(view_dir.normalized(), to_cam))
+                   .toRotationMatrix();
+  p.translation() = t;
+  return p;
+}
+
+// Scene points as a camera at the scene origin sees them: the visible surface, sampled
+// independently of the model, with a density falling with distance (2 mrad between points),
+// Gaussian noise, in the scene frame.
+std::vector<Eigen::Vector3d> observe(const mesh::TriangleMesh& m, const Pose& scene_from_model,
+                                     std::uint64_t seed) {
+  const double distance = scene_from_model.translation().norm();
+  const PointModel surface = visible_from(sample_mesh(m, 2e-3 * distance, seed),
+                                          scene_from_model.inverse() * Eigen::Vector3d::Zero());
+  Rng rng(hash_coords({seed, 77}));
+  std::vector<Eigen::Vector3d> out;
+  for (const auto& p : surface.points)
+    out.push_back(scene_from_model * p +
+                  kNoise * Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()));
+  return out;
+}
+
+// scene_from_model moved by exactly `t_m` and `r_rad` in random directions.
+Pose perturbed(const Pose& p, double t_m, double r_rad, Rng& rng) {
+  Pose d = Pose::Identity();
+  d.linear() = Eigen::AngleAxisd(r_rad, random_unit(rng)).toRotationMatrix();
+  d.translation() = t_m * random_unit(rng);
+  return p * d;
+}
+
+// xi with truth = estimate * exp(xi), in the object's axes (icp.h).
+Vector6d error_xi(const Pose& estimate, const Pose& truth) {
+  const Pose e = estimate.inverse() * truth;
+  const Eigen::AngleAxisd aa(e.linear());
+  Vector6d xi;
+  xi << aa.angle() * aa.axis(), e.translation();
+  return xi;
+}
+
+const mesh::TriangleMesh& cube() {
+  static const mesh::TriangleMesh m = mesh::make_box(Eigen::Vector3d::Constant(0.1));
+  return m;
+}
+const ModelIndex& cube_index() {
+  static const ModelIndex index(sample_mesh(cube(), 1.5e-3, 1));
+  return index;
+}
+const Eigen::Vector3d kCorner = Eigen::Vector3d::Ones();
+
+SceneOptions scene_options() {
+  SceneOptions o;
+  o.crop_margin_m = 0.01;
+  o.voxel_m = 2.5e-3;
+  return o;
+}
+
+IcpResult localize(const ModelIndex& index, const std::vector<Eigen::Vector3d>& raw,
+                   const Pose& start, const IcpOptions& opt = {}) {
+  const auto scene = prepare_scene(raw, {}, index.model(), start, scene_options());
+  return refine_pose(index, scene, start, opt);
+}
+}  // namespace
+
+TEST_CASE("sample_mesh is area weighted, deterministic, with outward normals") {
+  const PointModel a = sample_mesh(cube(), 2e-3, 5), b = sample_mesh(cube(), 2e-3, 5);
+  REQUIRE(a.points == b.points);
+  CHECK(std::abs(double(a.points.size()) - cube().area() / 4e-6) < 0.02 * cube().area() / 4e-6);
+  for (std::size_t i = 0; i < a.points.size(); ++i) {
+    CHECK(a.points[i].cwiseAbs().maxCoeff() == Approx(0.05).margin(1e-6));  // on the surface
+    CHECK(a.normals[i].dot(a.points[i]) > 0);                               // outward
+  }
+  CHECK(a.radius == Approx(0.05 * std::sqrt(3.0)).epsilon(0.02));
+  // Three faces of six face a corner viewpoint.
+  const PointModel v = visible_from(a, Eigen::Vector3d::Constant(1.0));
+  CHECK(double(v.points.size()) / double(a.points.size()) == Approx(0.5).margin(0.02));
+}
+
+TEST_CASE("prepare_scene crops, rejects low scores and voxel-subsamples in a fixed order") {
+  Rng rng(3);
+  const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+  std::vector<Eigen::Vector3d> pts = observe(cube(), truth, 11);
+  const std::size_t n_object = pts.size();
+  for (int i = 0; i < 500; ++i)  // a wall 0.3 m behind the object: outside the crop sphere
+    pts.push_back(Eigen::Vector3d(rng.uniform() - 0.5, rng.uniform() - 0.5, 1.2));
+  std::vector<float> scores(pts.size(), 0.9f);
+  for (std::size_t i = 0; i < n_object; i += 2) scores[i] = 0.1f;
+
+  SceneOptions o = scene_options();
+  o.voxel_m = 0;
+  o.min_score = 0.5f;
+  const auto kept = prepare_scene(pts, scores, cube_index().model(), truth, o);
+  CHECK(kept.size() == n_object / 2);
+
+  o.voxel_m = 5e-3;
+  o.min_score = 0;
+  const auto voxels = prepare_scene(pts, {}, cube_index().model(), truth, o);
+  std::vector<Eigen::Vector3d> reversed(pts.rbegin(), pts.rend());
+  const auto voxels_rev = prepare_scene(reversed, {}, cube_index().model(), truth, o);
+  CHECK(voxels.size() < n_object / 4);
+  CHECK(voxels.size() == voxels_rev.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < std::min(voxels.size(), voxels_rev.size()); ++i)
+    worst = std::max(worst, (voxels[i] - voxels_rev[i]).norm());
+  CHECK(worst < 1e-12);  // same voxels in the same order; centroids equal up to summation order
+}
+
+TEST_CASE("ICP recovers a random pose of a cube seen from a corner") {
+  Rng rng(42);
+  double worst_t = 0, worst_r = 0;
+  for (double distance : {0.5, 0.9, 1.3})
+    for (int trial = 0; trial < 3; ++trial) {
+      const Pose truth = pose_seen_from(kCorner, distance, rng);
+      const auto raw = observe(cube(), truth, hash_coords({std::uint64_t(distance * 10), std::uint64_t(trial)}));
+      const Pose start = perturbed(truth, 5e-3, 3 * M_PI / 180, rng);
+      const IcpResult r = localize(cube_index(), raw, start);
+      INFO("distance " << distance << " trial " << trial << " iterations " << r.iterations);
+      CHECK(r.converged);
+      const Vector6d xi = error_xi(r.scene_from_model, truth);
+      CHECK(xi.tail<3>().norm() < 1e-4);
+      CHECK(xi.head<3>().norm() < 5e-4);
+      CHECK(r.rmse_m == Approx(kNoise).epsilon(0.5));  // voxel centroids average a few points
+      CHECK(r.weak_directions.empty());
+      worst_t = std::max(worst_t, xi.tail<3>().norm());
+      worst_r = std::max(worst_r, xi.head<3>().norm());
+    }
+  std::printf("[pose] cube recovery: worst translation %.2f um, rotation %.3f mrad\n",
+              worst_t * 1e6, worst_r * 1e3);
+}
+
+TEST_CASE("the predicted covariance matches the spread over independent noise") {
+  constexpr int kRepeats = 30;
+  Rng rng(7);
+  const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+  std::vector<Vector6d> errors;
+  Vector6d predicted_var = Vector6d::Zero();
+  for (int k = 0; k < kRepeats; ++k) {
+    const auto raw = observe(cube(), truth, hash_coords({1000, std::uint64_t(k)}));
+    const IcpResult r = localize(cube_index(), raw, perturbed(truth, 5e-3, 3 * M_PI / 180, rng));
+    REQUIRE(r.converged);
+    errors.push_back(error_xi(r.scene_from_model, truth));
+    predicted_var += r.covariance.diagonal() / kRepeats;
+  }
+  Vector6d mean = Vector6d::Zero();
+  for (const auto& e : errors) mean += e / kRepeats;
+  Vector6d var = Vector6d::Zero();
+  for (const auto& e : errors) var += (e - mean).cwiseAbs2() / (kRepeats - 1);
+  // 99 % two-sided bounds of (n−1)s²/σ² ~ χ²(n−1), by the Wilson–Hilferty approximation.
+  const double k = kRepeats - 1, z = 2.5758, h = std::sqrt(2 / (9 * k));
+  const double lo = std::pow(1 - 2 / (9 * k) - z * h, 3), hi = std::pow(1 - 2 / (9 * k) + z * h, 3);
+  std::printf("[pose] covariance: empirical/predicted std per DOF (99%% bounds %.3f..%.3f):",
+              std::sqrt(lo), std::sqrt(hi));
+  for (int i = 0; i < 6; ++i) {
+    const double ratio = std::sqrt(var[i] / predicted_var[i]);
+    std::printf(" %.3f", ratio);
+    INFO("dof " << i << " predicted std " << std::sqrt(predicted_var[i]) << " empirical "
+                << std::sqrt(var[i]));
+    CHECK(ratio > std::sqrt(lo));
+    CHECK(ratio < std::sqrt(hi));
+  }
+  std::printf("\n");
+}
+
+TEST_CASE("degeneracy: plane, ring and cube") {
+  Rng rng(9);
+  IcpOptions opt;
+  auto names = [](const IcpResult& r) {
+    std::multiset<std::string> s;
+    for (const auto& w : r.weak_directions) s.insert(w.description);
+    return s;
+  };
+  SECTION("a plane leaves its normal rotation and in-plane translations free") {
+    const mesh::TriangleMesh plane = mesh::make_plane(0.2, 0.2);
+    const ModelIndex index(sample_mesh(plane, 2e-3, 2));
+    const Pose truth = pose_seen_from(Eigen::Vector3d(0.3, -0.2, -1), 0.8, rng);
+    const IcpResult r = localize(index, observe(plane, truth, 21), perturbed(truth, 3e-3, 0.03, rng));
+    CHECK(names(r) == std::multiset<std::string>{"rotation about object z",
+                                                 "translation along object x",
+                                                 "translation along object y"});
+    for (const auto& w : r.weak_directions) {
+      CHECK(std::abs(w.direction[0]) + std::abs(w.direction[1]) + std::abs(w.direction[5]) < 1e-6);
+      CHECK(w.relative_eigenvalue < 1e-6);
+    }
+    // The constrained directions converge: distance to the plane and its tilt.
+    const Vector6d xi = error_xi(r.scene_from_model, truth);
+    CHECK(std::abs(xi[5]) < 1e-4);
+    CHECK(xi.head<2>().norm() < 5e-4);
+  }
+  SECTION("a ring leaves its roll free") {
+    const mesh::TriangleMesh ring = mesh::make_ring(0.1, 0.08, 0.1, 64);
+    const ModelIndex index(sample_mesh(ring, 2e-3, 3));
+    const Pose truth = pose_seen_from(Eigen::Vector3d(1, 0.3, 1.5), 0.9, rng);
+    const IcpResult r = localize(index, observe(ring, truth, 31), perturbed(truth, 3e-3, 0.03, rng));
+    REQUIRE(r.weak_directions.size() == 1);
+    CHECK(r.weak_directions[0].description == "rotation about object z");
+    CHECK(std::abs(r.weak_directions[0].direction[2]) > 0.999);
+    std::printf("[pose] ring roll: relative eigenvalue %.2e\n", r.weak_directions[0].relative_eigenvalue);
+  }
+  SECTION("a cube seen from a corner is fully constrained") {
+    const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+    const IcpResult r = localize(cube_index(), observe(cube(), truth, 41), perturbed(truth, 3e-3, 0.03, rng));
+    CHECK(r.weak_directions.empty());
+    std::printf("[pose] cube: smallest/largest scaled eigenvalue %.3f\n",
+                r.eigenvalues[0] / r.eigenvalues[5]);
+  }
+}
+
+TEST_CASE("the result does not depend on the thread count") {
+  Rng rng(13);
+  // A dense scene (no voxel grid, ~30k points) so that two threads really share the work.
+  const Pose truth = pose_seen_from(kCorner, 0.5, rng);
+  const Pose start = perturbed(truth, 5e-3, 3 * M_PI / 180, rng);
+  SceneOptions so = scene_options();
+  so.voxel_m = 0;
+  const auto scene = prepare_scene(observe(cube(), truth, 51), {}, cube_index().model(), start, so);
+  auto run = [&](int threads) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+    return refine_pose(cube_index(), scene, start, {});
+  };
+  const IcpResult one = run(1);
+  for (int k = 0; k < 3; ++k) {
+    const IcpResult two = run(2);
+    CHECK(one.scene_from_model.matrix() == two.scene_from_model.matrix());
+    CHECK(one.covariance == two.covariance);
+    CHECK(one.iterations == two.iterations);
+  }
+}
+
+TEST_CASE("the robust kernel rejects 20 % outliers") {
+  Rng rng(17);
+  const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+  std::vector<Eigen::Vector3d> pts = observe(cube(), truth, 61);
+  const std::size_t n_in = pts.size(), n_out = n_in / 4;  // 20 % of the total
+  // Mixed pixels / multipath: points pulled 1–6 mm toward the camera along their ray, all on
+  // one side, so a plain least-squares fit is biased.
+  for (std::size_t i = 0; i < n_out; ++i) {
+    const Eigen::Vector3d& p = pts[std::size_t(rng.uniform() * double(n_in))];
+    pts.push_back(p - (1e-3 + 5e-3 * rng.uniform()) * p.normalized());
+  }
+  const Pose start = perturbed(truth, 5e-3, 3 * M_PI / 180, rng);
+  SceneOptions so = scene_options();
+  so.voxel_m = 0;  // keep outliers separate from the surface points they would average with
+  const auto scene = prepare_scene(pts, {}, cube_index().model(), start, so);
+
+  const IcpResult robust = refine_pose(cube_index(), scene, start, {});
+  const Vector6d xi = error_xi(robust.scene_from_model, truth);
+  CHECK(robust.converged);
+  CHECK(xi.tail<3>().norm() < 1e-4);
+  CHECK(xi.head<3>().norm() < 5e-4);
+  CHECK(robust.inliers > int(0.97 * double(n_in)));
+  CHECK(robust.inliers < int(double(n_in) + 0.05 * double(n_out)));
+
+  IcpOptions plain;
+  plain.kernel = RobustKernel::none;
+  const Vector6d xi_plain = error_xi(refine_pose(cube_index(), scene, start, plain).scene_from_model, truth);
+  std::printf("[pose] 20%% outliers: translation error %.2f um robust, %.2f um without kernel\n",
+              xi.tail<3>().norm() * 1e6, xi_plain.tail<3>().norm() * 1e6);
+  CHECK(xi_plain.tail<3>().norm() > 3e-4);  // the kernel is what removes the bias
+}
