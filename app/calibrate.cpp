@@ -144,9 +144,11 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
   rep["board"] = fs::absolute(a.board).string();
   fs::path images = a.images;
   if (!a.truth.empty()) res.truth = calib::read_calibration(a.truth);
+  std::optional<calib::RigDefinition> rendered_rig;
   if (render) {
 #ifdef SLTWIN_HAVE_SIM
-    const calib::RigDefinition rig = a.rig ? *a.rig : calib::load_rig(a.render_rig);
+    rendered_rig = a.rig ? *a.rig : calib::load_rig(a.render_rig);
+    const calib::RigDefinition& rig = *rendered_rig;
     const calib::StereoCalibration truth = calib::calibration_from_rig(rig);
     if (!res.truth) res.truth = truth;
     calib::PoseSetOptions po;
@@ -240,9 +242,8 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
   }
   if (res.truth) rep["truth_comparison"] = calib::to_json(calib::compare_calibrations(c, *res.truth));
 #ifdef SLTWIN_HAVE_SIM
-  if (render) {
-    const calib::RigDefinition rig = a.rig ? *a.rig : calib::load_rig(a.render_rig);
-    rep["truth_comparison"]["trueness_via_recon"] = plane_trueness_via_recon(rig, c, a.seed, a.threads);
+  if (rendered_rig) {
+    rep["truth_comparison"]["trueness_via_recon"] = plane_trueness_via_recon(*rendered_rig, c, a.seed, a.threads);
     rep["truth_comparison"]["trueness_via_recon_note"] =
         "white plane facing the left camera, rendered with the rig's noise (no speckle), reconstructed with the "
         "estimated and with the true calibration; bias = mean (z_rec - z_true) / z_true over pixels with one true depth";

@@ -115,6 +115,13 @@ void read_filter(const YamlReader& s, FilterParams& o) {
   }
 }
 
+void read_lens_options(const YamlReader& lens, RigDefinition& rig) {
+  lens.opt("telecentric", rig.telecentric);
+  lens.opt("focus_distance_m", rig.focus_distance_m);
+  if (!(rig.focus_distance_m == 0 || (rig.focus_distance_m >= 0.05 && rig.focus_distance_m <= 1000)))
+    lens.fail("focus_distance_m", "must be 0 (all in focus) or in [0.05, 1000] m");
+}
+
 void read_laser(const YamlReader& s, LaserParams& o) {
   s.opt("wavelength_drift_nm", o.wavelength_drift_nm);
   s.opt("coherence_length_m", o.coherence_length_m);
@@ -193,10 +200,7 @@ RigDefinition load_rig(const std::string& path) {
   if (!(rig.f_number >= 1)) lens.fail("f_number", "must be >= 1");
   rig.transmission = lens.get<double>("transmission");
   if (!(rig.transmission > 0 && rig.transmission <= 1)) lens.fail("transmission", "must be in (0, 1]");
-  lens.opt("telecentric", rig.telecentric);
-  lens.opt("focus_distance_m", rig.focus_distance_m);
-  if (!(rig.focus_distance_m == 0 || (rig.focus_distance_m >= 0.05 && rig.focus_distance_m <= 1000)))
-    lens.fail("focus_distance_m", "must be 0 (all in focus) or in [0.05, 1000] m");
+  read_lens_options(lens, rig);
   lens.finish();
   // Optional sections; absent, the defaults of FilterParams and LaserParams apply.
   if (auto sec = r.opt_child("filter")) read_filter(*sec, rig.filter);

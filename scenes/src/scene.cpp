@@ -149,10 +149,7 @@ Scene load_scene(const std::string& path) {
   if (auto sec = r.opt_child("sensor")) calib::read_sensor(*sec, s.rig.sensor);
   if (auto sec = r.opt_child("laser")) calib::read_laser(*sec, s.rig.laser);
   if (auto sec = r.opt_child("lens")) {  // overrides of the camera definition's lens keys
-    sec->opt("telecentric", s.rig.telecentric);
-    sec->opt("focus_distance_m", s.rig.focus_distance_m);
-    if (!(s.rig.focus_distance_m == 0 || (s.rig.focus_distance_m >= 0.05 && s.rig.focus_distance_m <= 1000)))
-      sec->fail("focus_distance_m", "must be 0 (all in focus) or in [0.05, 1000] m");
+    calib::read_lens_options(*sec, s.rig);
     sec->finish();
   }
   if (auto sec = r.opt_child("sun")) {

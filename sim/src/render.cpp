@@ -699,8 +699,6 @@ RenderResult StackRenderer::run() {
   // capture before).
   std::vector<ImageF> rate[2];
   for (int c = 0; c < 2; ++c) rate[c].assign(F, ImageF(W, H));
-  std::vector<MovingMesh> moving;
-  for (const auto& o : scene_.objects) moving.push_back({o.mesh, o.motion});
   auto t0 = Clock::now();
   if (meter) {
     std::vector<mesh::TriangleMesh> world;
@@ -762,6 +760,8 @@ RenderResult StackRenderer::run() {
         });
       });
     }
+    std::vector<MovingMesh> moving;
+    for (const auto& o : scene_.objects) moving.push_back({o.mesh, o.motion});
     const RayScene rays(moving, 0.0, t_end);
     res.timings_ms["build_bvh_motion"] = ms_since(t0);
     double t_trace = 0, t_shade = 0;

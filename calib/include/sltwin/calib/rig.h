@@ -114,5 +114,7 @@ void read_sensor(const YamlReader& s, SensorParams& out);
 void read_projector(const YamlReader& s, ProjectorParams& out);
 void read_filter(const YamlReader& s, FilterParams& out);
 void read_laser(const YamlReader& s, LaserParams& out);
+// The optional lens keys a scene may override: telecentric, focus_distance_m.
+void read_lens_options(const YamlReader& lens, RigDefinition& rig);
 
 }  // namespace sltwin::calib
