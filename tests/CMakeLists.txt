@@ -32,6 +32,8 @@ if(SLTWIN_WITH_SIM)
     LIBS sltwin::sim sltwin::scenes sltwin::recon)
   sltwin_test(test_calibration_loop LABEL integration SOURCES integration/test_calibration_loop.cpp
     LIBS sltwin::sim sltwin::calib sltwin::scenes)
+  sltwin_test(test_localize LABEL integration SOURCES integration/test_localize.cpp
+    LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::pose)
   sltwin_test(test_cli LABEL integration SOURCES integration/test_cli.cpp LIBS sltwin::sim sltwin::scenes)
   target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_cli sltwin)
