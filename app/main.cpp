@@ -336,14 +336,20 @@ int main(int argc, char** argv) {
            << fmt(t["baseline_error_percent"].get<double>()) << " %, relative rotation "
            << fmt(t["relative_rotation_error_mrad"].get<double>()) << " mrad (yaw "
            << fmt(t["relative_yaw_error_mrad"].get<double>()) << ") |\n"
-           << "| trueness with the estimate | ";
-        for (const auto& p : t["trueness"])
-          md << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["bias_percent"].get<double>()) << " %; ";
-        md << " of distance |\n"
-           << "| rendered planes reconstructed with the estimate | ";
-        for (const auto& p : t["trueness_via_recon"])
-          md << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["estimated_calibration"]["bias_percent"].get<double>())
-             << " % (true calibration " << fmt(p["true_calibration"]["bias_percent"].get<double>()) << " %); ";
+           << "| trueness with the estimate (% of distance, triangulated) | ";
+        std::string sep;
+        for (const auto& p : t["trueness"]) {
+          md << sep << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["bias_percent"].get<double>());
+          sep = "; ";
+        }
+        md << " |\n"
+           << "| rendered planes reconstructed with the estimate (% of distance) | ";
+        sep.clear();
+        for (const auto& p : t["trueness_via_recon"]) {
+          md << sep << fmt(p["z_m"].get<double>(), 2) << " m: " << fmt(p["estimated_calibration"]["bias_percent"].get<double>())
+             << " (true calibration " << fmt(p["true_calibration"]["bias_percent"].get<double>()) << ")";
+          sep = "; ";
+        }
         md << " |\n"
            << "| with the true calibration | depth bias " << fmt(e_true["depth_bias_mm"].get<double>()) << " mm, RMSE "
            << fmt(e_true["depth_rmse_mm"].get<double>()) << " mm, coverage " << fmt(e_true["coverage"].get<double>())
