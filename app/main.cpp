@@ -13,6 +13,7 @@
 #include "sltwin/calib/stereo.h"
 #include "bench.h"
 #include "calibrate.h"
+#include "localize.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
@@ -181,6 +182,20 @@ int main(int argc, char** argv) {
   calib_cmd->add_flag("--zero-k3", ca.zero_k3, "hold k3 at 0");
   calib_cmd->add_flag("--zero-tangential", ca.zero_tangential, "hold p1, p2 at 0");
   calib_cmd->add_option("--threads", ca.threads, "worker threads (0 = all)");
+
+  app::LocalizeArgs la;
+  auto* loc = app.add_subcommand("localize", "6DOF pose of a known object in a reconstruction (point-to-plane ICP)");
+  loc->add_option("recon", la.recon, "reconstruction directory (cloud.ply)")->required();
+  loc->add_option("--model", la.model, "object mesh, glTF 2.0 in metres")->required();
+  loc->add_option("--init", la.init, "initial scene_from_model (JSON 4x4, left-camera frame)")->required();
+  loc->add_option("--out", la.out, "pose.json to write")->required();
+  loc->add_option("--spacing-mm", la.spacing_mm, "model sampling spacing")->capture_default_str();
+  loc->add_option("--voxel-mm", la.voxel_mm, "scene voxel size (0 keeps every point)")->capture_default_str();
+  loc->add_option("--margin-mm", la.crop_margin_mm, "crop margin beyond the model's bounding sphere")->capture_default_str();
+  loc->add_option("--max-distance-mm", la.max_distance_mm, "largest correspondence distance")->capture_default_str();
+  loc->add_option("--min-score", la.min_score, "drop points with a lower ZNCC score")->capture_default_str();
+  loc->add_option("--kernel", la.kernel, "robust kernel: tukey | huber | none")->capture_default_str();
+  loc->add_option("--threads", la.threads, "worker threads (0 = all); the result does not depend on it");
 
   auto* bench = app.add_subcommand("bench", "benchmarks (JSON output)");
   auto* bench_recon = bench->add_subcommand("recon", "time the reconstruction pipeline on a stack");
@@ -391,6 +406,17 @@ int main(int argc, char** argv) {
                          p["true_calibration"]["bias_percent"].get<double>());
       }
       return 0;
+    }
+    if (loc->parsed()) {
+      const nlohmann::json r = app::run_localize(la);
+      std::fprintf(stderr, "%s after %d iterations: %d inliers of %zu points, rmse %.1f um, sigma t %.1f/%.1f/%.1f um -> %s\n",
+                   r["converged"].get<bool>() ? "converged" : "NOT converged", r["iterations"].get<int>(),
+                   r["inliers"].get<int>(), r["scene_points"].get<std::size_t>(), 1e6 * r["rmse_m"].get<double>(),
+                   r["sigma_translation_um"][0].get<double>(), r["sigma_translation_um"][1].get<double>(),
+                   r["sigma_translation_um"][2].get<double>(), la.out.c_str());
+      for (const auto& w : r["weak_directions"])
+        std::fprintf(stderr, "  poorly constrained: %s\n", w["description"].get<std::string>().c_str());
+      return r["converged"].get<bool>() ? 0 : 3;
     }
     if (rec->parsed()) {
       finish_recon_options(ra);

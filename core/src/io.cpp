@@ -131,6 +131,49 @@ void write_ply_organized(const fs::path& path, int width, int height,
   if (!out) throw std::runtime_error("cannot write " + path.string());
 }
 
+std::vector<PlyVertex> read_ply_organized(const fs::path& path, int* width, int* height) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw_input(path.string(), "", "cannot open the point cloud");
+  std::string line;
+  long count = -1;
+  int w = 0, h = 0;
+  std::vector<std::string> props;
+  bool binary = false;
+  while (std::getline(in, line) && line != "end_header") {
+    std::istringstream ls(line);
+    std::string key;
+    ls >> key;
+    if (key == "format") binary = line.find("binary_little_endian") != std::string::npos;
+    else if (key == "element") {
+      std::string what;
+      ls >> what >> count;
+      if (what != "vertex") throw_input(path.string(), "element", "expected a single 'vertex' element");
+    } else if (key == "property") {
+      std::string type, name;
+      ls >> type >> name;
+      props.push_back(type + " " + name);
+    } else if (key == "obj_info") {
+      std::string a, b;
+      ls >> a >> w >> b >> h;
+    }
+  }
+  const std::vector<std::string> expected{"float x", "float y", "float z", "float score", "uchar valid"};
+  if (!binary || props != expected || count < 0)
+    throw_input(path.string(), "header", "not an sltwin organised cloud (binary little-endian x y z score valid)");
+  std::vector<PlyVertex> v(count);
+  for (auto& p : v) {
+    in.read(reinterpret_cast<char*>(&p.x), 4);
+    in.read(reinterpret_cast<char*>(&p.y), 4);
+    in.read(reinterpret_cast<char*>(&p.z), 4);
+    in.read(reinterpret_cast<char*>(&p.score), 4);
+    in.read(reinterpret_cast<char*>(&p.valid), 1);
+  }
+  if (!in) throw_input(path.string(), "vertex", "file ends before its " + std::to_string(count) + " vertices");
+  if (width) *width = w;
+  if (height) *height = h;
+  return v;
+}
+
 void write_colormap_png(const fs::path& path, const ImageF& img, float lo, float hi, float invalid) {
   cv::Mat g(img.height, img.width, CV_8UC1), mask(img.height, img.width, CV_8UC1);
   for (int y = 0; y < img.height; ++y)

@@ -10,6 +10,10 @@
 #include "sltwin/calib/stereo.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/stack.h"
+#include "sltwin/core/transform.h"
+#include "sltwin/mesh/mesh.h"
+
+#include <Eigen/Geometry>
 
 using namespace sltwin;
 namespace fs = std::filesystem;
@@ -224,4 +228,46 @@ TEST_CASE("bad input exits 2, names file and field, leaves no output") {
     const Run r = run("reconstruct --frobnicate");
     CHECK(r.code == 2);
   }
+}
+
+TEST_CASE("render, reconstruct and localize a cube through the command line") {
+  const fs::path dir = kTmp.parent_path() / "cli_localize";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path scene = dir / "cube.yaml";
+  std::ofstream(scene) << kHead << "objects:\n  - {name: cube, type: box, size: [0.1, 0.1, 0.1], material: white_plastic, "
+                                   "pose: {position: [0.01, 0.0, 0.7], rotation_deg: [25, 35, 10]}}\n";
+  REQUIRE(run("-q render " + scene.string() + " --out " + (dir / "stack").string()).code == 0);
+  REQUIRE(run("-q reconstruct " + (dir / "stack").string() + " --out " + (dir / "rec").string()).code == 0);
+  mesh::write_gltf((dir / "cube.gltf").string(), mesh::make_box(Eigen::Vector3d(0.1, 0.1, 0.1)));
+  // Truth from the stack: left_from_cube = (world_from_rig)^-1 world_from_object.
+  const nlohmann::json poses = read_json(dir / "stack" / "truth" / "poses.json");
+  const Pose truth = pose_from_json(poses["world_from_rig"]).inverse() * pose_from_json(poses["objects"][0]["world_from_object"]);
+  Pose init = truth;
+  init.translation() += Eigen::Vector3d(0.003, -0.002, 0.003);
+  init.linear() = Eigen::AngleAxisd(0.04, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix() * init.linear();
+  write_json(dir / "init.json", {{"scene_from_model", pose_to_json(init)}});
+  const Run r = run("-q localize " + (dir / "rec").string() + " --model " + (dir / "cube.gltf").string() + " --init " +
+                    (dir / "init.json").string() + " --out " + (dir / "pose.json").string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const nlohmann::json p = read_json(dir / "pose.json");
+  CHECK(p["converged"].get<bool>());
+  const Pose d = truth.inverse() * pose_from_json(p["scene_from_model"]);
+  INFO("error " << d.translation().norm() * 1e6 << " um, " << Eigen::AngleAxisd(d.linear()).angle() * 1e3 << " mrad");
+  CHECK(d.translation().norm() < 0.5e-3);
+  CHECK(Eigen::AngleAxisd(d.linear()).angle() < 3e-3);
+  CHECK(p["weak_directions"].empty());
+  // Bad input: no cloud in the directory, a malformed initial pose.
+  const Run nocloud = run("localize " + dir.string() + " --model " + (dir / "cube.gltf").string() + " --init " +
+                          (dir / "init.json").string() + " --out " + (dir / "p2.json").string());
+  CHECK(nocloud.code == 2);
+  CHECK_THAT(nocloud.err, Catch::Contains("cloud.ply"));
+  std::ofstream(dir / "bad_init.json") << "{\"scene_from_model\": [[1, 0], [0, 1]]}";
+  const Run badinit = run("localize " + (dir / "rec").string() + " --model " + (dir / "cube.gltf").string() + " --init " +
+                          (dir / "bad_init.json").string() + " --out " + (dir / "p3.json").string());
+  CHECK(badinit.code == 2);
+  CHECK_THAT(badinit.err, Catch::Contains("bad_init.json") && Catch::Contains("scene_from_model"));
+  CHECK(!fs::exists(dir / "p2.json"));
+  CHECK(!fs::exists(dir / "p3.json"));
 }

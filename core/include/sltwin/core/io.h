@@ -35,6 +35,9 @@ struct PlyVertex {
 };
 // Binary little-endian PLY, organised (width x height vertices in row order, invalid ones
 // with NaN coordinates and valid = 0); width and height are recorded in header comments.
+// Reads what write_ply_organized writes (x y z score valid, binary little-endian); errors name
+// the file and what is wrong. width and height come from the obj_info line.
+std::vector<PlyVertex> read_ply_organized(const fs::path& path, int* width = nullptr, int* height = nullptr);
 void write_ply_organized(const fs::path& path, int width, int height,
                          const std::vector<PlyVertex>& vertices);
 
