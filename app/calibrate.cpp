@@ -103,10 +103,7 @@ nlohmann::json plane_trueness_via_recon(const calib::RigDefinition& rig, const c
     rop.threads = threads;
     rop.progress = false;
     sim::RenderResult r = sim::render(s, rop);
-    Stack st;
-    st.meta = r.meta;
-    st.left = std::move(r.left);
-    st.right = std::move(r.right);
+    const Stack st = sim::take_stack(r);
     nlohmann::json row = {{"z_m", z}};
     for (const auto& [name, cal] : {std::pair{"estimated", &est}, std::pair{"true", &tru}}) {
       const recon::ReconResult rr = recon::reconstruct(st, *cal, ro);

@@ -440,9 +440,7 @@ int main(int argc, char** argv) {
         sim::RenderOptions ro;
         ro.progress = false;
         sim::RenderResult r = sim::render(scene, ro);
-        stack.meta = r.meta;
-        stack.left = std::move(r.left);
-        stack.right = std::move(r.right);
+        stack = sim::take_stack(r);
         cal = r.calib;
         r = sim::RenderResult{};
         malloc_trim(0);  // the renderer's freed memory back to the system: peak RSS measures the pipeline

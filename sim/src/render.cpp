@@ -82,7 +82,10 @@ class StackRenderer {
   std::complex<float> surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                     const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
                                     const Eigen::Vector3d& wo, double path_m, double rate) const;
-  void trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth, long& count);
+  // shade_samples false: only what the truth needs (hits, materials, projector visibility for
+  // the purity mask), without sunlight, interreflection chains or speckle fields.
+  void trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth, long& count,
+             bool shade_samples = true);
   // Follows specular and glossy chains from a camera hit; appends the projector- and sun-lit
   // vertices' light to the row's indirect list and the sun grid.
   void interreflect(const RayScene& rays, const PoseSet& ps, double t, int c, int x, int y, int sub,
@@ -367,14 +370,14 @@ void StackRenderer::interreflect(const RayScene& rays, const PoseSet& ps, double
 }
 
 void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth,
-                          long& count) {
+                          long& count, bool shade_samples) {
   const int W = W_, H = H_, n = n_, nss = n_ * n_;
   const auto& K = K_[c];
   out.samples.assign(std::size_t(W) * H * nss, Sample{Eigen::Vector3f::Zero(), 0.f, {0.f, 0.f}});
   out.indirect.assign(H, {});
   out.sun = ImageF(W, H, 0.f);
   out.defocus.assign(defocus_per_inv_m_[c] > 0 ? std::size_t(W) * n * H * n : 0, 0.f);
-  const bool sun = scene_.sun.enabled;
+  const bool sun = scene_.sun.enabled && shade_samples;
   const Eigen::Vector3d to_sun = scene_.sun.direction_to_sun;
   // Sunlight per supersample, blurred by the incoherent (Airy) PSF before pixel integration.
   std::vector<float> sun_grid(sun ? std::size_t(W) * n * H * n : 0, 0.f);
@@ -453,7 +456,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
                 *sun_cell = float(L * sun_e_per_radiance_ * cos4);
               }
             }
-            if (scene_.render.interreflection_depth > 0) {
+            if (shade_samples && scene_.render.interreflection_depth > 0) {
               // The chain's samples are fixed per supersample (not drawn per capture or instant),
               // so a static scene renders the same estimate every time, as the light is.
               Rng rng(hash_coords({0x1e7e'4f1ecull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(x), std::uint64_t(sub)}));
@@ -469,7 +472,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             const double radiance = materials::eval(sp.bsdf, sp.frame, wi, -dw) * e;
             s.xp = (ps.projector_from_world * X).cast<float>();
             s.rate = float(radiance * e_per_radiance_ * cos4 * laser_filter_[c](x, y));
-            if (speckle_.enabled)
+            if (speckle_.enabled && shade_samples)
               s.field = surface_field(scene_.objects[h.mesh].id, ps, h.mesh, X, nrm, wi, -dw, double(h.t), double(s.rate));
           }
         pure_px(x, y) = pure ? 1 : 0;
@@ -789,7 +792,8 @@ RenderResult StackRenderer::run() {
     auto tt = Clock::now();
     for (int c = 0; c < 2; ++c) {
       Instant scratch;
-      trace(rays, c, [&](int y) { return row_start(mid_frame, y) + 0.5 * exposure; }, scratch, &res.truth[c], res.rays);
+      trace(rays, c, [&](int y) { return row_start(mid_frame, y) + 0.5 * exposure; }, scratch, &res.truth[c], res.rays,
+            false);
     }
     t_trace += ms_since(tt);
     res.timings_ms["trace_motion"] = t_trace;

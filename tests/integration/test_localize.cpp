@@ -28,10 +28,7 @@ TEST_CASE("rendered cube: ICP on the reconstructed cloud recovers the pose from 
     sim::RenderOptions ro;
     ro.progress = false;
     sim::RenderResult r = sim::render(scene, ro);
-    Stack st;
-    st.meta = r.meta;
-    st.left = std::move(r.left);
-    st.right = std::move(r.right);
+    const Stack st = sim::take_stack(r);
     const recon::ReconResult rec = recon::reconstruct(st, r.calib, recon::ReconOptions{});
     std::vector<Eigen::Vector3d> pts;
     std::vector<float> scores;

@@ -53,6 +53,15 @@ struct RenderResult {
 
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt);
 
+// The rendered frames as a Stack for the reconstruction, moved out of the result.
+inline Stack take_stack(RenderResult& r) {
+  Stack s;
+  s.meta = r.meta;
+  s.left = std::move(r.left);
+  s.right = std::move(r.right);
+  return s;
+}
+
 // Writes the Stack directory atomically (DIR.tmp-* then rename): stack.json, calib.yaml,
 // left/, right/ and truth/.
 void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r);
