@@ -212,6 +212,11 @@ int main(int argc, char** argv) {
   bench_scale->add_flag("--json", bench_json, "print JSON only");
   auto* bench_sub = bench->add_subcommand("subpixel", "compare subpixel methods on rendered ground truth");
   bench_sub->add_flag("--json", bench_json, "print JSON only");
+  int icp_repeats = 21;
+  auto* bench_icp_cmd = bench->add_subcommand("icp", "point-to-plane ICP against PCL on 20k points");
+  bench_icp_cmd->add_option("--repeats", icp_repeats, "random starts timed per method")->capture_default_str();
+  bench_icp_cmd->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_icp_cmd->add_flag("--json", bench_json, "print JSON only");
 #ifdef SLTWIN_HAVE_SIM
   std::string bench_scene;
   int render_repeats = 3;
@@ -455,6 +460,11 @@ int main(int argc, char** argv) {
     if (bench_scale->parsed()) {
       if (bench_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
       std::printf("%s\n", app::bench_scaling(ba.opt.isa, ba.threads, bench_repeats).dump(bench_json ? -1 : 2).c_str());
+      return 0;
+    }
+    if (bench_icp_cmd->parsed()) {
+      if (icp_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
+      std::printf("%s\n", app::bench_icp(ba.threads, icp_repeats).dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
 #ifdef SLTWIN_HAVE_SIM

@@ -6,3 +6,4 @@ target_include_directories(sltwin_pose PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
 target_link_libraries(sltwin_pose PUBLIC sltwin::core sltwin::mesh Eigen3::Eigen
   PRIVATE TBB::tbb nanoflann::nanoflann)
 sltwin_target_defaults(sltwin_pose)
+add_subdirectory(pcl)

@@ -12,6 +12,7 @@
 #include "sltwin/mesh/mesh.h"
 #include "sltwin/pose/icp.h"
 #include "sltwin/pose/model.h"
+#include "sltwin/pose/synthetic.h"
 
 using namespace sltwin;
 using namespace sltwin::pose;
@@ -41,15 +42,7 @@ Pose pose_seen_from(const Eigen::Vector3d& view_dir, double distance, Rng& rng) 
 // Gaussian noise, in the scene frame.
 std::vector<Eigen::Vector3d> observe(const mesh::TriangleMesh& m, const Pose& scene_from_model,
                                      std::uint64_t seed) {
-  const double distance = scene_from_model.translation().norm();
-  const PointModel surface = visible_from(sample_mesh(m, 2e-3 * distance, seed),
-                                          scene_from_model.inverse() * Eigen::Vector3d::Zero());
-  Rng rng(hash_coords({seed, 77}));
-  std::vector<Eigen::Vector3d> out;
-  for (const auto& p : surface.points)
-    out.push_back(scene_from_model * p +
-                  kNoise * Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()));
-  return out;
+  return synthetic_scan(m, scene_from_model, 2e-3 * scene_from_model.translation().norm(), kNoise, seed);
 }
 
 // scene_from_model moved by exactly `t_m` and `r_rad` in random directions.

@@ -7,6 +7,8 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <nanoflann.hpp>
 
 #include "sltwin/core/error.h"
@@ -27,29 +29,172 @@ using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<do
 }  // namespace
 
 struct ModelIndex::Impl {
+  // NeighbourSearch::grid: a uniform bucket grid over the model's bounding box plus a margin.
+  // The model points are stored sorted by cell (compressed rows: cell c holds the points
+  // [first[c], first[c + 1])), with float copies of their coordinates (model frame, so
+  // |p| is at most the object's size) packed per point; each cell also keeps a seed, the
+  // model point nearest to its centre.
+  std::vector<Eigen::Vector4f> pf, nf;  // points and normals (x, y, z, 0) in float, model order
+  std::vector<std::uint32_t> first, seed;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  double cell = 0, inv_cell = 0;
+  Eigen::Vector3i dims = Eigen::Vector3i::Zero();
+  bool grid = false, grid_pending = false;
+  // Declared after the grid: bucket() fills the grid while `model` is initialised.
   PointModel model;
+  IndexOptions opt;
   Cloud cloud{&model.points};
   Tree tree{3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10)};
-  explicit Impl(PointModel m) : model(std::move(m)) {}
+  static constexpr std::uint32_t npos = std::numeric_limits<std::uint32_t>::max();
+
+  Impl(PointModel m, const IndexOptions& o) : model(o.search == NeighbourSearch::grid ? bucket(std::move(m), o) : std::move(m)), opt(o) {
+    if (grid_pending) build_seeds();
+    pf.resize(model.points.size());
+    nf.resize(model.points.size());
+    for (std::size_t i = 0; i < model.points.size(); ++i) {
+      pf[i] << model.points[i].cast<float>(), 0.f;
+      nf[i] << model.normals[i].cast<float>(), 0.f;
+    }
+  }
+
+  std::pair<std::size_t, double> exact(const Eigen::Vector3d& p) const {
+    std::uint32_t index = 0;
+    double d2 = 0;
+    tree.knnSearch(p.data(), 1, &index, &d2);
+    return {index, d2};
+  }
+
+  std::size_t cell_of(int x, int y, int z) const { return (std::size_t(z) * dims.y() + std::size_t(y)) * dims.x() + std::size_t(x); }
+
+  // Sizes the grid and sorts the model by cell; runs before the k-d tree is built on the
+  // sorted points, so both index the same order.
+  PointModel bucket(PointModel m, const IndexOptions& o) {
+    const std::size_t n = m.points.size();
+    Eigen::Vector3d lo = m.points.front(), hi = lo;
+    for (const auto& p : m.points) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    // Mean spacing of an area-sampled surface: sqrt(area / n), with the area taken from the
+    // bounding box's faces as an upper bound (a box's exactly).
+    const Eigen::Vector3d ext = (hi - lo).cwiseMax(1e-9);
+    const double area = 2 * (ext.x() * ext.y() + ext.y() * ext.z() + ext.x() * ext.z());
+    lo.array() -= o.grid_margin_m;
+    hi.array() += o.grid_margin_m;
+    cell = o.cell_m > 0 ? o.cell_m : 1.5 * std::sqrt(area / double(n));
+    auto extent = [&](double h) -> Eigen::Vector3d { return ((hi - lo) / h).array().ceil().max(1.0); };
+    while (extent(cell).prod() > double(o.max_cells)) cell *= 1.25;
+    const Eigen::Vector3d e = extent(cell);
+    dims = Eigen::Vector3i(int(e.x()), int(e.y()), int(e.z()));
+    origin = lo;
+    inv_cell = 1 / cell;
+    std::vector<std::pair<std::size_t, std::uint32_t>> key(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3i g = clamp_cell((m.points[i] - origin) * inv_cell);
+      key[i] = {cell_of(g.x(), g.y(), g.z()), std::uint32_t(i)};
+    }
+    std::sort(key.begin(), key.end());  // ties by original index: deterministic
+    PointModel out;
+    out.center = m.center;
+    out.radius = m.radius;
+    out.points.reserve(n);
+    out.normals.reserve(n);
+    const std::size_t cells = std::size_t(dims.x()) * dims.y() * dims.z();
+    first.assign(cells + 1, 0);
+    for (const auto& [c, i] : key) {
+      out.points.push_back(m.points[i]);
+      out.normals.push_back(m.normals[i]);
+      ++first[c + 1];
+    }
+    for (std::size_t c = 0; c < cells; ++c) first[c + 1] += first[c];
+    pf.resize(n);
+    for (std::size_t i = 0; i < n; ++i) pf[i] << out.points[i].cast<float>(), 0.f;  // for the seeds' scan
+    grid = grid_pending = true;
+    return out;
+  }
+
+  // Truncation equals floor for g >= 0, and anything below 0 clamps to cell 0 either way.
+  Eigen::Vector3i clamp_cell(const Eigen::Vector3d& g) const {
+    auto c = [](double v, int n) { return v <= 0 ? 0 : std::min(int(v), n - 1); };
+    return Eigen::Vector3i(c(g.x(), dims.x()), c(g.y(), dims.y()), c(g.z(), dims.z()));
+  }
+
+  void build_seeds() {
+    seed.assign(first.size() - 1, 0);
+    tbb::parallel_for(tbb::blocked_range<int>(0, dims.z()), [&](const auto& r) {
+      for (int z = r.begin(); z != r.end(); ++z)
+        for (int y = 0; y < dims.y(); ++y)
+          for (int x = 0; x < dims.x(); ++x) {
+            const Eigen::Vector3d c = origin + cell * Eigen::Vector3d(x + 0.5, y + 0.5, z + 0.5);
+            seed[cell_of(x, y, z)] = std::uint32_t(exact(c).first);
+          }
+    });
+  }
+
+  float d2f(std::uint32_t i, const Eigen::Vector4f& q) const { return (pf[i] - q).squaredNorm(); }
+
+  // Exact nearest point (up to float rounding of the distances): a candidate (the cell's seed
+  // or the given start, whichever is nearer) bounds the distance, and every cell that the
+  // ball of that radius overlaps is scanned. Of exactly equal distances the candidate wins.
+  std::pair<std::size_t, double> search(const Eigen::Vector3d& p, std::uint32_t start) const {
+    const Eigen::Vector3d g = (p - origin) * inv_cell;
+    if (!(g.x() >= 0 && g.y() >= 0 && g.z() >= 0 && g.x() < dims.x() && g.y() < dims.y() && g.z() < dims.z()))
+      return exact(p);
+    const Eigen::Vector4f q(float(p.x()), float(p.y()), float(p.z()), 0.f);
+    // Any candidate bounds the search; the result does not depend on which.
+    std::uint32_t best = start != npos ? start : seed[cell_of(int(g.x()), int(g.y()), int(g.z()))];
+    float bd = d2f(best, q);
+    // The ball's radius, padded for float rounding.
+    const double r = std::sqrt(double(bd)) * (1 + 1e-6) + 1e-9;
+    const Eigen::Vector3i lo = clamp_cell(g.array() - r * inv_cell), hi = clamp_cell(g.array() + r * inv_cell);
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y) {
+        const std::size_t row = cell_of(0, y, z);
+        const std::uint32_t b = first[row + std::size_t(lo.x())], e = first[row + std::size_t(hi.x()) + 1];
+        for (std::uint32_t i = b; i < e; ++i) {
+          const float d = d2f(i, q);
+          best = d < bd ? i : best;  // strict: of equal distances the candidate or the first scanned stays
+          bd = std::min(d, bd);
+        }
+      }
+    return {best, double(bd)};
+  }
 };
 
-ModelIndex::ModelIndex(PointModel model) {
+void IndexOptions::check() const {
+  auto bad = [](const char* f, const char* m) { throw_input("<options>", f, m); };
+  if (!(grid_margin_m >= 0)) bad("grid_margin_m", "must be >= 0");
+  if (!(cell_m >= 0)) bad("cell_m", "must be >= 0 (0 = automatic)");
+  if (max_cells < 1) bad("max_cells", "must be >= 1");
+}
+
+ModelIndex::ModelIndex(PointModel model, const IndexOptions& options) {
   if (model.points.empty() || model.normals.size() != model.points.size())
     throw_input("<model>", "points", "expected a non-empty model with one normal per point");
-  impl_ = std::make_unique<Impl>(std::move(model));
+  options.check();
+  impl_ = std::make_unique<Impl>(std::move(model), options);
 }
 ModelIndex::~ModelIndex() = default;
 ModelIndex::ModelIndex(ModelIndex&&) noexcept = default;
 ModelIndex& ModelIndex::operator=(ModelIndex&&) noexcept = default;
 
 const PointModel& ModelIndex::model() const { return impl_->model; }
+const IndexOptions& ModelIndex::options() const { return impl_->opt; }
+std::span<const Eigen::Vector4f> ModelIndex::packed_points() const { return impl_->pf; }
+std::span<const Eigen::Vector4f> ModelIndex::packed_normals() const { return impl_->nf; }
+double ModelIndex::cell_m() const { return impl_->cell; }
 
 std::pair<std::size_t, double> ModelIndex::nearest(const Eigen::Vector3d& p) const {
-  std::uint32_t index = 0;
-  double d2 = 0;
-  impl_->tree.knnSearch(p.data(), 1, &index, &d2);
-  return {index, d2};
+  return nearest_from(p, std::numeric_limits<std::size_t>::max());
 }
+
+std::pair<std::size_t, double> ModelIndex::nearest_from(const Eigen::Vector3d& p, std::size_t start) const {
+  const Impl& m = *impl_;
+  if (!m.grid) return m.exact(p);
+  return m.search(p, start < m.model.points.size() ? std::uint32_t(start) : Impl::npos);
+}
+
+std::pair<std::size_t, double> ModelIndex::nearest_exact(const Eigen::Vector3d& p) const { return impl_->exact(p); }
 
 void IcpOptions::check() const {
   auto bad = [](const char* f, const char* m) { throw_input("<options>", f, m); };
@@ -62,6 +207,8 @@ void IcpOptions::check() const {
   if (!(converge_rotation_rad > 0)) bad("converge_rotation_rad", "must be > 0");
   if (!(degenerate_ratio > 0 && degenerate_ratio < 1)) bad("degenerate_ratio", "must be in (0, 1)");
   if (min_correspondences < 6) bad("min_correspondences", "must be >= 6");
+  if (coarse_stride < 1) bad("coarse_stride", "must be >= 1 (1 = no coarse phase)");
+  if (!(coarse_until_m > 0)) bad("coarse_until_m", "must be > 0");
 }
 
 namespace {
@@ -70,8 +217,8 @@ namespace {
 constexpr std::size_t kChunk = 256;
 
 struct Pair {
-  Vector6d J;  // d residual / d delta, delta = [omega, t] left increment of model_from_scene
-  double r = 0;
+  double r = 0;  // point-to-plane residual n·(T p − m)
+  std::uint32_t match = std::numeric_limits<std::uint32_t>::max();  // the last nearest model point
   bool valid = false;
 };
 
@@ -108,7 +255,7 @@ class Solver {
     Evaluation ev;
     ev.scale = robust_scale();
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks_), [&](const auto& range) {
-      for (std::size_t c = range.begin(); c != range.end(); ++c) sums_[c] = reduce(c, ev.scale);
+      for (std::size_t c = range.begin(); c != range.end(); ++c) sums_[c] = reduce(c, ev.scale, model_from_scene);
     });
     for (const Sums& s : sums_) ev.sums.add(s);
     return ev;
@@ -116,20 +263,19 @@ class Solver {
 
  private:
   void match(const Pose& T) {
-    const PointModel& m = index_.model();
+    const std::span<const Eigen::Vector4f> mp = index_.packed_points(), mn = index_.packed_normals();
     const double max_d2 = opt_.max_correspondence_m * opt_.max_correspondence_m;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks_), [&](const auto& range) {
       for (std::size_t c = range.begin(); c != range.end(); ++c)
         for (std::size_t i = c * kChunk; i < std::min(scene_.size(), (c + 1) * kChunk); ++i) {
           const Eigen::Vector3d q = T * scene_[i];
-          const auto [j, d2] = index_.nearest(q);
           Pair& p = pairs_[i];
+          const auto [j, d2] = index_.nearest_from(q, p.match);
+          p.match = std::uint32_t(j);
           p.valid = d2 <= max_d2;
           if (!p.valid) continue;
-          const Eigen::Vector3d& n = m.normals[j];
-          // r = n·(q − m); under q → q + ω×q + t: dr = (q×n)·ω + n·t.
-          p.r = n.dot(q - m.points[j]);
-          p.J << q.cross(n), n;
+          // The model in float (model frame: ~1e-8 m at 0.1 m), the arithmetic in double.
+          p.r = mn[j].head<3>().cast<double>().dot(q - mp[j].head<3>().cast<double>());
         }
     });
   }
@@ -137,11 +283,11 @@ class Solver {
   double robust_scale() {
     abs_r_.clear();
     for (const Pair& p : pairs_)
-      if (p.valid) abs_r_.push_back(std::abs(p.r));
+      if (p.valid) abs_r_.push_back(float(std::abs(p.r)));
     if (abs_r_.empty()) return opt_.min_scale_m;
     auto mid = abs_r_.begin() + std::ptrdiff_t(abs_r_.size() / 2);
     std::nth_element(abs_r_.begin(), mid, abs_r_.end());
-    return std::max(1.4826 * *mid, opt_.min_scale_m);
+    return std::max(1.4826 * double(*mid), opt_.min_scale_m);
   }
 
   // IRLS weight w = ψ(r)/r and the slope ψ'(r), which the covariance needs.
@@ -163,7 +309,8 @@ class Solver {
     return {1, 1};
   }
 
-  Sums reduce(std::size_t c, double scale) const {
+  Sums reduce(std::size_t c, double scale, const Pose& T) const {
+    const std::span<const Eigen::Vector4f> mn = index_.packed_normals();
     Sums s;
     for (std::size_t i = c * kChunk; i < std::min(scene_.size(), (c + 1) * kChunk); ++i) {
       const Pair& p = pairs_[i];
@@ -176,8 +323,16 @@ class Solver {
       }
       s.dpsi += dpsi;
       if (w == 0) continue;
-      s.H.selfadjointView<Eigen::Lower>().rankUpdate(p.J, w);
-      s.g += (w * p.r) * p.J;
+      // r = n·(q − m); under q → q + ω×q + t: dr = (q×n)·ω + n·t.
+      const Eigen::Vector3d q = T * scene_[i], n = mn[p.match].head<3>().cast<double>();
+      Vector6d J;
+      J << q.cross(n), n;
+      // The lower triangle of w J Jᵀ, column by column (fixed order, unrolled by the compiler).
+      for (int b = 0; b < 6; ++b) {
+        const double wj = w * J[b];
+        for (int a = b; a < 6; ++a) s.H(a, b) += wj * J[a];
+      }
+      s.g += (w * p.r) * J;
       s.w += w;
       s.psi2 += w * w * p.r * p.r;
     }
@@ -191,7 +346,7 @@ class Solver {
   std::vector<Pair> pairs_;
   std::size_t chunks_;
   std::vector<Sums> sums_;
-  std::vector<double> abs_r_;
+  std::vector<float> abs_r_;
 };
 
 // Rotations are scaled by L so that the eigenvalues of all six directions share a unit
@@ -263,9 +418,22 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   Solver solver(index, scene, opt);
   Pose model_from_scene = scene_from_model_initial.inverse();
   IcpResult res;
+  // Coarse to fine: while the increments are large, iterate on every coarse_stride-th point.
+  std::vector<Eigen::Vector3d> coarse_points;
+  if (opt.coarse_stride > 1 && scene.size() >= std::size_t(opt.coarse_stride) * std::size_t(opt.min_correspondences) * 4)
+    for (std::size_t i = 0; i < scene.size(); i += std::size_t(opt.coarse_stride)) coarse_points.push_back(scene[i]);
+  std::optional<Solver> coarse;
+  if (!coarse_points.empty()) coarse.emplace(index, coarse_points, opt);
+  std::optional<Evaluation> last;  // the last full-set evaluation
   for (int it = 0; it < opt.max_iterations; ++it) {
-    const Evaluation ev = solver.evaluate(model_from_scene);
+    const Evaluation ev = (coarse ? *coarse : solver).evaluate(model_from_scene);
+    if (!coarse) last = ev;
     if (ev.sums.pairs < opt.min_correspondences) {
+      if (coarse) {  // too few pairs in the subset: go on with every point
+        coarse.reset();
+        --it;
+        continue;
+      }
       res.scene_from_model = model_from_scene.inverse();
       return res;
     }
@@ -279,6 +447,11 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
     step.translation() = t;
     model_from_scene = step * model_from_scene;
     res.iterations = it + 1;
+    if (coarse) {
+      if ((t.norm() < opt.coarse_until_m && w.norm() * L < opt.coarse_until_m) || 3 * (it + 1) >= opt.max_iterations)
+        coarse.reset();
+      continue;  // convergence is only declared on the full set
+    }
     if (t.norm() < opt.converge_translation_m && w.norm() < opt.converge_rotation_rad) {
       res.converged = true;
       break;
@@ -286,8 +459,10 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   }
   res.scene_from_model = model_from_scene.inverse();
 
-  // Statistics, covariance and degeneracy at the returned pose.
-  const Evaluation ev = solver.evaluate(model_from_scene);
+  // Statistics, covariance and degeneracy. After convergence, those of the last evaluation,
+  // whose pose is one increment below the convergence thresholds from the returned one (the
+  // difference is far below the pose's own sigma); otherwise evaluated at the returned pose.
+  const Evaluation ev = res.converged && last ? *last : solver.evaluate(model_from_scene);
   res.correspondences = ev.sums.pairs;
   res.inliers = ev.sums.inliers;
   res.rmse_m = ev.sums.inliers > 0 ? std::sqrt(ev.sums.inlier_r2 / ev.sums.inliers) : 0;

@@ -6,6 +6,7 @@
 #include "sltwin/core/error.h"
 #include "sltwin/core/rng.h"
 #include "sltwin/pose/model.h"
+#include "sltwin/pose/synthetic.h"
 
 namespace sltwin::pose {
 
@@ -112,6 +113,22 @@ std::vector<Eigen::Vector3d> prepare_scene(std::span<const Eigen::Vector3d> poin
     out.push_back(sum / double(j - i));
     i = j;
   }
+  return out;
+}
+
+}  // namespace sltwin::pose
+
+namespace sltwin::pose {
+
+std::vector<Eigen::Vector3d> synthetic_scan(const mesh::TriangleMesh& m, const Pose& scene_from_model,
+                                            double spacing_m, double noise_m, std::uint64_t seed) {
+  const PointModel surface =
+      visible_from(sample_mesh(m, spacing_m, seed), scene_from_model.inverse() * Eigen::Vector3d::Zero());
+  Rng rng(hash_coords({seed, 77}));
+  std::vector<Eigen::Vector3d> out;
+  out.reserve(surface.points.size());
+  for (const auto& p : surface.points)
+    out.push_back(scene_from_model * p + noise_m * Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()));
   return out;
 }
 

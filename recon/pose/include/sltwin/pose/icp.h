@@ -8,6 +8,7 @@
 // object's axes (a right perturbation of scene_from_model). Rotations in rad, translations in m.
 #pragma once
 #include <Eigen/Core>
+#include <cstddef>
 #include <memory>
 #include <span>
 #include <string>
@@ -21,17 +22,49 @@ namespace sltwin::pose {
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
 
-// A model with its k-d tree, built once and reused for every scene and iteration.
+// How ModelIndex finds the model point nearest to a query.
+enum class NeighbourSearch {
+  kdtree,  // exact: a nanoflann k-d tree
+  // A uniform bucket grid precomputed once per model, with the model point nearest to each
+  // cell's centre as a seed. A query takes the seed (or a given previous match, whichever is
+  // nearer: ICP passes each scene point's match from the last iteration) as an upper bound of
+  // the distance and scans the cells that this ball overlaps. Exact up to float rounding of
+  // the distances (of exactly equal ones, the candidate wins); queries outside the grid use the
+  // k-d tree.
+  // The model is stored sorted by cell.
+  grid,
+};
+
+struct IndexOptions {
+  NeighbourSearch search = NeighbourSearch::grid;
+  double grid_margin_m = 0.02;  // the grid covers the model's bounding box grown by this
+  double cell_m = 0;            // grid cell edge; 0 = 1.5 x the mean point spacing
+  std::size_t max_cells = std::size_t(1) << 23;  // cells grow until the grid fits (32 MiB)
+  void check() const;           // throws InputError naming the bad field
+};
+
+// A model with its search structures, built once and reused for every scene and iteration.
 class ModelIndex {
  public:
-  explicit ModelIndex(PointModel model);
+  explicit ModelIndex(PointModel model, const IndexOptions& options = {});
   ~ModelIndex();
   ModelIndex(ModelIndex&&) noexcept;
   ModelIndex& operator=(ModelIndex&&) noexcept;
 
+  // The model as indexed (NeighbourSearch::grid sorts its points by cell); indices refer to it.
   const PointModel& model() const;
   // Index of the model point nearest to p (model frame) and its squared distance.
   std::pair<std::size_t, double> nearest(const Eigen::Vector3d& p) const;
+  // The same, with model point `start` as the first candidate (NeighbourSearch::grid; an
+  // out-of-range start means none). The result depends on the start only through exact ties.
+  std::pair<std::size_t, double> nearest_from(const Eigen::Vector3d& p, std::size_t start) const;
+  // The same by the k-d tree, whatever the search option.
+  std::pair<std::size_t, double> nearest_exact(const Eigen::Vector3d& p) const;
+  const IndexOptions& options() const;
+  // Float copies (x, y, z, 0) of model().points and model().normals, for the ICP kernels.
+  std::span<const Eigen::Vector4f> packed_points() const;
+  std::span<const Eigen::Vector4f> packed_normals() const;
+  double cell_m() const;  // the grid's cell edge (0 without a grid)
 
  private:
   struct Impl;
@@ -56,6 +89,13 @@ struct IcpOptions {
   // below this fraction of the largest.
   double degenerate_ratio = 1e-3;
   int min_correspondences = 12;
+  // Coarse to fine: iterate on every coarse_stride-th scene point (1 = off) until both the
+  // translation and the rotation (times the model radius) of an increment fall below
+  // coarse_until_m, or for at most a third of max_iterations; then on all points, where
+  // convergence is declared. Scenes with fewer than 4·stride·min_correspondences points skip
+  // the coarse phase.
+  int coarse_stride = 8;
+  double coarse_until_m = 5e-6;
   void check() const;  // throws InputError naming the bad field
 };
 
@@ -66,6 +106,8 @@ struct WeakDirection {
   double relative_eigenvalue;  // its curvature / the largest eigenvalue
 };
 
+// After convergence the statistics below come from the last iteration's evaluation, one
+// increment (below the convergence thresholds) away from scene_from_model.
 struct IcpResult {
   Pose scene_from_model = Pose::Identity();
   bool converged = false;
