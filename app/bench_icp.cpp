@@ -104,9 +104,10 @@ nlohmann::json bench_icp(int threads, int repeats) {
               {"runs", int(ms.size())}};
     }
   };
-  auto run_ours = [&](const pose::ModelIndex& index, pose::RobustKernel kernel) {
+  auto run_ours = [&](const pose::ModelIndex& index, pose::RobustKernel kernel, bool correlation = true) {
     pose::IcpOptions o = io;
     o.kernel = kernel;
+    o.correlated_residuals = correlation;
     pose::refine_pose(index, scene, starts[0], o);  // warm-up
     Runs r;
     for (const Pose& s : starts) {
@@ -123,6 +124,7 @@ nlohmann::json bench_icp(int threads, int repeats) {
   };
   const Runs ours = run_ours(grid, pose::RobustKernel::tukey);
   const Runs ours_plain = run_ours(grid, pose::RobustKernel::none);
+  const Runs ours_nocorr = run_ours(grid, pose::RobustKernel::tukey, false);
   const Runs ours_kd = run_ours(kdtree, pose::RobustKernel::tukey);
   Runs pcl;
   pcl_icp.refine(scene, starts[0], po);  // warm-up
@@ -149,11 +151,13 @@ nlohmann::json bench_icp(int threads, int repeats) {
   j["speedup_vs_pcl"] = median_of(pcl.ms) / median_of(ours.ms);
   j["sltwin"] = ours.summary();
   j["sltwin_no_kernel"] = ours_plain.summary();
+  j["sltwin_without_correlation_inflation"] = ours_nocorr.summary();
   j["sltwin_kdtree"] = ours_kd.summary();
   j["pcl"] = pcl.summary();
   j["note"] = "ms exclude the per-model precomputation (precompute_ms: our grid or k-d tree, PCL's target cloud and "
               "k-d tree, passed to it with setSearchMethodTarget) and include every iteration and, for sltwin, "
-              "the final covariance and degeneracy analysis";
+              "the final covariance (with its residual-correlation inflation, whose cost the "
+              "sltwin_without_correlation_inflation run shows) and degeneracy analysis";
   return j;
 }
 

@@ -33,7 +33,7 @@ if(SLTWIN_WITH_SIM)
   sltwin_test(test_calibration_loop LABEL integration SOURCES integration/test_calibration_loop.cpp
     LIBS sltwin::sim sltwin::calib sltwin::scenes)
   sltwin_test(test_localize LABEL integration SOURCES integration/test_localize.cpp
-    LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::pose)
+    LIBS sltwin::sim sltwin::scenes sltwin::recon sltwin::pose sltwin::pose_pcl)
   sltwin_test(test_cli LABEL integration SOURCES integration/test_cli.cpp LIBS sltwin::sim sltwin::scenes)
   target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_cli sltwin)

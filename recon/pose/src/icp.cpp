@@ -209,6 +209,7 @@ void IcpOptions::check() const {
   if (min_correspondences < 6) bad("min_correspondences", "must be >= 6");
   if (coarse_stride < 1) bad("coarse_stride", "must be >= 1 (1 = no coarse phase)");
   if (!(coarse_until_m > 0)) bad("coarse_until_m", "must be > 0");
+  if (!(anneal_factor >= 0)) bad("anneal_factor", "must be >= 0 (0 = off)");
 }
 
 namespace {
@@ -250,15 +251,77 @@ class Solver {
       : index_(index), scene_(scene), opt_(o), pairs_(scene.size()),
         chunks_((scene.size() + kChunk - 1) / kChunk), sums_(chunks_) {}
 
-  Evaluation evaluate(const Pose& model_from_scene) {
+  // scale_floor_m: the robust scale is held at least this large (see refine_pose).
+  Evaluation evaluate(const Pose& model_from_scene, double scale_floor_m = 0) {
     match(model_from_scene);
     Evaluation ev;
-    ev.scale = robust_scale();
+    ev.scale = std::max(robust_scale(), scale_floor_m);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks_), [&](const auto& range) {
       for (std::size_t c = range.begin(); c != range.end(); ++c) sums_[c] = reduce(c, ev.scale, model_from_scene);
     });
     for (const Sums& s : sums_) ev.sums.add(s);
     return ev;
+  }
+
+  // Variance inflation for residuals correlated between neighbouring scene points (a
+  // spatial HAC estimate, truncated at radius R): kappa = 1 + sum_c sum_{j in N(c)} psi_c psi_j
+  // / sum_c psi_c^2, psi = w r, over at most kMaxCentres centres (every k-th point with a
+  // nonzero weight) and their neighbours among all weighted points. With the Jacobian nearly
+  // constant over R (R is a few point spacings, the object much larger), Var(g) grows by kappa
+  // and so does the covariance. R <= 0: auto, 1.5 x the centres' median nearest-neighbour
+  // distance. Held at >= 1 (conservative); deterministic.
+  std::pair<double, double> correlation_inflation(double R, double scale) const {
+    constexpr std::size_t kMaxCentres = 1000;
+    std::vector<Eigen::Vector3d> pts;
+    std::vector<double> psi;
+    for (std::size_t i = 0; i < scene_.size(); ++i) {
+      const Pair& p = pairs_[i];
+      if (!p.valid) continue;
+      const double w = weight(p.r, scale).first;
+      if (w == 0) continue;
+      pts.push_back(scene_[i]);
+      psi.push_back(w * p.r);
+    }
+    if (pts.size() < 16) return {1.0, 0.0};
+    Cloud cloud{&pts};
+    Tree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(32));  // few queries: a cheap build
+    const std::size_t step = std::max<std::size_t>(1, pts.size() / kMaxCentres);
+    std::vector<std::size_t> centres;
+    for (std::size_t i = 0; i < pts.size(); i += step) centres.push_back(i);
+    if (!(R > 0)) {
+      std::vector<double> nn;
+      std::uint32_t idx[2];
+      double d2[2];
+      for (std::size_t c : centres)
+        if (tree.knnSearch(pts[c].data(), 2, idx, d2) == 2) nn.push_back(std::sqrt(d2[1]));
+      if (nn.empty()) return {1.0, 0.0};
+      std::nth_element(nn.begin(), nn.begin() + std::ptrdiff_t(nn.size() / 2), nn.end());
+      R = 1.5 * nn[nn.size() / 2];
+    }
+    // Fixed chunks of centres, summed in order: deterministic for any thread count.
+    const std::size_t nchunks = (centres.size() + kChunk - 1) / kChunk;
+    std::vector<std::pair<double, double>> part(nchunks);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nchunks), [&](const auto& range) {
+      std::vector<std::pair<std::uint32_t, double>> found;  // nanoflann 1.4: (index, squared distance)
+      for (std::size_t k = range.begin(); k != range.end(); ++k) {
+        double cross = 0, self = 0;
+        for (std::size_t ci = k * kChunk; ci < std::min(centres.size(), (k + 1) * kChunk); ++ci) {
+          const std::size_t c = centres[ci];
+          found.clear();
+          tree.radiusSearch(pts[c].data(), R * R, found, nanoflann::SearchParams(32, 0, true));
+          for (const auto& f : found)
+            if (f.first != c) cross += psi[c] * psi[f.first];
+          self += psi[c] * psi[c];
+        }
+        part[k] = {cross, self};
+      }
+    });
+    double cross = 0, self = 0;
+    for (const auto& [a, b] : part) {
+      cross += a;
+      self += b;
+    }
+    return {self > 0 ? std::max(1.0, 1.0 + cross / self) : 1.0, R};
   }
 
  private:
@@ -425,8 +488,13 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   std::optional<Solver> coarse;
   if (!coarse_points.empty()) coarse.emplace(index, coarse_points, opt);
   std::optional<Evaluation> last;  // the last full-set evaluation
+  // While the pose still moves, residuals carry its error as well as the noise: the robust
+  // scale is held at no less than anneal_factor times the last increment (its translation
+  // plus its rotation times the model radius), so that a redescending kernel cannot drop a
+  // whole face that is still far off and stall the fit; at convergence it is the data's.
+  double floor_m = 0;
   for (int it = 0; it < opt.max_iterations; ++it) {
-    const Evaluation ev = (coarse ? *coarse : solver).evaluate(model_from_scene);
+    const Evaluation ev = (coarse ? *coarse : solver).evaluate(model_from_scene, floor_m);
     if (!coarse) last = ev;
     if (ev.sums.pairs < opt.min_correspondences) {
       if (coarse) {  // too few pairs in the subset: go on with every point
@@ -447,6 +515,7 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
     step.translation() = t;
     model_from_scene = step * model_from_scene;
     res.iterations = it + 1;
+    floor_m = opt.anneal_factor * (t.norm() + w.norm() * L);
     if (coarse) {
       if ((t.norm() < opt.coarse_until_m && w.norm() * L < opt.coarse_until_m) || 3 * (it + 1) >= opt.max_iterations)
         coarse.reset();
@@ -477,6 +546,12 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   res.rotation_scale_m = L;
   res.eigenvalues = s.eig.eigenvalues();
   res.covariance = res.sigma_m * res.sigma_m * s.pseudo_inverse(opt.degenerate_ratio);
+  if (opt.correlated_residuals) {
+    const auto [kappa, R] = solver.correlation_inflation(opt.correlation_radius_m, ev.scale);
+    res.correlation_inflation = kappa;
+    res.correlation_radius_m = R;
+    res.covariance *= kappa;
+  }
   res.weak_directions = weak_directions(s, opt.degenerate_ratio);
   if (ev.sums.pairs < opt.min_correspondences) res.converged = false;
   return res;

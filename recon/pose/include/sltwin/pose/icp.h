@@ -94,6 +94,16 @@ struct IcpOptions {
   // coarse_until_m, or for at most a third of max_iterations; then on all points, where
   // convergence is declared. Scenes with fewer than 4·stride·min_correspondences points skip
   // the coarse phase.
+  // Scale annealing: the kernel's scale is at least anneal_factor × the last increment
+  // (translation + rotation × model radius), so that while the pose still moves a
+  // redescending kernel keeps the points of a face that is still far off (0 = off).
+  double anneal_factor = 3;
+  // Residuals of neighbouring scene points are correlated (stereo matching windows, rectifying
+  // interpolation, median filters, voxel averaging), which sigma²H⁻¹ ignores. With this on the
+  // covariance is inflated by a spatial HAC factor measured on the residuals within
+  // correlation_radius_m (<= 0: 1.5 x the median point spacing); see IcpResult.
+  bool correlated_residuals = true;
+  double correlation_radius_m = 0;
   int coarse_stride = 8;
   double coarse_until_m = 5e-6;
   void check() const;  // throws InputError naming the bad field
@@ -117,9 +127,15 @@ struct IcpResult {
   double rmse_m = 0;        // point-to-plane RMS over the inliers
   double sigma_m = 0;       // residual standard deviation used in the covariance
   Matrix6d information = Matrix6d::Zero();  // H = Σ w J Jᵀ in xi's units
-  // sigma² H⁻¹ in xi's units. Weak directions are left out (pseudo-inverse over the
-  // well-constrained subspace): their variance is unbounded and they are listed instead.
+  // sigma² H⁻¹ in xi's units, times correlation_inflation. Weak directions are left out
+  // (pseudo-inverse over the well-constrained subspace): their variance is unbounded and they
+  // are listed instead. It covers errors that vary from capture to capture; static errors
+  // (frozen speckle, calibration) are not in it.
   Matrix6d covariance = Matrix6d::Zero();
+  // kappa = 1 + sum psi_i psi_j / sum psi_i² over neighbour pairs within correlation_radius_m
+  // (1 when off or uncorrelated; held >= 1).
+  double correlation_inflation = 1;
+  double correlation_radius_m = 0;
   // Rotations are scaled by L (the model's bounding radius) so that all six eigenvalues are in
   // m⁻²·(weight) and comparable: eigenvalues of diag(1/L,1/L,1/L,1,1,1)·H·diag(...), ascending.
   double rotation_scale_m = 0;
