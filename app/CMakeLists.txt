@@ -1,4 +1,4 @@
-add_executable(sltwin main.cpp bench.cpp bench_icp.cpp calibrate.cpp localize.cpp)
+add_executable(sltwin main.cpp bench.cpp bench_icp.cpp calibrate.cpp localize.cpp track.cpp)
 target_link_libraries(sltwin PRIVATE sltwin::core sltwin::calib sltwin::recon sltwin::eval sltwin::pose sltwin::pose_pcl sltwin::mesh CLI11::CLI11 TBB::tbb)
 if(SLTWIN_WITH_SIM)
   target_link_libraries(sltwin PRIVATE sltwin::sim sltwin::scenes)

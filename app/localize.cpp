@@ -16,48 +16,38 @@ namespace fs = std::filesystem;
 
 namespace sltwin::app {
 
-nlohmann::json run_localize(const LocalizeArgs& a) {
-  if (!(a.spacing_mm > 0 && a.voxel_mm >= 0 && a.crop_margin_mm >= 0 && a.max_distance_mm > 0))
-    throw InputError("<options>", "spacing/voxel/margin/max-distance", "must be positive (voxel and margin may be 0)");
-  const fs::path cloud = fs::path(a.recon) / "cloud.ply";
-  if (!fs::exists(cloud)) throw InputError(a.recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
-  if (!fs::exists(a.model)) throw InputError(a.model, "model", "file does not exist");
-  if (!fs::exists(a.init)) throw InputError(a.init, "init", "file does not exist");
-  const nlohmann::json ij = read_json(a.init);
+Pose read_initial_pose(const std::string& file) {
+  if (!fs::exists(file)) throw InputError(file, "init", "file does not exist");
+  const nlohmann::json ij = read_json(file);
   const nlohmann::json& m = ij.is_object() ? ij.value("scene_from_model", nlohmann::json()) : ij;
-  if (!m.is_array() || m.size() != 4) throw InputError(a.init, "scene_from_model", "expected a 4x4 matrix (rows)");
-  Pose init;
+  if (!m.is_array() || m.size() != 4) throw InputError(file, "scene_from_model", "expected a 4x4 matrix (rows)");
   try {
-    init = pose_from_json(m);
+    return pose_from_json(m);
   } catch (const std::exception& e) {
-    throw InputError(a.init, "scene_from_model", std::string("not a 4x4 matrix of numbers: ") + e.what());
+    throw InputError(file, "scene_from_model", std::string("not a 4x4 matrix of numbers: ") + e.what());
   }
-  pose::IcpOptions io;
-  io.max_correspondence_m = a.max_distance_mm * 1e-3;
-  if (a.kernel == "tukey") io.kernel = pose::RobustKernel::tukey;
-  else if (a.kernel == "huber") io.kernel = pose::RobustKernel::huber;
-  else if (a.kernel == "none") io.kernel = pose::RobustKernel::none;
-  else throw InputError("<options>", "kernel", "expected tukey, huber or none");
-  std::unique_ptr<tbb::global_control> limit;
-  if (a.threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, a.threads);
+}
 
-  const std::vector<PlyVertex> v = read_ply_organized(cloud);
-  std::vector<Eigen::Vector3d> pts;
-  std::vector<float> scores;
-  for (const auto& p : v)
+pose::RobustKernel parse_kernel(const std::string& k) {
+  if (k == "tukey") return pose::RobustKernel::tukey;
+  if (k == "huber") return pose::RobustKernel::huber;
+  if (k == "none") return pose::RobustKernel::none;
+  throw InputError("<options>", "kernel", "expected tukey, huber or none");
+}
+
+SceneCloud read_recon_cloud(const std::string& recon) {
+  const fs::path cloud = fs::path(recon) / "cloud.ply";
+  if (!fs::exists(cloud)) throw InputError(recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
+  SceneCloud c;
+  for (const auto& p : read_ply_organized(cloud))
     if (p.valid && std::isfinite(p.z)) {
-      pts.emplace_back(p.x, p.y, p.z);
-      scores.push_back(p.score);
+      c.points.emplace_back(p.x, p.y, p.z);
+      c.scores.push_back(p.score);
     }
-  // The model seen from the predicted camera position: back faces never match.
-  const pose::PointModel full = pose::sample_mesh(mesh::load_gltf(a.model), a.spacing_mm * 1e-3, 1);
-  const pose::ModelIndex index(pose::visible_from(full, init.inverse().translation()));
-  pose::SceneOptions so;
-  so.voxel_m = a.voxel_mm * 1e-3;
-  so.crop_margin_m = a.crop_margin_mm * 1e-3;
-  so.min_score = a.min_score;
-  const std::vector<Eigen::Vector3d> scene = pose::prepare_scene(pts, scores, index.model(), init, so);
-  const pose::IcpResult r = pose::refine_pose(index, scene, init, io);
+  return c;
+}
+
+nlohmann::json covariance_json(const pose::IcpResult& r) {
   nlohmann::json cov = nlohmann::json::array(), weak = nlohmann::json::array();
   for (int i = 0; i < 6; ++i) {
     nlohmann::json row = nlohmann::json::array();
@@ -67,7 +57,41 @@ nlohmann::json run_localize(const LocalizeArgs& a) {
   for (const auto& w : r.weak_directions)
     weak.push_back({{"description", w.description}, {"relative_eigenvalue", w.relative_eigenvalue},
                     {"direction_scaled", {w.direction(0), w.direction(1), w.direction(2), w.direction(3), w.direction(4), w.direction(5)}}});
-  const nlohmann::json out = {
+  return {{"covariance", cov},
+          {"covariance_order", "rx ry rz (rad, about the object's axes) tx ty tz (m, along them); "
+                               "true = estimate * exp(xi)"},
+          {"correlation_inflation", r.correlation_inflation},
+          {"correlation_radius_m", r.correlation_radius_m},
+          {"sigma_rotation_mrad", {1e3 * std::sqrt(r.covariance(0, 0)), 1e3 * std::sqrt(r.covariance(1, 1)), 1e3 * std::sqrt(r.covariance(2, 2))}},
+          {"sigma_translation_um", {1e6 * std::sqrt(r.covariance(3, 3)), 1e6 * std::sqrt(r.covariance(4, 4)), 1e6 * std::sqrt(r.covariance(5, 5))}},
+          {"eigenvalues_scaled", {r.eigenvalues(0), r.eigenvalues(1), r.eigenvalues(2), r.eigenvalues(3), r.eigenvalues(4), r.eigenvalues(5)}},
+          {"rotation_scale_m", r.rotation_scale_m},
+          {"weak_directions", weak}};
+}
+
+nlohmann::json run_localize(const LocalizeArgs& a) {
+  if (!(a.spacing_mm > 0 && a.voxel_mm >= 0 && a.crop_margin_mm >= 0 && a.max_distance_mm > 0))
+    throw InputError("<options>", "spacing/voxel/margin/max-distance", "must be positive (voxel and margin may be 0)");
+  if (!fs::exists(fs::path(a.recon) / "cloud.ply")) throw InputError(a.recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
+  if (!fs::exists(a.model)) throw InputError(a.model, "model", "file does not exist");
+  const Pose init = read_initial_pose(a.init);
+  pose::IcpOptions io;
+  io.max_correspondence_m = a.max_distance_mm * 1e-3;
+  io.kernel = parse_kernel(a.kernel);
+  std::unique_ptr<tbb::global_control> limit;
+  if (a.threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, a.threads);
+
+  const SceneCloud cloud = read_recon_cloud(a.recon);
+  // The model seen from the predicted camera position: back faces never match.
+  const pose::PointModel full = pose::sample_mesh(mesh::load_gltf(a.model), a.spacing_mm * 1e-3, 1);
+  const pose::ModelIndex index(pose::visible_from(full, init.inverse().translation()));
+  pose::SceneOptions so;
+  so.voxel_m = a.voxel_mm * 1e-3;
+  so.crop_margin_m = a.crop_margin_mm * 1e-3;
+  so.min_score = a.min_score;
+  const std::vector<Eigen::Vector3d> scene = pose::prepare_scene(cloud.points, cloud.scores, index.model(), init, so);
+  const pose::IcpResult r = pose::refine_pose(index, scene, init, io);
+  nlohmann::json out = {
       {"scene_from_model", pose_to_json(r.scene_from_model)},
       {"frame", "left camera (the reconstruction's frame); scene_from_model is the object's pose"},
       {"converged", r.converged},
@@ -77,18 +101,11 @@ nlohmann::json run_localize(const LocalizeArgs& a) {
       {"inliers", r.inliers},
       {"rmse_m", r.rmse_m},
       {"sigma_m", r.sigma_m},
-      {"covariance", cov},
-      {"covariance_order", "rx ry rz (rad, about the object's axes) tx ty tz (m, along them); "
-                           "true = estimate * exp(xi)"},
-      {"sigma_rotation_mrad", {1e3 * std::sqrt(r.covariance(0, 0)), 1e3 * std::sqrt(r.covariance(1, 1)), 1e3 * std::sqrt(r.covariance(2, 2))}},
-      {"sigma_translation_um", {1e6 * std::sqrt(r.covariance(3, 3)), 1e6 * std::sqrt(r.covariance(4, 4)), 1e6 * std::sqrt(r.covariance(5, 5))}},
-      {"eigenvalues_scaled", {r.eigenvalues(0), r.eigenvalues(1), r.eigenvalues(2), r.eigenvalues(3), r.eigenvalues(4), r.eigenvalues(5)}},
-      {"rotation_scale_m", r.rotation_scale_m},
-      {"weak_directions", weak},
       {"inputs", {{"recon", fs::absolute(a.recon).string()}, {"model", fs::absolute(a.model).string()},
                   {"init", fs::absolute(a.init).string()}, {"spacing_mm", a.spacing_mm}, {"voxel_mm", a.voxel_mm},
                   {"crop_margin_mm", a.crop_margin_mm}, {"max_distance_mm", a.max_distance_mm},
                   {"min_score", a.min_score}, {"kernel", a.kernel}}}};
+  out.update(covariance_json(r));
   write_json(a.out, out);
   return out;
 }

@@ -3,8 +3,23 @@
 #include <string>
 
 #include <nlohmann/json.hpp>
+#include <vector>
+
+#include "sltwin/core/transform.h"
+#include "sltwin/pose/icp.h"
+#include "sltwin/pose/model.h"
 
 namespace sltwin::app {
+
+// Shared by `localize` and `track`; each throws InputError naming the file or field.
+Pose read_initial_pose(const std::string& file);  // {"scene_from_model": 4x4} or a bare 4x4
+pose::RobustKernel parse_kernel(const std::string& name);
+struct SceneCloud {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<float> scores;
+};
+SceneCloud read_recon_cloud(const std::string& recon_dir);  // RECON/cloud.ply, valid points
+nlohmann::json covariance_json(const pose::IcpResult& r);     // the pose.json fields of a fit
 
 struct LocalizeArgs {
   std::string recon;  // reconstruction directory (cloud.ply)

@@ -14,6 +14,7 @@
 #include "bench.h"
 #include "calibrate.h"
 #include "localize.h"
+#include "track.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
@@ -196,6 +197,27 @@ int main(int argc, char** argv) {
   loc->add_option("--min-score", la.min_score, "drop points with a lower ZNCC score")->capture_default_str();
   loc->add_option("--kernel", la.kernel, "robust kernel: tukey | huber | none")->capture_default_str();
   loc->add_option("--threads", la.threads, "worker threads (0 = all); the result does not depend on it");
+
+  app::TrackArgs ta;
+  auto* trk = app.add_subcommand("track", "follow a known object through a sequence of stacks or reconstructions");
+  trk->add_option("inputs", ta.inputs, "Stack directories (reconstructed on the fly) or reconstruction directories, in time order")
+      ->required();
+  trk->add_option("--model", ta.model, "object mesh, glTF 2.0 in metres")->required();
+  trk->add_option("--init", ta.init, "initial scene_from_model of the first frame (JSON 4x4, left-camera frame)")->required();
+  trk->add_option("--out", ta.out, "track.csv to write (track.json, the summary, goes beside it)")->required();
+  trk->add_option("--calib", ta.calib, "calibration for stacks (default STACK/calib.yaml)");
+  trk->add_option("--truth-object", ta.truth_object, "object name in rendered truth to compare with (default: the first)");
+  trk->add_flag("--constant-velocity,!--hold", ta.constant_velocity, "predict with the last velocity (default) or hold the last pose");
+  trk->add_option("--spacing-mm", ta.spacing_mm, "model sampling spacing")->capture_default_str();
+  trk->add_option("--voxel-mm", ta.voxel_mm, "scene voxel size (0 keeps every point)")->capture_default_str();
+  trk->add_option("--margin-mm", ta.crop_margin_mm, "crop margin beyond the model's bounding sphere")->capture_default_str();
+  trk->add_option("--max-distance-mm", ta.max_distance_mm, "largest correspondence distance")->capture_default_str();
+  trk->add_option("--max-rmse-mm", ta.max_rmse_mm, "gate: largest accepted point-to-plane RMSE")->capture_default_str();
+  trk->add_option("--min-inliers", ta.min_inliers, "gate: fewest accepted inliers")->capture_default_str();
+  trk->add_option("--min-inlier-fraction", ta.min_inlier_fraction, "gate: fewest inliers per cropped scene point")->capture_default_str();
+  trk->add_option("--min-score", ta.min_score, "drop points with a lower ZNCC score")->capture_default_str();
+  trk->add_option("--kernel", ta.kernel, "robust kernel: tukey | huber | none")->capture_default_str();
+  trk->add_option("--threads", ta.threads, "worker threads (0 = all); the result does not depend on it");
 
   auto* bench = app.add_subcommand("bench", "benchmarks (JSON output)");
   auto* bench_recon = bench->add_subcommand("recon", "time the reconstruction pipeline on a stack");
@@ -411,6 +433,16 @@ int main(int argc, char** argv) {
                          p["true_calibration"]["bias_percent"].get<double>());
       }
       return 0;
+    }
+    if (trk->parsed()) {
+      const nlohmann::json r = app::run_track(ta);
+      std::fprintf(stderr, "tracked %d, reinitialized %d, lost %d of %zu frames -> %s\n", r["tracked"].get<int>(),
+                   r["reinitialized"].get<int>(), r["lost"].get<int>(), r["frames"].get<std::size_t>(), ta.out.c_str());
+      if (r.contains("error_vs_truth"))
+        std::fprintf(stderr, "  against the rendered truth: rms %.1f um, %.3f mrad (max %.1f um, %.3f mrad)\n",
+                     r["error_vs_truth"]["rms_translation_um"].get<double>(), r["error_vs_truth"]["rms_rotation_mrad"].get<double>(),
+                     r["error_vs_truth"]["max_translation_um"].get<double>(), r["error_vs_truth"]["max_rotation_mrad"].get<double>());
+      return r["lost"].get<int>() > 0 ? 3 : 0;
     }
     if (loc->parsed()) {
       const nlohmann::json r = app::run_localize(la);

@@ -13,6 +13,8 @@
 #include "sltwin/pose/icp.h"
 #include "sltwin/pose/model.h"
 #include "sltwin/pose/synthetic.h"
+#include "sltwin/pose/track.h"
+#include "sltwin/core/error.h"
 
 using namespace sltwin;
 using namespace sltwin::pose;
@@ -280,4 +282,99 @@ TEST_CASE("the robust kernel rejects 20 % outliers") {
   std::printf("[pose] 20%% outliers: translation error %.2f um robust, %.2f um without kernel\n",
               xi.tail<3>().norm() * 1e6, xi_plain.tail<3>().norm() * 1e6);
   CHECK(xi_plain.tail<3>().norm() > 3e-4);  // the kernel is what removes the bias
+}
+
+TEST_CASE("tracking: an approach with constant velocity, a dropout, and re-initialization") {
+  // The cube approaches from 1.3 m to 0.5 m at 0.2 m/s while turning at 0.05 rad/s, seen
+  // every 0.25 s; frame 6 has no points (the object left the view), frame 7 is back.
+  Rng rng(21);
+  const Pose start = pose_seen_from(kCorner, 1.3, rng);
+  const Eigen::Vector3d v(0.0, 0.0, -0.2), spin = 0.05 * Eigen::Vector3d(0.3, 1, 0.2).normalized();
+  auto truth_at = [&](double t) {
+    Pose p = start;
+    p.translation() += v * t;
+    p.linear() = Eigen::AngleAxisd(spin.norm() * t, spin.normalized()).toRotationMatrix() * start.linear();
+    return p;
+  };
+  TrackOptions to;
+  to.scene.voxel_m = 2e-3;
+  Tracker hold(sample_mesh(cube(), 1.5e-3, 1), start, [&] {
+    TrackOptions o = to;
+    o.constant_velocity = false;
+    return o;
+  }());
+  Tracker cv(sample_mesh(cube(), 1.5e-3, 1), start, to);
+  const double dt = 0.25;
+  int cv_tracked = 0, hold_first_attempt = 0;
+  for (int k = 0; k < 16; ++k) {
+    const double t = k * dt;
+    const Pose truth = truth_at(t);
+    const std::vector<Eigen::Vector3d> pts = k == 6 ? std::vector<Eigen::Vector3d>{} : observe(cube(), truth, 100 + k);
+    const TrackFrame a = cv.update(pts, {}, t);
+    const TrackFrame b = hold.update(pts, {}, t);
+    INFO("frame " << k << ": " << to_string(a.status) << " " << a.reason);
+    if (k == 6) {
+      CHECK(a.status == TrackStatus::lost);
+      CHECK(b.status == TrackStatus::lost);
+      continue;
+    }
+    REQUIRE(a.status != TrackStatus::lost);
+    cv_tracked += a.status == TrackStatus::tracked;
+    hold_first_attempt += b.attempts == 1 && b.status != TrackStatus::lost;
+    const Vector6d e = error_xi(a.scene_from_model, truth);
+    CHECK(e.tail<3>().norm() < 20e-6);
+    CHECK(e.head<3>().norm() < 0.5e-3);
+    // With a velocity the prediction lands far closer than holding the last pose (50 mm per
+    // step): from frame 2 on, and across the dropout, within 1 mm of the truth.
+    if (k >= 2) CHECK((a.predicted.translation() - truth.translation()).norm() < 1e-3);
+  }
+  CHECK(cv_tracked >= 14);  // all but the dropout and frame 1 (no velocity yet: re-initialized)
+  // Holding the pose, the 50 mm steps are beyond the 10 mm correspondence distance: the
+  // prediction fails and the widened re-initialization has to catch it, or the frame is lost.
+  CHECK(hold_first_attempt < 5);
+  CHECK_THROWS_AS(cv.update({}, {}, 0.0), InputError);  // time going backwards
+}
+
+TEST_CASE("the bucket-grid search finds the k-d tree's nearest point") {
+  Rng rng(8);
+  const PointModel m = sample_mesh(cube(), 1.7e-3, 4);
+  IndexOptions kd;
+  kd.search = NeighbourSearch::kdtree;
+  const ModelIndex grid(m), tree(m, kd);
+  int differ = 0, queries = 0;
+  double worst_excess = 0;
+  // Queries near the surface (what ICP asks), far from it, outside the grid, and with a
+  // random warm start.
+  for (int i = 0; i < 20000; ++i) {
+    const double r = i % 4 == 0 ? 0.2 : i % 4 == 1 ? 0.06 : 0.052;
+    const Eigen::Vector3d q = r * Eigen::Vector3d(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2;
+    const auto a = tree.nearest(q);
+    const auto b = i % 2 ? grid.nearest(q) : grid.nearest_from(q, std::size_t(rng.uniform() * double(m.points.size())));
+    ++queries;
+    // Indices refer to each index's own model order: compare the points.
+    if ((tree.model().points[a.first] - grid.model().points[b.first]).norm() > 0) {
+      ++differ;
+      worst_excess = std::max(worst_excess, std::sqrt(b.second) - std::sqrt(a.second));
+    }
+  }
+  std::printf("[pose] grid vs k-d tree: %d of %d nearest points differ (worst excess %.2e m)\n", differ, queries, worst_excess);
+  // Only exact float ties may differ, and then by float rounding of the distance.
+  CHECK(differ <= 2);
+  CHECK(worst_excess < 1e-8);
+}
+
+TEST_CASE("the coarse warm-up reaches the same optimum as iterating on every point") {
+  Rng rng(9);
+  const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+  const auto pts = observe(cube(), truth, 55);
+  const Pose init = perturbed(truth, 4e-3, 0.05, rng);
+  IcpOptions plain;
+  plain.coarse_stride = 1;
+  plain.kernel = RobustKernel::tukey;  // with stride 1 the warm-up still runs Huber first
+  const IcpResult a = refine_pose(cube_index(), pts, init, plain);
+  const IcpResult b = refine_pose(cube_index(), pts, init, IcpOptions{});
+  REQUIRE(a.converged);
+  REQUIRE(b.converged);
+  CHECK((a.scene_from_model.translation() - b.scene_from_model.translation()).norm() < 1e-7);
+  CHECK(Eigen::AngleAxisd((a.scene_from_model.inverse() * b.scene_from_model).linear()).angle() < 1e-6);
 }

@@ -209,7 +209,6 @@ void IcpOptions::check() const {
   if (min_correspondences < 6) bad("min_correspondences", "must be >= 6");
   if (coarse_stride < 1) bad("coarse_stride", "must be >= 1 (1 = no coarse phase)");
   if (!(coarse_until_m > 0)) bad("coarse_until_m", "must be > 0");
-  if (!(anneal_factor >= 0)) bad("anneal_factor", "must be >= 0 (0 = off)");
 }
 
 namespace {
@@ -481,24 +480,26 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   Solver solver(index, scene, opt);
   Pose model_from_scene = scene_from_model_initial.inverse();
   IcpResult res;
-  // Coarse to fine: while the increments are large, iterate on every coarse_stride-th point.
+  // Warm-up while the increments are large: on every coarse_stride-th point when the scene is
+  // large enough, and with Huber's kernel in place of Tukey's. A redescending kernel started
+  // millimetres off can drop a whole face whose residuals are still large and stall in a
+  // sliding direction; Huber's keeps every point pulling. The fine phase uses the chosen
+  // kernel on all points and alone declares convergence.
+  IcpOptions warm_opt = opt;
+  if (warm_opt.kernel == RobustKernel::tukey) warm_opt.kernel = RobustKernel::huber;
   std::vector<Eigen::Vector3d> coarse_points;
   if (opt.coarse_stride > 1 && scene.size() >= std::size_t(opt.coarse_stride) * std::size_t(opt.min_correspondences) * 4)
     for (std::size_t i = 0; i < scene.size(); i += std::size_t(opt.coarse_stride)) coarse_points.push_back(scene[i]);
-  std::optional<Solver> coarse;
-  if (!coarse_points.empty()) coarse.emplace(index, coarse_points, opt);
-  std::optional<Evaluation> last;  // the last full-set evaluation
-  // While the pose still moves, residuals carry its error as well as the noise: the robust
-  // scale is held at no less than anneal_factor times the last increment (its translation
-  // plus its rotation times the model radius), so that a redescending kernel cannot drop a
-  // whole face that is still far off and stall the fit; at convergence it is the data's.
-  double floor_m = 0;
+  std::optional<Solver> warm;
+  if (!coarse_points.empty()) warm.emplace(index, coarse_points, warm_opt);
+  else if (warm_opt.kernel != opt.kernel) warm.emplace(index, scene, warm_opt);
+  std::optional<Evaluation> last;  // the last fine-phase evaluation
   for (int it = 0; it < opt.max_iterations; ++it) {
-    const Evaluation ev = (coarse ? *coarse : solver).evaluate(model_from_scene, floor_m);
-    if (!coarse) last = ev;
+    const Evaluation ev = (warm ? *warm : solver).evaluate(model_from_scene);
+    if (!warm) last = ev;
     if (ev.sums.pairs < opt.min_correspondences) {
-      if (coarse) {  // too few pairs in the subset: go on with every point
-        coarse.reset();
+      if (warm) {  // too few pairs in the subset: go on with every point
+        warm.reset();
         --it;
         continue;
       }
@@ -515,11 +516,10 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
     step.translation() = t;
     model_from_scene = step * model_from_scene;
     res.iterations = it + 1;
-    floor_m = opt.anneal_factor * (t.norm() + w.norm() * L);
-    if (coarse) {
+    if (warm) {
       if ((t.norm() < opt.coarse_until_m && w.norm() * L < opt.coarse_until_m) || 3 * (it + 1) >= opt.max_iterations)
-        coarse.reset();
-      continue;  // convergence is only declared on the full set
+        warm.reset();
+      continue;
     }
     if (t.norm() < opt.converge_translation_m && w.norm() < opt.converge_rotation_rad) {
       res.converged = true;

@@ -89,15 +89,11 @@ struct IcpOptions {
   // below this fraction of the largest.
   double degenerate_ratio = 1e-3;
   int min_correspondences = 12;
-  // Coarse to fine: iterate on every coarse_stride-th scene point (1 = off) until both the
-  // translation and the rotation (times the model radius) of an increment fall below
-  // coarse_until_m, or for at most a third of max_iterations; then on all points, where
-  // convergence is declared. Scenes with fewer than 4·stride·min_correspondences points skip
-  // the coarse phase.
-  // Scale annealing: the kernel's scale is at least anneal_factor × the last increment
-  // (translation + rotation × model radius), so that while the pose still moves a
-  // redescending kernel keeps the points of a face that is still far off (0 = off).
-  double anneal_factor = 3;
+  // Warm-up: until both the translation and the rotation (times the model radius) of an
+  // increment fall below coarse_until_m, or for at most a third of max_iterations, iterate on
+  // every coarse_stride-th scene point (1 = all; scenes with fewer than
+  // 4·stride·min_correspondences points use all) and with Huber's kernel where Tukey's is
+  // chosen; then on all points with the chosen kernel, where convergence is declared.
   // Residuals of neighbouring scene points are correlated (stereo matching windows, rectifying
   // interpolation, median filters, voxel averaging), which sigma²H⁻¹ ignores. With this on the
   // covariance is inflated by a spatial HAC factor measured on the residuals within
