@@ -47,6 +47,30 @@ SceneCloud read_recon_cloud(const std::string& recon) {
   return c;
 }
 
+SceneCloud cloud_of(const recon::ReconResult& rec) {
+  SceneCloud c;
+  for (std::size_t i = 0; i < rec.Z.size(); ++i)
+    if (std::isfinite(rec.Z.data[i])) {
+      c.points.emplace_back(rec.X.data[i], rec.Y.data[i], rec.Z.data[i]);
+      c.scores.push_back(rec.score.data[i]);
+    }
+  return c;
+}
+
+ObjectFit fit_object(const SceneCloud& cloud, const pose::PointModel& full, const Pose& init, const LocalizeArgs& a) {
+  pose::IcpOptions io;
+  io.max_correspondence_m = a.max_distance_mm * 1e-3;
+  io.kernel = parse_kernel(a.kernel);
+  // The model seen from the predicted camera position: back faces never match.
+  const pose::ModelIndex index(pose::visible_from(full, init.inverse().translation()));
+  pose::SceneOptions so;
+  so.voxel_m = a.voxel_mm * 1e-3;
+  so.crop_margin_m = a.crop_margin_mm * 1e-3;
+  so.min_score = a.min_score;
+  const std::vector<Eigen::Vector3d> scene = pose::prepare_scene(cloud.points, cloud.scores, index.model(), init, so);
+  return {pose::refine_pose(index, scene, init, io), scene.size()};
+}
+
 nlohmann::json covariance_json(const pose::IcpResult& r) {
   nlohmann::json cov = nlohmann::json::array(), weak = nlohmann::json::array();
   for (int i = 0; i < 6; ++i) {
@@ -75,28 +99,19 @@ nlohmann::json run_localize(const LocalizeArgs& a) {
   if (!fs::exists(fs::path(a.recon) / "cloud.ply")) throw InputError(a.recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
   if (!fs::exists(a.model)) throw InputError(a.model, "model", "file does not exist");
   const Pose init = read_initial_pose(a.init);
-  pose::IcpOptions io;
-  io.max_correspondence_m = a.max_distance_mm * 1e-3;
-  io.kernel = parse_kernel(a.kernel);
+  parse_kernel(a.kernel);  // a bad kernel name fails before any work
   std::unique_ptr<tbb::global_control> limit;
   if (a.threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, a.threads);
-
   const SceneCloud cloud = read_recon_cloud(a.recon);
-  // The model seen from the predicted camera position: back faces never match.
   const pose::PointModel full = pose::sample_mesh(mesh::load_gltf(a.model), a.spacing_mm * 1e-3, 1);
-  const pose::ModelIndex index(pose::visible_from(full, init.inverse().translation()));
-  pose::SceneOptions so;
-  so.voxel_m = a.voxel_mm * 1e-3;
-  so.crop_margin_m = a.crop_margin_mm * 1e-3;
-  so.min_score = a.min_score;
-  const std::vector<Eigen::Vector3d> scene = pose::prepare_scene(cloud.points, cloud.scores, index.model(), init, so);
-  const pose::IcpResult r = pose::refine_pose(index, scene, init, io);
+  const ObjectFit of = fit_object(cloud, full, init, a);
+  const pose::IcpResult& r = of.fit;
   nlohmann::json out = {
       {"scene_from_model", pose_to_json(r.scene_from_model)},
       {"frame", "left camera (the reconstruction's frame); scene_from_model is the object's pose"},
       {"converged", r.converged},
       {"iterations", r.iterations},
-      {"scene_points", scene.size()},
+      {"scene_points", of.scene_points},
       {"correspondences", r.correspondences},
       {"inliers", r.inliers},
       {"rmse_m", r.rmse_m},

@@ -8,6 +8,7 @@
 #include "sltwin/core/transform.h"
 #include "sltwin/pose/icp.h"
 #include "sltwin/pose/model.h"
+#include "sltwin/recon/recon.h"
 
 namespace sltwin::app {
 
@@ -19,6 +20,14 @@ struct SceneCloud {
   std::vector<float> scores;
 };
 SceneCloud read_recon_cloud(const std::string& recon_dir);  // RECON/cloud.ply, valid points
+SceneCloud cloud_of(const recon::ReconResult& r);            // the valid points of a reconstruction
+// The fit `localize` runs: model culled from init's viewpoint, scene cropped and voxelised
+// around it, point-to-plane ICP. Options from `a` (spacing is the caller's: `full` is sampled).
+struct ObjectFit {
+  pose::IcpResult fit;
+  std::size_t scene_points = 0;
+};
+ObjectFit fit_object(const SceneCloud& cloud, const pose::PointModel& full, const Pose& init, const struct LocalizeArgs& a);
 nlohmann::json covariance_json(const pose::IcpResult& r);     // the pose.json fields of a fit
 
 struct LocalizeArgs {

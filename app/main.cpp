@@ -1,7 +1,9 @@
 // sltwin: the command line. Parsing and orchestration only; the work lives in the libraries.
 #include <CLI/CLI.hpp>
+#include <Eigen/Geometry>
 #include <malloc.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -18,6 +20,9 @@
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
+#include "sltwin/core/rng.h"
+#include "sltwin/mesh/mesh.h"
+#include "sltwin/pose/icp.h"
 #include "sltwin/core/stack.h"
 #include "sltwin/eval/eval.h"
 #include "sltwin/recon/recon.h"
@@ -323,13 +328,49 @@ int main(int argc, char** argv) {
       const nlohmann::json e = eval::evaluate(out.tmp(), out / "stack");
       write_json(out / "eval.json", e);
       nlohmann::json e_true;
+      std::optional<ReconRun> rt;
       if (cr) {
-        const ReconRun rt = run_recon(out / "stack", "", da.opt);
+        rt = run_recon(out / "stack", "", da.opt);
         const fs::path dir = out / "recon_true_calibration";
         fs::create_directories(dir);
-        recon::write_recon_files(dir, rt.result, rt.calib, da.opt, provenance(demo_out + "/stack", ""));
+        recon::write_recon_files(dir, rt->result, rt->calib, da.opt, provenance(demo_out + "/stack", ""));
         e_true = eval::evaluate(dir, out / "stack");
         write_json(dir / "eval.json", e_true);
+      }
+      // 6DOF localization of the brushed-aluminium cube, the paper's object, in the
+      // reconstruction. The first pose is given "by hand" as in the paper: here the truth moved
+      // by 3 mm and 2 deg in seeded directions.
+      nlohmann::json cube_fit;
+      const auto cube = std::find_if(scene.objects.begin(), scene.objects.end(), [](const auto& o) { return o.name == "cube"; });
+      if (cube != scene.objects.end() && !scene.has_motion()) {
+        const Pose truth = scene.world_from_left().inverse() * cube->world_from_object;
+        Rng rng(hash_coords({scene.seed, 0x4c4f43ull}));  // "LOC"
+        auto unit = [&] { return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized(); };
+        Pose d = Pose::Identity();
+        d.linear() = Eigen::AngleAxisd(2 * M_PI / 180, unit()).toRotationMatrix();
+        d.translation() = 3e-3 * unit();
+        const Pose init = truth * d;
+        const app::LocalizeArgs la_demo;  // the `sltwin localize` defaults
+        const pose::PointModel full = pose::sample_mesh(cube->mesh, la_demo.spacing_mm * 1e-3, 1);
+        auto run = [&](const recon::ReconResult& result) {
+          const app::ObjectFit of = app::fit_object(app::cloud_of(result), full, init, la_demo);
+          const Pose err = truth.inverse() * of.fit.scene_from_model;
+          nlohmann::json j = {{"scene_from_model", pose_to_json(of.fit.scene_from_model)},
+                              {"converged", of.fit.converged},
+                              {"error_translation_um", err.translation().norm() * 1e6},
+                              {"error_rotation_mrad", Eigen::AngleAxisd(err.linear()).angle() * 1e3},
+                              {"scene_points", of.scene_points},
+                              {"inliers", of.fit.inliers},
+                              {"rmse_um", of.fit.rmse_m * 1e6}};
+          j.update(app::covariance_json(of.fit));
+          return j;
+        };
+        cube_fit = {{"object", "cube"},
+               {"truth_scene_from_model", pose_to_json(truth)},
+               {"init_offset", {{"translation_mm", 3}, {"rotation_deg", 2}}},
+               {"fit", run(rr.result)}};
+        if (rt) cube_fit["fit_true_calibration"] = run(rt->result);
+        write_json(out / "localize.json", cube_fit);
       }
       // Quick looks for a report: a raw frame, the depth map and the signed depth error.
       write_preview_png(out / "preview_left_000.png", r.left[0], (1 << r.meta.bit_depth) - 1);
@@ -397,11 +438,26 @@ int main(int argc, char** argv) {
            << fmt(e_true["depth_rmse_mm"].get<double>()) << " mm, coverage " << fmt(e_true["coverage"].get<double>())
            << " |\n";
       }
+      if (!cube_fit.is_null()) {
+        auto row = [&](const char* what, const nlohmann::json& f) {
+          md << "| " << what << " | error " << fmt(f["error_translation_um"].get<double>(), 1) << " um, "
+             << fmt(f["error_rotation_mrad"].get<double>(), 3) << " mrad; predicted sigma t "
+             << fmt(f["sigma_translation_um"][0].get<double>(), 1) << "/" << fmt(f["sigma_translation_um"][1].get<double>(), 1)
+             << "/" << fmt(f["sigma_translation_um"][2].get<double>(), 1) << " um, r "
+             << fmt(f["sigma_rotation_mrad"][0].get<double>(), 3) << "/" << fmt(f["sigma_rotation_mrad"][1].get<double>(), 3)
+             << "/" << fmt(f["sigma_rotation_mrad"][2].get<double>(), 3) << " mrad; rmse " << fmt(f["rmse_um"].get<double>(), 1)
+             << " um, " << f["inliers"].get<int>() << " inliers" << (f["converged"].get<bool>() ? "" : ", NOT converged")
+             << (f["weak_directions"].empty() ? "" : ", weak directions") << " |\n";
+        };
+        row("cube pose (ICP from 3 mm / 2 deg off)", cube_fit["fit"]);
+        if (cube_fit.contains("fit_true_calibration")) row("cube pose, true calibration", cube_fit["fit_true_calibration"]);
+      }
       md << "\n"
          << "The reconstruction above uses " << (cr ? "the calibration estimated from rendered boards (`calibration/`: calib.yaml, calib_report.json, calib_images/)" : "the true calibration") << ".\n\n"
          << "Files: `stack/` (the Stack: stack.json, calib.yaml, left/, right/, truth/), `cloud.ply` "
             "(organized, left-camera frame, m), `depth.exr` (z on the raw left grid, m), `disparity.exr`, "
-            "`score.exr`, `recon.json` (timings, counts, rectification), `eval.json`; previews "
+            "`score.exr`, `recon.json` (timings, counts, rectification), `eval.json`, `localize.json` (the cube's "
+            "pose, errors and covariance); previews "
             "`preview_left_000.png`, `preview_depth.png` (turbo, near to far), `preview_error_pm0.5mm.png` "
             "(depth error, turbo over -0.5..+0.5 mm; black: not covered or no single true depth).\n";
       write_text_atomic(out / "report.md", md.str());

@@ -125,12 +125,7 @@ nlohmann::json run_track(const TrackArgs& a) {
     if (in.is_stack) {
       const Stack st = read_stack(in.dir);
       const calib::StereoCalibration cal = calib::read_calibration(a.calib.empty() ? in.dir / "calib.yaml" : fs::path(a.calib));
-      const recon::ReconResult rec = recon::reconstruct(st, cal, ro);
-      for (std::size_t i = 0; i < rec.Z.size(); ++i)
-        if (std::isfinite(rec.Z.data[i])) {
-          cloud.points.emplace_back(rec.X.data[i], rec.Y.data[i], rec.Z.data[i]);
-          cloud.scores.push_back(rec.score.data[i]);
-        }
+      cloud = cloud_of(recon::reconstruct(st, cal, ro));
       t = mid_exposure_s(st.meta);
       time_source = "stack";
     } else {
