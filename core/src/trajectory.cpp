@@ -32,6 +32,13 @@ Trajectory Trajectory::waypoints(std::vector<Waypoint> w) {
   return t;
 }
 
+Trajectory Trajectory::shifted(double dt) const {
+  Trajectory out = *this;
+  if (kind_ == Kind::velocity) out.p0_ = at(dt);
+  for (auto& w : out.wp_) w.t_s -= dt;
+  return out;
+}
+
 Pose Trajectory::at(double t) const {
   if (static_) return p0_;
   Pose p = Pose::Identity();

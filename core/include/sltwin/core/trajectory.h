@@ -28,6 +28,8 @@ class Trajectory {
   static Trajectory waypoints(std::vector<Waypoint> w);
 
   Pose at(double t) const;
+  // The same motion with its clock advanced by dt: shifted(dt).at(t) == at(t + dt).
+  Trajectory shifted(double dt) const;
   // True when at(t) is the same pose for every t (zero velocity, or all waypoints equal).
   bool is_static() const { return static_; }
   bool has_motion_section() const { return kind_ != Kind::fixed; }
