@@ -1,5 +1,6 @@
 #include "sltwin/scenes/scene.h"
 
+#include <cmath>
 #include <filesystem>
 #include <sstream>
 #include <stdexcept>
@@ -24,6 +25,8 @@ void RenderSettings::check() const {
     throw std::invalid_argument("render.speckle_cell_um: must be in (0, 1000]");
   if (!(speckle_height_range_um > 0 && speckle_height_range_um <= 1000))
     throw std::invalid_argument("render.speckle_height_range_um: must be in (0, 1000]");
+  if (speckle && !lens_psf)
+    throw std::invalid_argument("render.lens_psf: must be true with speckle: true (the pupil forms the speckle)");
   if (interreflection_depth < 0 || interreflection_depth > 8)
     throw std::invalid_argument("render.interreflection_depth: must be 0..8");
   if (motion_samples < 0 || motion_samples > 64)
@@ -133,6 +136,8 @@ Scene load_scene(const std::string& path) {
   Scene s;
   s.file = path;
   s.seed = r.get<std::uint64_t>("seed");
+  if (r.opt("capture_start_s", s.capture_start_s) && !std::isfinite(s.capture_start_s))
+    r.fail("capture_start_s", "must be a finite time in seconds");
   const YamlReader rig = r.child("rig");
   const std::string cam = rig.get<std::string>("camera");
   const std::string cam_path = resolve_relative(path, cam).string();
@@ -176,6 +181,7 @@ Scene load_scene(const std::string& path) {
     sec->opt("speckle", s.render.speckle);
     sec->opt("speckle_cell_um", s.render.speckle_cell_um);
     sec->opt("speckle_height_range_um", s.render.speckle_height_range_um);
+    sec->opt("lens_psf", s.render.lens_psf);
     if (sec->has("motion_samples") && sec->node()["motion_samples"].IsScalar() &&
         sec->node()["motion_samples"].as<std::string>() == "auto")
       sec->get<std::string>("motion_samples");  // marks the key as read; 0 is auto
@@ -238,6 +244,7 @@ std::string resolved_yaml(const Scene& s) {
   e << YAML::BeginMap;
   e << YAML::Key << "source_file" << YAML::Value << s.file;
   e << YAML::Key << "seed" << YAML::Value << s.seed;
+  e << YAML::Key << "capture_start_s" << YAML::Value << s.capture_start_s;
   e << YAML::Key << "rig" << YAML::Value << YAML::BeginMap << YAML::Key << "camera" << YAML::Value
     << s.rig.file << YAML::Key << "pose" << YAML::Value;
   pose(s.world_from_device);
@@ -271,6 +278,7 @@ std::string resolved_yaml(const Scene& s) {
     << YAML::Value << s.render.supersampling << YAML::Key << "speckle" << YAML::Value << s.render.speckle
     << YAML::Key << "speckle_cell_um" << YAML::Value << s.render.speckle_cell_um << YAML::Key
     << "speckle_height_range_um" << YAML::Value << s.render.speckle_height_range_um << YAML::Key
+    << "lens_psf" << YAML::Value << s.render.lens_psf << YAML::Key
     << "motion_samples" << YAML::Value << s.render.motion_samples << YAML::Key << "interreflection_depth"
     << YAML::Value << s.render.interreflection_depth << YAML::EndMap;
   if (s.sun.enabled)

@@ -1,5 +1,6 @@
 #include "sltwin/sim/render.h"
 
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -7,9 +8,12 @@
 #include <chrono>
 #include <cmath>
 #include <complex>
+#include <cstdint>
 #include <functional>
-#include <memory>
 #include <map>
+#include <memory>
+#include <mutex>
+#include <utility>
 
 #include "sltwin/calib/projector.h"
 #include "sltwin/core/io.h"
@@ -110,6 +114,14 @@ class StackRenderer {
   double sun_table_step_ = 0;
   SpeckleParams speckle_;
   std::unique_ptr<PupilFilter> pupil_;
+  // render.lens_psf: incoherent images (speckle-free laser light, the sun) through the lens's
+  // OTF with the thin-lens defocus; off, an ideal lens.
+  bool lens_psf_ = true;
+  // The OTF at the emitted laser wavelength per defocus layer (W20 in 1/32 wave), made on first
+  // use and shared by the cameras and frequencies (construction is deterministic).
+  const OtfFilter& laser_otf(double defocus_waves);
+  std::mutex laser_otf_mutex_;
+  std::map<long, std::unique_ptr<const OtfFilter>> laser_otf_;
   std::vector<MirrorFrame> mirror_;
   tbb::task_arena arena_;
   std::unique_ptr<Progress> progress_;
@@ -124,26 +136,59 @@ class StackRenderer {
 // edge); each layer of a grid is filtered with its own pupil or OTF and the results summed,
 // which is exact for the quantised depths because imaging is linear (in the field for coherent
 // light, in intensity for incoherent light).
-template <class T, class Filter>
-void filter_by_defocus_layer(std::vector<T>& grid, const std::vector<float>& defocus, Filter&& filter) {
+struct DefocusLayers {
+  std::vector<int> q;                // W20 of each layer in 1/32 wave, increasing; {0} in focus
+  std::vector<std::uint32_t> layer;  // per grid cell: its index into q (kNone where unlit)
+  static constexpr std::uint32_t kNone = ~0u;
+};
+
+// The layers of the grid cells for which lit(i) holds.
+template <class Lit>
+DefocusLayers defocus_layers(const std::vector<float>& defocus, std::size_t size, Lit&& lit) {
+  DefocusLayers L;
   if (defocus.empty()) {
-    filter(grid, 0.0);
+    L.q = {0};
+    return L;
+  }
+  std::map<int, std::uint32_t> index;
+  for (std::size_t i = 0; i < size; ++i)
+    if (lit(i)) index.emplace(int(std::lround(defocus[i] * 32)), 0u);
+  for (auto& [q, k] : index) {
+    k = std::uint32_t(L.q.size());
+    L.q.push_back(q);
+  }
+  if (L.q.size() <= 1) return L;
+  L.layer.assign(size, DefocusLayers::kNone);
+  for (std::size_t i = 0; i < size; ++i)
+    if (lit(i)) L.layer[i] = index.at(int(std::lround(defocus[i] * 32)));
+  return L;
+}
+
+// filter(part, w20) on each layer's part of the grid, summed in the order of the layers. Cells
+// outside every layer must be zero. part and sum are scratch (their capacity is reused).
+template <class T, class Filter>
+void filter_by_layers(std::vector<T>& grid, const DefocusLayers& L, Filter&& filter, std::vector<T>& part,
+                      std::vector<T>& sum) {
+  if (L.q.size() <= 1) {
+    filter(grid, L.q.empty() ? 0.0 : L.q[0] / 32.0);
     return;
   }
-  std::map<int, int> layers;
-  for (std::size_t i = 0; i < grid.size(); ++i)
-    if (grid[i] != T(0)) ++layers[int(std::lround(defocus[i] * 32))];
-  if (layers.size() <= 1) {
-    filter(grid, layers.empty() ? 0.0 : layers.begin()->first / 32.0);
-    return;
-  }
-  std::vector<T> sum(grid.size(), T(0)), part(grid.size());
-  for (const auto& [q, count] : layers) {
-    for (std::size_t i = 0; i < grid.size(); ++i) part[i] = int(std::lround(defocus[i] * 32)) == q ? grid[i] : T(0);
-    filter(part, q / 32.0);
+  sum.assign(grid.size(), T(0));
+  part.resize(grid.size());
+  for (std::uint32_t k = 0; k < L.q.size(); ++k) {
+    for (std::size_t i = 0; i < grid.size(); ++i) part[i] = L.layer[i] == k ? grid[i] : T(0);
+    filter(part, L.q[k] / 32.0);
     for (std::size_t i = 0; i < grid.size(); ++i) sum[i] += part[i];
   }
   grid.swap(sum);
+}
+
+// One grid with the layers of its own nonzero cells.
+template <class T, class Filter>
+void filter_by_defocus_layer(std::vector<T>& grid, const std::vector<float>& defocus, Filter&& filter) {
+  std::vector<T> part, sum;
+  filter_by_layers(grid, defocus_layers(defocus, grid.size(), [&](std::size_t i) { return grid[i] != T(0); }),
+                   std::forward<Filter>(filter), part, sum);
 }
 
 StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& opt)
@@ -190,7 +235,10 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
         for (int y = 0; y < H_; ++y)
           for (int x = 0; x < W_; ++x) chief_[c](x, y) = float(chief_ray_angle(K_[c], false, Eigen::Vector2d(x, y)));
   }
-  if (rig.focus_distance_m > 0)
+  lens_psf_ = scene.render.lens_psf;
+  if (scene.render.speckle && !lens_psf_)
+    throw std::invalid_argument("render.lens_psf: must be true with speckle on (the pupil forms the speckle)");
+  if (rig.focus_distance_m > 0 && lens_psf_)
     for (int c = 0; c < 2; ++c) {
       const double aperture = K_[c].fx * rig.sensor.pitch_um * 1e-6 / rig.f_number;
       defocus_per_inv_m_[c] = aperture * aperture / (8 * lambda_laser_);
@@ -213,6 +261,16 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
     m.tilt_rad = m.commanded_tilt_rad + 1e-6 * (proj.tilt_drift_urad_per_s * t + proj.tilt_jitter_urad * rng.normal());
     m.piston_m = m.commanded_piston_m + 1e-9 * (proj.piston_drift_nm_per_s * t + proj.piston_jitter_nm * rng.normal());
   }
+}
+
+const OtfFilter& StackRenderer::laser_otf(double defocus_waves) {
+  const long q = std::lround(defocus_waves * 32);
+  const std::lock_guard lock(laser_otf_mutex_);
+  auto& f = laser_otf_[q];
+  if (!f)
+    f = std::make_unique<const OtfFilter>(W_ * n_, H_ * n_, rig_.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig_.f_number,
+                                          q / 32.0);
+  return *f;
 }
 
 double StackRenderer::sun_in_band(double chief) const {
@@ -521,9 +579,10 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
   });
   for (long r : row_count) count += r;
   if (sun) {
-    filter_by_defocus_layer(sun_grid, out.defocus, [&](std::vector<float>& g, double w20) {
-      OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number, w20).apply(g);
-    });
+    if (lens_psf_)
+      filter_by_defocus_layer(sun_grid, out.defocus, [&](std::vector<float>& g, double w20) {
+        OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number, w20).apply(g);
+      });
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
         double sum = 0;
@@ -563,12 +622,13 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
   };
   for (int c = 0; c < 2; ++c)
     for (int f : frames) out[c][f] = ImageF(W, H);
+  // Frames by mirror tilt (source separation): the frames of one tilt differ only by the
+  // piston phase between the two sources.
+  std::map<double, std::vector<int>> by_tilt;
+  for (int f : frames) by_tilt[mirror_[f].tilt_rad].push_back(f);
   if (speckle_.enabled) {
     // Coherent: per camera and per source separation (frequency), the field of each source
-    // through the pupil; the phase steps of that frequency differ only by the piston phase
-    // between the two sources, so they reuse both fields.
-    std::map<double, std::vector<int>> by_tilt;
-    for (int f : frames) by_tilt[mirror_[f].tilt_rad].push_back(f);
+    // through the pupil; the phase steps of that frequency reuse both fields.
     std::vector<std::pair<int, double>> jobs;
     for (int c = 0; c < 2; ++c)
       for (const auto& [tilt, fs] : by_tilt) jobs.push_back({c, tilt});
@@ -639,36 +699,125 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
     });
     if (progress_) progress_->add(2L * long(frames.size()));
   } else {
-    for (int f : frames) {
-      calib::FringeSources src = calib::fringe_sources(proj, mirror_[f].tilt_rad, mirror_[f].piston_m);
-      src.k = k_laser_;
-      const Eigen::Vector3d d21 = src.p2 - src.p1;
-      auto term = [&](const Sample& s) {
-        const Eigen::Vector3d xp = s.xp.cast<double>();
-        const double dpath = 2.0 * xp.dot(d21) / ((xp - src.p1).norm() + (xp - src.p2).norm());
-        const double vis = src.visibility * coherence(dpath);
-        return double(s.rate) * (1.0 + vis * std::cos(src.k * dpath + src.phase0));
-      };
-      for (int c = 0; c < 2; ++c) {
-        arena_.execute([&] {
-          tbb::parallel_for(0, H, [&](int y) {
-            for (int x = 0; x < W; ++x) {
-              double sum = 0;
-              const Sample* s = &inst[c].samples[(std::size_t(y) * W + x) * nss];
-              for (int k = 0; k < nss; ++k)
-                if (s[k].rate > 0) sum += term(s[k]);
-              out[c][f](x, y) = float(sum / nss);
-            }
-            // Chains add incoherently per supersample, in a fixed order.
-            for (const IndirectSample& is : inst[c].indirect[y]) {
-              float& px = out[c][f](int(is.k) / nss, y);
-              px = float(double(px) + term(is.s) / nss);
-            }
-          });
-        });
-        if (progress_) progress_->add();
+    // Incoherent: each supersample's light is rate (1 + V cos(k dpath + phi0)), and the frames
+    // of one tilt differ only by the piston phase phi0. On the supersample grid, D = sum rate
+    // and C = sum rate V e^{i k dpath} give every frame of the tilt as D + Re(C e^{i phi0}).
+    // Both are linear in the intensity, so the lens's OTF (per defocus layer, at the emitted
+    // wavelength) filters D once per camera (it does not depend on the tilt) and the real and
+    // imaginary parts of C once per camera and tilt, before each pixel integrates its
+    // supersamples.
+    const int gw = W * n;
+    const std::size_t gsize = std::size_t(gw) * H * n, npx = std::size_t(W) * H;
+    auto cell = [&](int x, int y, int k) { return std::size_t(y * n + k / n) * gw + (x * n + k % n); };
+    // Every lit supersample's direct light, then the chains of its row, in a fixed order.
+    auto for_each_sample = [&](int c, auto&& fn) {
+      for (int y = 0; y < H; ++y) {
+        for (int x = 0; x < W; ++x)
+          for (int k = 0; k < nss; ++k) {
+            const Sample& sm = inst[c].samples[(std::size_t(y) * W + x) * nss + k];
+            if (sm.rate > 0) fn(sm, cell(x, y, k));
+          }
+        for (const IndirectSample& is : inst[c].indirect[y]) fn(is.s, cell(int(is.k) / nss, y, int(is.k) % nss));
       }
-    }
+    };
+    // The defocus layers of each camera's lit supersamples, shared by D and every C (whose
+    // nonzero cells are among them).
+    DefocusLayers layers[2];
+    if (lens_psf_)
+      arena_.execute([&] {
+        tbb::parallel_for(0, 2, [&](int c) {
+          std::vector<std::uint8_t> lit(inst[c].defocus.empty() ? 0 : gsize, 0);
+          if (!lit.empty()) for_each_sample(c, [&](const Sample&, std::size_t g) { lit[g] = 1; });
+          layers[c] = defocus_layers(inst[c].defocus, gsize, [&](std::size_t i) { return lit[i] != 0; });
+        });
+      });
+    // Per-thread grids, reused by the jobs a thread runs (fresh pages cost a fault each).
+    struct Scratch {
+      std::vector<float> a, b, part, sum;
+    };
+    tbb::enumerable_thread_specific<Scratch> scratch;
+    auto lens = [&](std::vector<float>& g, int c, Scratch& s) {
+      if (lens_psf_)
+        filter_by_layers(g, layers[c], [&](std::vector<float>& part, double w20) { laser_otf(w20).apply(part); }, s.part,
+                         s.sum);
+    };
+    // The sum over each pixel's n x n supersamples (the mean times nss).
+    auto integrate = [&](const std::vector<float>& g, std::vector<double>& px) {
+      px.assign(npx, 0.0);
+      for (int y = 0; y < H; ++y)
+        for (int sy = 0; sy < n; ++sy) {
+          const float* row = &g[std::size_t(y * n + sy) * gw];
+          for (int x = 0; x < W; ++x) {
+            double sum = 0;
+            for (int sx = 0; sx < n; ++sx) sum += double(row[x * n + sx]);
+            px[std::size_t(y) * W + x] += sum;
+          }
+        }
+    };
+    // Jobs 0 and 1: D of each camera; then C per camera and tilt.
+    struct Job {
+      int c;
+      double tilt;
+      const std::vector<int>* frames;  // nullptr: the D job
+    };
+    std::vector<Job> jobs{{0, 0.0, nullptr}, {1, 0.0, nullptr}};
+    for (int c = 0; c < 2; ++c)
+      for (const auto& [tilt, fs] : by_tilt) jobs.push_back({c, tilt, &fs});
+    std::vector<double> d_px[2];
+    std::vector<std::vector<double>> c_re(jobs.size()), c_im(jobs.size());
+    arena_.execute([&] {
+      tbb::parallel_for(0, int(jobs.size()), [&](int j) {
+        const int c = jobs[j].c;
+        Scratch& s = scratch.local();
+        if (!jobs[j].frames) {
+          std::vector<float>& D = s.a;
+          D.assign(gsize, 0.f);
+          for_each_sample(c, [&](const Sample& sm, std::size_t g) { D[g] += sm.rate; });
+          lens(D, c, s);
+          integrate(D, d_px[c]);
+          return;
+        }
+        calib::FringeSources src = calib::fringe_sources(proj, jobs[j].tilt, 0.0);
+        src.k = k_laser_;
+        const Eigen::Vector3d d21 = src.p2 - src.p1;
+        std::vector<float>& re = s.a;
+        std::vector<float>& im = s.b;
+        re.assign(gsize, 0.f);
+        im.assign(gsize, 0.f);
+        bool fringes = false;
+        for_each_sample(c, [&](const Sample& sm, std::size_t g) {
+          const Eigen::Vector3d xp = sm.xp.cast<double>();
+          const double dpath = 2.0 * xp.dot(d21) / ((xp - src.p1).norm() + (xp - src.p2).norm());
+          const double a = double(sm.rate) * src.visibility * coherence(dpath);
+          if (a == 0) return;
+          fringes = true;
+          re[g] = float(double(re[g]) + a * std::cos(src.k * dpath));
+          im[g] = float(double(im[g]) + a * std::sin(src.k * dpath));
+        });
+        if (fringes) {  // an all-zero C (visibility 0) stays zero through the lens
+          lens(re, c, s);
+          lens(im, c, s);
+        }
+        integrate(re, c_re[j]);
+        integrate(im, c_im[j]);
+      });
+    });
+    // Each frame: D + Re(C e^{i phi0}), phi0 from the frame's true piston.
+    arena_.execute([&] {
+      tbb::parallel_for(2, int(jobs.size()), [&](int j) {
+        const int c = jobs[j].c;
+        const std::vector<double>& D = d_px[c];
+        const std::vector<double>& re = c_re[j];
+        const std::vector<double>& im = c_im[j];
+        for (int f : *jobs[j].frames) {
+          const double phi0 = calib::fringe_sources(proj, jobs[j].tilt, mirror_[f].piston_m).phase0;
+          const double cs = std::cos(phi0), sn = std::sin(phi0);
+          float* o = out[c][f].data.data();
+          for (std::size_t i = 0; i < npx; ++i) o[i] = float((D[i] + re[i] * cs - im[i] * sn) / nss);
+          if (progress_) progress_->add();
+        }
+      });
+    });
   }
   if (scene_.sun.enabled)
     for (int c = 0; c < 2; ++c)
@@ -846,6 +995,7 @@ RenderResult StackRenderer::run() {
              {"rig", rig.name},
              {"supersampling", n_},
              {"speckle", speckle_.enabled},
+             {"lens_psf", lens_psf_},
              {"interreflection_depth", scene_.render.interreflection_depth},
              {"laser_wavelength_nm", lambda_laser_ * 1e9},
              {"telecentric", rig.telecentric},
@@ -869,8 +1019,27 @@ RenderResult StackRenderer::run() {
 }  // namespace
 
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
-  StackRenderer r(scene, opt);
-  return r.run();
+  if (scene.capture_start_s == 0) {
+    StackRenderer r(scene, opt);
+    return r.run();
+  }
+  // The renderer's clock starts at the capture: it renders the scene with every trajectory
+  // advanced by capture_start_s, and the stack's times are put back on the scene's clock.
+  scenes::Scene local = scene;
+  local.device_motion = scene.device_motion.shifted(scene.capture_start_s);
+  local.world_from_device = local.device_motion.at(0);
+  for (auto& o : local.objects) {
+    o.motion = o.motion.shifted(scene.capture_start_s);
+    o.world_from_object = o.motion.at(0);
+  }
+  local.capture_start_s = 0;
+  StackRenderer r(local, opt);
+  RenderResult res = r.run();
+  for (auto& f : res.meta.frames) f.timestamp_s += scene.capture_start_s;
+  if (res.meta.extra.contains("truth_time_s"))
+    res.meta.extra["truth_time_s"] = res.meta.extra["truth_time_s"].get<double>() + scene.capture_start_s;
+  res.meta.extra["capture_start_s"] = scene.capture_start_s;
+  return res;
 }
 
 void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r) {

@@ -72,6 +72,18 @@ Buffer<T> buffer(std::size_t n) {
   return Buffer<T>(static_cast<T*>(::operator new(n * sizeof(T), kAlign)));
 }
 
+// The spectrum band of an apply(), reused by later applies on the same thread: it is megabytes,
+// and fresh pages cost a fault each. Grown to the largest request, never shrunk.
+cfloat* band_scratch(std::size_t n) {
+  thread_local Buffer<cfloat> band;
+  thread_local std::size_t size = 0;
+  if (n > size) {
+    band = buffer<cfloat>(n);
+    size = n;
+  }
+  return band.get();
+}
+
 // Row stride of a scratch array: a multiple of 64 bytes, so every row keeps that alignment,
 // and an odd number of cache lines, so that the transposes' strided accesses (the FFT sizes
 // are mostly 2^k 3^l) do not all fall into the same cache set.
@@ -160,7 +172,7 @@ PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, doub
 
 void PupilFilter::apply(Field& f, double defocus_waves) const {
   const std::size_t nc = cols_.size(), ldb = stride<cfloat>(ph_), ldr = stride<cfloat>(pw_);
-  const auto band = buffer<cfloat>(nc * ldb);  // the passed columns, each contiguous
+  cfloat* const band = band_scratch(nc * ldb);  // the passed columns, each contiguous
   const auto in = buffer<cfloat>(kBlock * ldr), out = buffer<cfloat>(kBlock * ldr);
   // Rows, zero padded on the right (the pad stays zero: only the image part is copied in).
   std::fill_n(in.get(), kBlock * ldr, cfloat(0));
@@ -275,7 +287,7 @@ OtfFilter::OtfFilter(int w, int h, double pitch_m, double wavelength_m, double f
 void OtfFilter::apply(std::vector<float>& image) const {
   const int nh = pw_ / 2 + 1, nv = ph_ / 2 + 1;
   const std::size_t nc = cols_.size(), ldb = stride<cfloat>(ph_), ldr = stride<float>(pw_), ldh = stride<cfloat>(nh);
-  const auto band = buffer<cfloat>(nc * ldb);
+  cfloat* const band = band_scratch(nc * ldb);
   const auto re = buffer<float>(kBlock * ldr);
   const auto spec = buffer<cfloat>(kBlock * ldh);
   // Edge-replicated padding: a uniform image stays uniform up to its border. The padding rows

@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
+#include <vector>
 #include <sys/wait.h>
 
 #include "sltwin/calib/stereo.h"
@@ -270,4 +272,72 @@ TEST_CASE("render, reconstruct and localize a cube through the command line") {
   CHECK_THAT(badinit.err, Catch::Contains("bad_init.json") && Catch::Contains("scene_from_model"));
   CHECK(!fs::exists(dir / "p2.json"));
   CHECK(!fs::exists(dir / "p3.json"));
+}
+
+TEST_CASE("track a cube along an approach through the command line") {
+  // Four captures, one per second, of a cube approaching at 20 mm/s and turning at 1 deg/s;
+  // each capture is static, and capture_start_s puts it on the approach's clock.
+  const fs::path dir = kTmp.parent_path() / "cli_track";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::vector<std::string> stacks;
+  for (int k = 0; k < 4; ++k) {
+    const fs::path scene = dir / ("cube_" + std::to_string(k) + ".yaml");
+    std::ofstream(scene) << kHead << "capture_start_s: " << k << "\nobjects:\n  - {name: cube, type: box, size: [0.1, 0.1, 0.1], "
+                         << "material: brushed_aluminium, pose: {position: [0.01, 0.0, " << 0.8 - 0.02 * k
+                         << "], rotation_deg: [25, " << 35 + k << ", 10]}}\n";
+    stacks.push_back((dir / ("stack_" + std::to_string(k))).string());
+    REQUIRE(run("-q render " + scene.string() + " --out " + stacks.back()).code == 0);
+  }
+  mesh::write_gltf((dir / "cube.gltf").string(), mesh::make_box(Eigen::Vector3d(0.1, 0.1, 0.1)));
+  const nlohmann::json poses = read_json(fs::path(stacks[0]) / "truth" / "poses.json");
+  const Pose truth0 = pose_from_json(poses["world_from_rig"]).inverse() * pose_from_json(poses["objects"][0]["world_from_object"]);
+  Pose init = truth0;
+  init.translation() += Eigen::Vector3d(0.002, -0.002, 0.001);
+  init.linear() = Eigen::AngleAxisd(0.03, Eigen::Vector3d(1, -2, 1).normalized()).toRotationMatrix() * init.linear();
+  write_json(dir / "init.json", {{"scene_from_model", pose_to_json(init)}});
+  // The second frame is reconstructed first, to track a mix of reconstructions and stacks.
+  REQUIRE(run("-q reconstruct " + stacks[1] + " --out " + (dir / "rec_1").string()).code == 0);
+  const std::string inputs = stacks[0] + " " + (dir / "rec_1").string() + " " + stacks[2] + " " + stacks[3];
+  const Run r = run("-q track " + inputs + " --model " + (dir / "cube.gltf").string() + " --init " + (dir / "init.json").string() +
+                    " --out " + (dir / "track.csv").string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  std::ifstream csv(dir / "track.csv");
+  std::string line;
+  std::getline(csv, line);
+  CHECK(line.rfind("frame,input,time_s,time_source,status", 0) == 0);
+  std::vector<std::vector<std::string>> rows;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+    rows.push_back(cells);
+  }
+  REQUIRE(rows.size() == 4);
+  for (int k = 0; k < 4; ++k) {
+    INFO("frame " << k << ": " << line);
+    // Time: the capture start plus the middle frame's mid-exposure, from each stack (and from
+    // the reconstruction's stack for frame 1).
+    CHECK(rows[k][3] == "stack");
+    CHECK(std::stod(rows[k][2]) > k);
+    CHECK(std::stod(rows[k][2]) < k + 0.2);
+    // Frame 1 starts from the held pose, 20 mm off (no velocity yet); from frame 2 on the
+    // velocity predicts and the first attempt is accepted.
+    CHECK(rows[k][4] != "lost");
+    if (k >= 2) CHECK(rows[k][4] == "tracked");
+    if (k >= 2) CHECK(rows[k][5] == "1");
+    CHECK(std::stod(rows[k][23]) < 200.0);  // error_t_um against the rendered truth
+    CHECK(std::stod(rows[k][24]) < 3.0);    // error_r_mrad
+  }
+  const nlohmann::json summary = read_json(dir / "track.json");
+  CHECK(summary["lost"].get<int>() == 0);
+  CHECK(summary["frames_with_truth"].get<int>() == 4);
+  // Bad input: a directory that is neither, named, exit code 2, nothing written.
+  const Run bad = run("track " + stacks[0] + " " + dir.string() + " --model " + (dir / "cube.gltf").string() + " --init " +
+                      (dir / "init.json").string() + " --out " + (dir / "t2.csv").string());
+  CHECK(bad.code == 2);
+  CHECK_THAT(bad.err, Catch::Contains(dir.string()) && Catch::Contains("neither a Stack"));
+  CHECK(!fs::exists(dir / "t2.csv"));
+  CHECK(!fs::exists(dir / "t2.json"));
 }

@@ -1,10 +1,12 @@
 // Motion, rolling shutter and interreflection against closed forms (PHYSICS.md, "Motion";
 // issue checks: zero velocity equals static, edge blur within 0.1 px of the analytic
-// projection; a mirror chain returns R times the radiance of what it shows).
+// projection; a mirror chain returns R times the radiance of what it shows), thin-lens defocus,
+// and the lens PSF on speckle-free laser light (render.lens_psf).
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <complex>
 #include <filesystem>
 #include <fstream>
 
@@ -12,6 +14,7 @@
 
 #include "sltwin/calib/camera.h"
 #include "sltwin/calib/projector.h"
+#include "sltwin/core/error.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
 #include "sltwin/sim/sensor.h"
@@ -61,14 +64,16 @@ sim::RenderResult render_signal(const scenes::Scene& s, std::vector<int> frames 
 // The sideways-moving edge scene: a 0.1 x 0.3 m white plane at z = 0.6 m whose right edge
 // crosses the left image near its centre, turned 3 deg about z so that the edge's sub-pixel
 // phase runs through all values over the rows; "reference" is a 2 x 2 m plane in the same
-// place, which every pixel sees in full.
+// place, which every pixel sees in full. The lens is ideal (render.lens_psf false): these
+// tests hold the edge to the geometric projection of the motion, and the Airy PSF's tails
+// (0.35 % of the light beyond 25 px on each side) would leave the measurement window.
 constexpr double kZ = 0.6, kSlantDeg = 3.0, kExposure = 4e-3;
 constexpr int kEdgeRig = 200;  // px: f = 760 px
 std::string edge_scene(double v, int samples, double readout_s, bool reference, int supersampling = 3) {
   std::ostringstream o;
   o << rig_block(kEdgeRig) << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: " << kExposure
     << ", rolling_shutter_readout_s: " << readout_s << "}\n"
-    << "render: {supersampling: " << supersampling << ", motion_samples: " << samples << "}\n"
+    << "render: {supersampling: " << supersampling << ", motion_samples: " << samples << ", lens_psf: false}\n"
     << "projector: {visibility: 0}\n"  // no fringes: every supersample of a pixel weighs the same
     << "objects:\n  - name: p\n    type: plane\n    size: " << (reference ? "[2, 2]" : "[0.1, 0.3]") << "\n"
     << "    material: white_plastic\n"
@@ -257,7 +262,9 @@ TEST_CASE("moving rig and moving object see the same relative motion", "[physics
 TEST_CASE("interreflection: a mirror shows R times the radiance of the plane it reflects", "[physics]") {
   // A vertical mirror wall along the optical axis, left of the left camera, reflects a white
   // Lambertian plane that the projector lights directly. Through the wall at grazing incidence
-  // a pixel must see R_back * (rho/pi) * E(X2) at the point X2 its reflected ray reaches.
+  // a pixel must see R_back * (rho/pi) * E(X2) at the point X2 its reflected ray reaches. The
+  // lens is ideal (render.lens_psf false): the closed form is per point, and under the PSF the
+  // lit plane beside the wall would also light the black wall at depth 0.
   const fs::path mat_dir = fs::path(SLTWIN_TEST_TMP) / "motion" / "materials";
   fs::create_directories(mat_dir);
   std::ofstream(mat_dir / "bare_mirror.yaml") << "name: bare_mirror\ndescription: test mirror\nmodel: mirror\n"
@@ -265,7 +272,7 @@ TEST_CASE("interreflection: a mirror shows R times the radiance of the plane it 
   auto body = [](int depth) { return rig_block(0) +
       "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: 0.004}\n"
       "projector: {visibility: 0}\n"
-      "render: {supersampling: 1, interreflection_depth: " + std::to_string(depth) + "}\n"
+      "render: {supersampling: 1, lens_psf: false, interreflection_depth: " + std::to_string(depth) + "}\n"
       "objects:\n"
       "  - {name: target, type: plane, size: [1.2, 1.2], pose: {position: [0, 0, 0.65]}, material: white_plastic}\n"
       "  - {name: wall, type: plane, size: [0.5, 0.3], pose: {position: [-0.085, 0, 0.4], rotation_deg: [0, 90, 0]},"
@@ -355,4 +362,383 @@ TEST_CASE("thin-lens defocus: a sunlit edge spreads by the geometric blur circle
   INFO("blur circle radius " << R_measured << " px measured, " << R_px << " px geometric");
   CHECK(R_px > 6);
   CHECK(std::abs(R_measured / R_px - 1) < 0.1);
+}
+
+// ---- The lens PSF on speckle-free laser light (render.lens_psf) ----
+
+namespace {
+
+// The closed forms, written out here rather than taken from the renderer: the diffraction-
+// limited incoherent OTF of a circular pupil at u = nu / nu_c, nu_c = 1 / (lambda F#), and its
+// line-spread function along one axis, LSF(t) = integral of OTF(|nu|/nu_c) cos(2 pi nu t) dnu
+// (t in pixels, nu_c in cycles per pixel), by Simpson's rule.
+double otf_closed_form(double u) {
+  if (u >= 1) return 0;
+  return 2 / M_PI * (std::acos(u) - u * std::sqrt(1 - u * u));
+}
+double lsf_closed_form(double t, double nu_c) {
+  constexpr int N = 2048;
+  double sum = 0;
+  for (int i = 0; i <= N; ++i) {
+    const double u = double(i) / N;
+    sum += (i == 0 || i == N ? 1 : (i % 2 ? 4 : 2)) * otf_closed_form(u) * std::cos(2 * M_PI * nu_c * u * t);
+  }
+  return 2 * nu_c * sum / (3.0 * N);
+}
+
+// Incoherent cutoff in cycles per pixel at the emitted laser wavelength.
+double cutoff_cycles_per_px(const scenes::Scene& s) {
+  return s.rig.sensor.pitch_um * 1e-6 / (sim::laser_wavelength_nm(s.rig) * 1e-9 * s.rig.f_number);
+}
+
+// The edge response of the renderer's imaging, from the closed-form LSF: each of a pixel's n x n
+// supersamples sits on a grid of pitch h = 1/n px and is lit when its point lies on the plane
+// (x below the edge xe of its row); the lens convolves the grid with the sampled LSF (exact for
+// a band-limited PSF, nu_c < n/2); the pixel averages its supersamples. With the grid index
+// G of the last lit supersample, the value at grid index g is T(g - G) = sum_{k >= g - G} h
+// LSF(k h). width scales the PSF (nu_c / width); width 0 is the ideal lens (T = [k <= 0]).
+struct EdgeModel {
+  int n;
+  int kmax;
+  std::vector<double> tail;  // T(K) for K = -kmax .. kmax + 1
+  EdgeModel(int n_, double nu_c, double width) : n(n_), kmax(80 * n_) {
+    tail.assign(2 * kmax + 2, 0.0);
+    const double h = 1.0 / n;
+    for (int K = kmax; K >= -kmax; --K) {
+      const double term = width > 0 ? h * lsf_closed_form(K * h, nu_c / width) : (K == 0 ? 1.0 : 0.0);
+      tail[K + kmax] = tail[K + kmax + 1] + term;
+    }
+  }
+  double T(int K) const { return K < -kmax ? 1.0 : K > kmax ? 0.0 : tail[K + kmax]; }
+  // Occupancy of pixel x given the edge's x at each of its n supersample rows.
+  double pixel(int x, const std::vector<double>& xe_rows) const {
+    double v = 0;
+    for (double xe : xe_rows) {
+      const int G = int(std::ceil(n * (xe + 0.5) - 0.5)) - 1;
+      for (int j = 0; j < n; ++j) v += T(x * n + j - G);
+    }
+    return v / (n * double(xe_rows.size()));
+  }
+};
+
+// Image x (left camera) of the plane's right edge (object x = +0.05) at image row v, from the
+// projected edge line.
+struct EdgeLine {
+  std::vector<Eigen::Vector2d> pts;
+  explicit EdgeLine(const scenes::Scene& s) {
+    const Pose left_from_world = s.world_from_left().inverse();
+    for (double t = -0.15; t <= 0.15; t += 2e-5)
+      pts.push_back(calib::project<double>(
+          s.rig.left, Eigen::Vector3d(left_from_world * (s.objects[0].world_from_object * Eigen::Vector3d(0.05, t, 0)))));
+  }
+  double x_at(double v) const {
+    for (std::size_t i = 0; i + 1 < pts.size(); ++i)
+      if ((pts[i].y() - v) * (pts[i + 1].y() - v) <= 0)
+        return pts[i].x() + (v - pts[i].y()) * (pts[i + 1].x() - pts[i].x()) / (pts[i + 1].y() - pts[i].y());
+    FAIL("row outside the edge");
+    return 0;
+  }
+};
+
+// The laser-lit edge of the motion tests (200 px rig, plane edge near x = 52), static, with the
+// lens PSF on or off. Fringes are off, so every supersample weighs the same. The occupancy
+// (edge over full plane) is the edge response only under uniform light: a 50 deg beam keeps the
+// envelope within 0.06 % per pixel across the edge (the default 10 deg changes it by 1 % per
+// pixel there, which the PSF turns into a 3e-3 error). A 0.5 deg slant runs the edge's
+// sub-pixel phase over 1 px across the 120 measured rows.
+constexpr double kPsfSlantDeg = 0.5;
+std::string laser_edge_scene(bool reference, bool lens_psf) {
+  std::ostringstream o;
+  o << rig_block(kEdgeRig) << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: " << kExposure << "}\n"
+    << "render: {supersampling: 3, lens_psf: " << (lens_psf ? "true" : "false") << "}\n"
+    << "projector: {visibility: 0, beam_half_angle_deg: 50}\n"
+    << "objects:\n  - {name: p, type: plane, size: " << (reference ? "[2, 2]" : "[0.1, 0.3]")
+    << ", material: white_plastic, pose: {position: [" << (reference ? 0.0 : -0.1) << ", 0, " << kZ
+    << "], rotation_deg: [0, 0, " << kPsfSlantDeg << "]}}\n";
+  return o.str();
+}
+
+// 10-90 % rise distance (px) of a falling occupancy row, by linear interpolation.
+double rise_10_90(const ImageF& r, int y) {
+  auto crossing = [&](double level) {
+    for (int x = 1; x < r.width; ++x)
+      if (r(x - 1, y) >= level && r(x, y) < level) return x - 1 + (r(x - 1, y) - level) / (r(x - 1, y) - r(x, y));
+    return -1.0;
+  };
+  return crossing(0.1) - crossing(0.9);
+}
+
+}  // namespace
+
+TEST_CASE("lens PSF: an in-focus laser-lit edge has the diffraction-limited edge response", "[physics]") {
+  const auto edge_on = scene_from_text("psf_edge_on", laser_edge_scene(false, true));
+  const auto edge_off = scene_from_text("psf_edge_off", laser_edge_scene(false, false));
+  const ImageF on = occupancy(render_signal(edge_on, {0}),
+                              render_signal(scene_from_text("psf_ref_on", laser_edge_scene(true, true)), {0}));
+  const ImageF off = occupancy(render_signal(edge_off, {0}),
+                               render_signal(scene_from_text("psf_ref_off", laser_edge_scene(true, false)), {0}));
+  const int n = edge_on.render.supersampling;
+  const double nu_c = cutoff_cycles_per_px(edge_on);
+  const EdgeLine line(edge_on);
+  // Pixels within 8 px of the edge over the measured rows, with the edge's x at their
+  // supersample rows.
+  struct Px {
+    int x, y;
+    std::vector<double> xe;
+  };
+  std::vector<Px> px;
+  std::vector<int> first_x;  // per measured row, the first pixel of its fitted run
+  for (int y = kRow0; y < kRow1; ++y) {
+    std::vector<double> xe;
+    for (int sy = 0; sy < n; ++sy) xe.push_back(line.x_at(y - 0.5 + (sy + 0.5) / n));
+    first_x.push_back(int(xe[0]) - 8);
+    for (int x = first_x.back(); x <= int(xe[0]) + 8; ++x) px.push_back({x, y, xe});
+  }
+  auto rms = [&](const ImageF& r, const EdgeModel& m) {
+    double s = 0;
+    for (const Px& p : px) s += std::pow(r(p.x, p.y) - m.pixel(p.x, p.xe), 2);
+    return std::sqrt(s / px.size());
+  };
+  const EdgeModel ideal(n, nu_c, 0), lens(n, nu_c, 1);
+  const double off_ideal = rms(off, ideal), off_lens = rms(off, lens), on_lens = rms(on, lens), on_ideal = rms(on, ideal);
+  // The PSF width that fits best (golden section over a scale of the closed form's width).
+  auto fit = [&](double w) { return rms(on, EdgeModel(n, nu_c, w)); };
+  double a = 0.5, b = 1.5;
+  const double g = 0.5 * (std::sqrt(5.0) - 1);
+  for (int i = 0; i < 25; ++i) {
+    const double c1 = b - g * (b - a), c2 = a + g * (b - a);
+    if (fit(c1) < fit(c2))
+      b = c2;
+    else
+      a = c1;
+  }
+  const double width = 0.5 * (a + b);
+  // 10-90 % rise per row (linear interpolation between pixels), on the renders and on the
+  // models' images (1 left of the fitted pixels, 0 right of them).
+  auto model_image = [&](const EdgeModel& m) {
+    ImageF r(on.width, on.height, 0.f);
+    for (int y = kRow0; y < kRow1; ++y)
+      for (int x = 0; x < first_x[y - kRow0]; ++x) r(x, y) = 1.f;
+    for (const Px& p : px) r(p.x, p.y) = float(m.pixel(p.x, p.xe));
+    return r;
+  };
+  const ImageF lens_image = model_image(lens), ideal_image = model_image(ideal);
+  double rise_on = 0, rise_off = 0, rise_lens = 0, rise_ideal = 0;
+  for (int y = kRow0; y < kRow1; ++y) {
+    rise_on += rise_10_90(on, y) / (kRow1 - kRow0);
+    rise_off += rise_10_90(off, y) / (kRow1 - kRow0);
+    rise_lens += rise_10_90(lens_image, y) / (kRow1 - kRow0);
+    rise_ideal += rise_10_90(ideal_image, y) / (kRow1 - kRow0);
+  }
+  INFO("RMS occupancy residual: PSF off vs ideal lens " << off_ideal << ", vs diffraction " << off_lens
+       << "; PSF on vs diffraction " << on_lens << ", vs ideal " << on_ideal << "; best-fit PSF width " << width
+       << " x closed form; 10-90 rise on " << rise_on << " px (closed form " << rise_lens << "), off " << rise_off
+       << " px (ideal lens " << rise_ideal << ")");
+  // Without the PSF the image is the geometric one, the supersample staircase, up to the
+  // variation of the light over a pixel's supersamples (a few 1e-5): this checks the edge
+  // geometry the model uses.
+  CHECK(off_ideal < 2e-4);
+  // With the PSF the rendered edge is the closed-form diffraction edge: the model leaves out
+  // the PSF's mixing of neighbouring rows, whose edges are 0.009 px apart (6e-4 measured; 3e-4
+  // with no slant). The two models differ by 0.04, so 2e-3 separates them by a factor 20, and
+  // the best-fit width is within 1 % of the closed form's.
+  CHECK(on_lens < 2e-3);
+  CHECK(on_ideal > 10 * on_lens);
+  CHECK(off_lens > 10 * on_lens);
+  CHECK(std::abs(width - 1) < 0.01);
+  // The same in the 10-90 % rise: the closed form's within 0.03 px (2 %), and without the PSF the
+  // edge is measurably sharper.
+  CHECK(std::abs(rise_on - rise_lens) < 0.03);
+  CHECK(std::abs(rise_off - rise_ideal) < 0.03);
+  CHECK(rise_off < 0.8 * rise_on);
+}
+
+TEST_CASE("lens PSF: a defocused laser-lit edge spreads by the geometric blur circle", "[physics]") {
+  // The sunlit-edge test above with the projector's light instead (fringes off, a 50 deg beam for
+  // a flat envelope across the edge, no sun): the plane edge at 0.6 m, the lens focused at
+  // 0.15 m (2.7 waves); the spread of the occupancy derivative grows by the blur circle's R^2/4.
+  auto scene = [&](const std::string& name, double focus, bool reference) {
+    std::ostringstream o;
+    o << "rig:\n  camera: " << rig_file(0) << "\n"
+      << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: 0.004}\n"
+      << "projector: {visibility: 0, beam_half_angle_deg: 50}\nrender: {supersampling: 3}\n"
+      << "objects:\n  - {name: p, type: plane, size: " << (reference ? "[2, 2]" : "[0.1, 0.3]")
+      << ", material: white_plastic, pose: {position: [" << (reference ? 0.0 : -0.1) << ", 0, " << kZ
+      << "], rotation_deg: [0, 0, " << kSlantDeg << "]}}\n";
+    scenes::Scene s = scene_from_text(name, o.str());
+    s.rig.focus_distance_m = focus;
+    return s;
+  };
+  const double focus = 0.15;
+  const scenes::Scene blurred = scene("laser_defocus_edge", focus, false), sharp = scene("laser_focus_edge", kZ, false);
+  const EdgeStats b = edge_stats(occupancy(render_signal(blurred, {0}), render_signal(scene("laser_defocus_ref", focus, true), {0})),
+                                 100, 400, 60, 5e-3);
+  const EdgeStats s = edge_stats(occupancy(render_signal(sharp, {0}), render_signal(scene("laser_focus_ref", kZ, true), {0})),
+                                 100, 400, 60, 5e-3);
+  const auto& K = blurred.rig.left;
+  const double f_m = K.fx * blurred.rig.sensor.pitch_um * 1e-6, A = f_m / blurred.rig.f_number;
+  const double z_axis = kZ / std::cos(std::atan(0.05 / 0.8));  // the plane along the toed-in axis, near enough
+  const double R_px = 0.5 * f_m * A * std::abs(1 / z_axis - 1 / focus) / (blurred.rig.sensor.pitch_um * 1e-6);
+  const double R_measured = std::sqrt(4 * (b.variance - s.variance));
+  // Without the lens PSF neither edge is blurred (the defocus is part of the PSF).
+  scenes::Scene ideal = blurred;
+  ideal.render.lens_psf = false;
+  const EdgeStats i = edge_stats(occupancy(render_signal(ideal, {0}), render_signal(scene("laser_defocus_ref", focus, true), {0})),
+                                 100, 400, 60, 5e-3);
+  INFO("blur circle radius " << R_measured << " px measured, " << R_px << " px geometric; edge variance "
+       << b.variance << " px^2 defocused, " << s.variance << " in focus, " << i.variance << " without the PSF");
+  CHECK(R_px > 6);
+  CHECK(std::abs(R_measured / R_px - 1) < 0.1);
+  CHECK(i.variance < s.variance);
+}
+
+namespace {
+
+// The full plane of the edge scenes under the 6 mrad fringes (0.1 cycles/px on the 200 px rig),
+// the three phase steps of that tilt, with the lens PSF on or off. A 50 deg beam lights it
+// uniformly: the Airy PSF keeps about 1 % of the light beyond 50 px, so under the default 10 deg
+// envelope (25 % darker at the image edge) the centre loses 0.2 % to the darker border.
+struct FringePlane {
+  scenes::Scene scene;
+  sim::RenderResult r;
+};
+FringePlane fringe_plane(bool lens_psf) {
+  std::ostringstream o;
+  o << rig_block(kEdgeRig) << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: " << kExposure << "}\n"
+    << "render: {supersampling: 3, lens_psf: " << (lens_psf ? "true" : "false") << "}\n"
+    << "projector: {beam_half_angle_deg: 50}\n"
+    << "objects:\n  - {name: p, type: plane, size: [2, 2], material: white_plastic, pose: {position: [0, 0, " << kZ
+    << "]}}\n";
+  FringePlane p{scene_from_text(lens_psf ? "fringe_plane_psf" : "fringe_plane_ideal", o.str()), {}};
+  REQUIRE(p.scene.rig.projector.patterns[0].tilt_rad == p.scene.rig.projector.patterns[2].tilt_rad);
+  p.r = render_signal(p.scene, {0, 1, 2});
+  return p;
+}
+
+// The central 100 x 100 px, away from the image border.
+constexpr int kLo = kEdgeRig / 4, kHi = 3 * kEdgeRig / 4;
+
+}  // namespace
+
+TEST_CASE("lens PSF: the signal of a uniformly lit region keeps its energy", "[physics]") {
+  const sim::RenderResult on = fringe_plane(true).r, off = fringe_plane(false).r;
+  // The mean of the three phase steps is the fringe-free signal; the PSF moves light around but
+  // keeps its sum (OTF(0) = 1), and what it moves across the region's border balances where the
+  // light is smooth.
+  double sum_on = 0, sum_off = 0, worst = 0;
+  for (int y = kLo; y < kHi; ++y)
+    for (int x = kLo; x < kHi; ++x) {
+      double a = 0, b = 0;
+      for (int f = 0; f < 3; ++f) {
+        a += on.signal[0][f](x, y) / 3.0;
+        b += off.signal[0][f](x, y) / 3.0;
+      }
+      sum_on += a;
+      sum_off += b;
+      worst = std::max(worst, std::abs(a / b - 1));
+    }
+  // Single frames do change: the PSF acts on this image.
+  double frame_change = 0;
+  for (int y = kLo; y < kHi; ++y)
+    for (int x = kLo; x < kHi; ++x)
+      frame_change = std::max(frame_change, std::abs(double(on.signal[0][0](x, y)) / off.signal[0][0](x, y) - 1));
+  INFO("region sum with / without the PSF - 1: " << sum_on / sum_off - 1 << "; worst pixel of the phase mean " << worst
+       << "; worst pixel of frame 0 " << frame_change);
+  CHECK(std::abs(sum_on / sum_off - 1) < 1e-3);
+  CHECK(frame_change > 1e-2);
+}
+
+TEST_CASE("lens PSF: fringe modulation falls by the OTF at the fringe frequency", "[physics]") {
+  const FringePlane on = fringe_plane(true), off = fringe_plane(false);
+  // Per pixel, the three steps of 120 deg give the fringe's complex amplitude
+  // (2/3) sum_k I_k e^{-i k 2 pi/3}. Its phase gradient is the local fringe frequency nu, and the
+  // PSF multiplies its modulus by OTF(nu) (the pixel's own box is in both images).
+  auto amplitude = [&](const sim::RenderResult& r, int x, int y) {
+    std::complex<double> z = 0;
+    for (int f = 0; f < 3; ++f) z += double(r.signal[0][f](x, y)) * std::polar(1.0, -2 * M_PI * f / 3);
+    return 2.0 / 3.0 * z;
+  };
+  const double nu_c = cutoff_cycles_per_px(on.scene);
+  double ratio = 0, expected = 0, nu_mean = 0, worst = 0;
+  int count = 0;
+  for (int y = kLo; y < kHi; ++y)
+    for (int x = kLo; x < kHi; ++x) {
+      const double gx = std::arg(amplitude(off.r, x + 1, y) / amplitude(off.r, x - 1, y)) / 2;
+      const double gy = std::arg(amplitude(off.r, x, y + 1) / amplitude(off.r, x, y - 1)) / 2;
+      const double nu = std::hypot(gx, gy) / (2 * M_PI);
+      const double q = std::abs(amplitude(on.r, x, y)) / std::abs(amplitude(off.r, x, y));
+      const double e = otf_closed_form(nu / nu_c);
+      ratio += q;
+      expected += e;
+      nu_mean += nu;
+      worst = std::max(worst, std::abs(q - e));
+      ++count;
+    }
+  ratio /= count;
+  expected /= count;
+  nu_mean /= count;
+  INFO("fringe " << nu_mean << " cycles/px; modulation with / without the PSF " << ratio << ", closed-form OTF "
+       << expected << "; worst pixel difference " << worst);
+  CHECK(nu_mean > 0.08);
+  CHECK(expected < 0.92);
+  CHECK(std::abs(ratio - expected) < 2e-3);
+}
+
+TEST_CASE("lens PSF: output is bit-identical for 1 and 2 threads", "[physics]") {
+  // Fringes with mirror jitter (every frame its own tilt), chains on a glossy cube, the sun, and a
+  // lens focused at 0.3 m so that the wall and the cube fall into many defocus layers.
+  const std::string body = rig_block(160) +
+      "lens: {focus_distance_m: 0.3}\n"
+      "projector: {tilt_jitter_urad: 5, piston_jitter_nm: 15}\n"
+      "laser: {wavelength_drift_nm: 0.4}\n"
+      "sun: {direction_to_sun: [0.3, -0.2, -1], spectrum: AM0}\n"
+      "objects:\n"
+      "  - {name: wall, type: plane, size: [1, 1], pose: {position: [0, 0, 0.7], rotation_deg: [0, 15, 0]}, material: white_plastic}\n"
+      "  - name: cube\n    type: box\n    size: [0.08, 0.08, 0.08]\n    material: glossy_white_paint\n"
+      "    pose: {position: [0.02, 0.01, 0.55], rotation_deg: [20, 30, 5]}\n";
+  const auto scene = scene_from_text("psf_threads", body);
+  auto with_threads = [&](int t) {
+    sim::RenderOptions ro;
+    ro.keep_signal = true;
+    ro.progress = false;
+    ro.threads = t;
+    return sim::render(scene, ro);
+  };
+  const sim::RenderResult a = with_threads(1), b = with_threads(2);
+  REQUIRE(a.meta.extra.at("lens_psf").get<bool>());
+  std::size_t differing = 0;
+  for (int f = 0; f < int(a.left.size()); ++f) {
+    differing += a.left[f].data != b.left[f].data;
+    differing += a.right[f].data != b.right[f].data;
+    for (int c = 0; c < 2; ++c) differing += a.signal[c][f].data != b.signal[c][f].data;
+  }
+  CHECK(differing == 0);
+  // The PSF is in these images: without it they differ.
+  scenes::Scene ideal = scene;
+  ideal.render.lens_psf = false;
+  sim::RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  const sim::RenderResult c = sim::render(ideal, ro);
+  CHECK_FALSE(c.meta.extra.at("lens_psf").get<bool>());
+  CHECK(c.signal[0][0].data != a.signal[0][0].data);
+}
+
+TEST_CASE("render.lens_psf: a bad value names the file and the field", "[physics]") {
+  const std::string objects =
+      "objects:\n  - {name: p, type: plane, size: [1, 1], pose: {position: [0, 0, 0.6]}, material: white_plastic}\n";
+  for (const auto& [name, render] : {std::pair<std::string, std::string>{"psf_bad_value", "render: {lens_psf: sometimes}\n"},
+                                     {"psf_with_speckle", "render: {speckle: true, lens_psf: false}\n"}}) {
+    INFO(name);
+    try {
+      scene_from_text(name, rig_block(160) + render + objects);
+      FAIL("accepted");
+    } catch (const InputError& e) {
+      CHECK_THAT(e.file(), Catch::Contains(name + ".yaml"));
+      CHECK(e.field() == "render.lens_psf");
+    }
+  }
+  // true and false are read and kept.
+  CHECK_FALSE(scene_from_text("psf_false", rig_block(160) + "render: {lens_psf: false}\n" + objects).render.lens_psf);
+  CHECK(scene_from_text("psf_default", rig_block(160) + objects).render.lens_psf);
 }

@@ -21,6 +21,8 @@ scenes::Scene scene_from_text(const std::string& name, const std::string& body) 
   return scenes::load_scene(p.string());
 }
 const char* kNoNoise = "sensor: {shot_noise: false, read_noise: false}\nrender: {supersampling: 1}\n";
+// For checks against the closed form at the pixel centre: an ideal lens (no PSF).
+const char* kNoNoiseIdealLens = "sensor: {shot_noise: false, read_noise: false}\nrender: {supersampling: 1, lens_psf: false}\n";
 }  // namespace
 
 TEST_CASE("Embree hits equal brute-force intersection on a tiny scene") {
@@ -53,7 +55,7 @@ TEST_CASE("Embree hits equal brute-force intersection on a tiny scene") {
 }
 
 TEST_CASE("rendered fringe phase equals the exact two-source phase on a plane") {
-  const auto scene = scene_from_text("phase_plane", std::string(kNoNoise) +
+  const auto scene = scene_from_text("phase_plane", std::string(kNoNoiseIdealLens) +
       "objects:\n  - {name: p, type: plane, size: [1, 1], pose: {position: [0, 0, 0.7], rotation_deg: [10, 20, 0]}, material: white_plastic}\n");
   sim::RenderOptions ro;
   ro.keep_signal = true;
@@ -154,9 +156,9 @@ TEST_CASE("MEMS jitter and drift: frames follow the true mirror state, truth rec
   const std::string objs =
       "objects:\n  - {name: p, type: plane, size: [1, 1], pose: {position: [0, 0, 0.7], rotation_deg: [10, 20, 0]}, "
       "material: white_plastic}\n";
-  const auto still = scene_from_text("mems_off", std::string(kNoNoise) + objs);
+  const auto still = scene_from_text("mems_off", std::string(kNoNoiseIdealLens) + objs);
   const auto shaky = scene_from_text(
-      "mems_on", std::string(kNoNoise) + objs +
+      "mems_on", std::string(kNoNoiseIdealLens) + objs +
                      "projector: {tilt_jitter_urad: 40, piston_jitter_nm: 15, tilt_drift_urad_per_s: 200}\n");
   sim::RenderOptions ro;
   ro.keep_signal = true;

@@ -35,6 +35,10 @@ struct RenderSettings {
   bool speckle = false;
   double speckle_cell_um = 20;           // micro-height cell on the surface
   double speckle_height_range_um = 3.24; // micro-heights uniform in [0, range)
+  // The lens's incoherent PSF (diffraction-limited Airy OTF, with the thin-lens defocus) on the
+  // speckle-free laser image and on the sun's. false images through an ideal lens (no
+  // diffraction, no defocus); speckle is made by the pupil, so it needs true.
+  bool lens_psf = true;
   // Specular and glossy chains from the camera (bounces), with next-event estimation toward
   // the projector and the sun at every vertex; 0 renders direct light only.
   int interreflection_depth = 3;
@@ -57,6 +61,10 @@ struct SunSettings {
 struct Scene {
   std::string file;
   std::uint64_t seed = 1;
+  // Scene time (s) at which the first frame's exposure starts: trajectories are evaluated at
+  // capture_start_s + the time within the capture, and the stack's timestamps carry it, so a
+  // sequence of captures along one approach shares one clock.
+  double capture_start_s = 0;
   calib::RigDefinition rig;
   Pose world_from_device = Pose::Identity();  // at t = 0
   Trajectory device_motion;                   // world_from_device(t)
