@@ -9,6 +9,7 @@
 #include <cmath>
 #include <memory>
 #include <thread>
+#include <tuple>
 
 #include "bench.h"
 #include "sltwin/core/rng.h"
@@ -104,40 +105,39 @@ nlohmann::json bench_icp(int threads, int repeats) {
               {"runs", int(ms.size())}};
     }
   };
+  // Times `fit(start)` from every start after one warm-up; fit returns {pose, iterations, converged}.
+  auto time_runs = [&](auto fit) {
+    fit(starts[0]);
+    Runs r;
+    for (const Pose& s : starts) {
+      const auto t = Clock::now();
+      const auto [pose, iterations, converged] = fit(s);
+      r.ms.push_back(ms_since(t));
+      const Errors e = pose_error(pose, truth);
+      r.t_um.push_back(e.t_um);
+      r.r_mrad.push_back(e.r_mrad);
+      r.iterations.push_back(iterations);
+      r.converged += converged;
+    }
+    return r;
+  };
   auto run_ours = [&](const pose::ModelIndex& index, pose::RobustKernel kernel, bool correlation = true) {
     pose::IcpOptions o = io;
     o.kernel = kernel;
     o.correlated_residuals = correlation;
-    pose::refine_pose(index, scene, starts[0], o);  // warm-up
-    Runs r;
-    for (const Pose& s : starts) {
-      const auto t = Clock::now();
+    return time_runs([&](const Pose& s) {
       const pose::IcpResult res = pose::refine_pose(index, scene, s, o);
-      r.ms.push_back(ms_since(t));
-      const Errors e = pose_error(res.scene_from_model, truth);
-      r.t_um.push_back(e.t_um);
-      r.r_mrad.push_back(e.r_mrad);
-      r.iterations.push_back(res.iterations);
-      r.converged += res.converged;
-    }
-    return r;
+      return std::tuple{res.scene_from_model, res.iterations, res.converged};
+    });
   };
   const Runs ours = run_ours(grid, pose::RobustKernel::tukey);
   const Runs ours_plain = run_ours(grid, pose::RobustKernel::none);
   const Runs ours_nocorr = run_ours(grid, pose::RobustKernel::tukey, false);
   const Runs ours_kd = run_ours(kdtree, pose::RobustKernel::tukey);
-  Runs pcl;
-  pcl_icp.refine(scene, starts[0], po);  // warm-up
-  for (const Pose& s : starts) {
-    const auto t = Clock::now();
+  const Runs pcl = time_runs([&](const Pose& s) {
     const pose::PclIcpResult res = pcl_icp.refine(scene, s, po);
-    pcl.ms.push_back(ms_since(t));
-    const Errors e = pose_error(res.scene_from_model, truth);
-    pcl.t_um.push_back(e.t_um);
-    pcl.r_mrad.push_back(e.r_mrad);
-    pcl.iterations.push_back(res.iterations);
-    pcl.converged += res.converged;
-  }
+    return std::tuple{res.scene_from_model, res.iterations, res.converged};
+  });
   nlohmann::json j;
   j["benchmark"] = "icp";
   j["threads"] = nthreads;

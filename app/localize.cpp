@@ -49,11 +49,7 @@ SceneCloud read_recon_cloud(const std::string& recon) {
 
 SceneCloud cloud_of(const recon::ReconResult& rec) {
   SceneCloud c;
-  for (std::size_t i = 0; i < rec.Z.size(); ++i)
-    if (std::isfinite(rec.Z.data[i])) {
-      c.points.emplace_back(rec.X.data[i], rec.Y.data[i], rec.Z.data[i]);
-      c.scores.push_back(rec.score.data[i]);
-    }
+  recon::valid_points(rec, c.points, c.scores);
   return c;
 }
 

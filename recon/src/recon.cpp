@@ -564,6 +564,16 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
   return res;
 }
 
+void valid_points(const ReconResult& r, std::vector<Eigen::Vector3d>& points, std::vector<float>& scores) {
+  points.clear();
+  scores.clear();
+  for (std::size_t i = 0; i < r.Z.size(); ++i)
+    if (std::isfinite(r.Z.data[i])) {
+      points.emplace_back(r.X.data[i], r.Y.data[i], r.Z.data[i]);
+      scores.push_back(r.score.data[i]);
+    }
+}
+
 void write_recon(const std::filesystem::path& dir, const ReconResult& r, const calib::StereoCalibration& calib,
                  const ReconOptions& opt, const nlohmann::json& provenance) {
   OutputDir out(dir);

@@ -33,11 +33,7 @@ struct Cloud {
 
 Cloud to_cloud(const recon::ReconResult& rec) {
   Cloud c;
-  for (std::size_t i = 0; i < rec.Z.size(); ++i)
-    if (std::isfinite(rec.Z.data[i])) {
-      c.points.emplace_back(rec.X.data[i], rec.Y.data[i], rec.Z.data[i]);
-      c.scores.push_back(rec.score.data[i]);
-    }
+  recon::valid_points(rec, c.points, c.scores);
   return c;
 }
 

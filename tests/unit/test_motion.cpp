@@ -67,6 +67,17 @@ sim::RenderResult render_signal(const scenes::Scene& s, std::vector<int> frames 
 // place, which every pixel sees in full. The lens is ideal (render.lens_psf false): these
 // tests hold the edge to the geometric projection of the motion, and the Airy PSF's tails
 // (0.35 % of the light beyond 25 px on each side) would leave the measurement window.
+// How many of the DN and signal images (both cameras, every frame) differ between two renders.
+std::size_t differing_images(const sim::RenderResult& a, const sim::RenderResult& b) {
+  std::size_t n = 0;
+  for (int f = 0; f < int(a.left.size()); ++f) {
+    n += a.left[f].data != b.left[f].data;
+    n += a.right[f].data != b.right[f].data;
+    for (int c = 0; c < 2; ++c) n += a.signal[c][f].data != b.signal[c][f].data;
+  }
+  return n;
+}
+
 constexpr double kZ = 0.6, kSlantDeg = 3.0, kExposure = 4e-3;
 constexpr int kEdgeRig = 200;  // px: f = 760 px
 std::string edge_scene(double v, int samples, double readout_s, bool reference, int supersampling = 3) {
@@ -176,12 +187,7 @@ TEST_CASE("motion at zero velocity gives the static stack bit for bit", "[physic
   const sim::RenderResult a = render_signal(still), b = render_signal(moving);
   REQUIRE(b.meta.extra.at("motion").get<bool>());
   CHECK(a.meta.exposure_s == b.meta.exposure_s);
-  std::size_t differing = 0;
-  for (int f = 0; f < int(a.left.size()); ++f) {
-    differing += a.left[f].data != b.left[f].data;
-    differing += a.right[f].data != b.right[f].data;
-    for (int c = 0; c < 2; ++c) differing += a.signal[c][f].data != b.signal[c][f].data;
-  }
+  const std::size_t differing = differing_images(a, b);
   CHECK(differing == 0);
   for (int c = 0; c < 2; ++c) {
     CHECK(a.truth[c].depth.data == b.truth[c].depth.data);
@@ -331,22 +337,27 @@ TEST_CASE("thin-lens defocus: the OTF reduces to the in-focus and to the geometr
   CHECK(sim::OtfFilter::otf_defocus(0.0, lambda, F, 3.0) == Approx(1.0).margin(1e-6));
 }
 
+// The defocus-edge scenes: a white plane edge at kZ (or, as the reference, a plane filling the
+// view) lit as `lighting` (YAML lines) says, the lens focused at `focus`.
+scenes::Scene edge_scene(const std::string& name, const std::string& lighting, double focus, bool reference) {
+  std::ostringstream o;
+  o << "rig:\n  camera: " << rig_file(0) << "\n"
+    << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: 0.004}\n" << lighting
+    << "objects:\n  - {name: p, type: plane, size: " << (reference ? "[2, 2]" : "[0.1, 0.3]")
+    << ", material: white_plastic, pose: {position: [" << (reference ? 0.0 : -0.1) << ", 0, " << kZ
+    << "], rotation_deg: [0, 0, " << kSlantDeg << "]}}\n";
+  scenes::Scene s = scene_from_text(name, o.str());
+  s.rig.focus_distance_m = focus;
+  return s;
+}
+
 TEST_CASE("thin-lens defocus: a sunlit edge spreads by the geometric blur circle", "[physics]") {
   // A white plane edge at 0.6 m lit by the sun only (the projector all but off), the lens
   // focused at 0.15 m: W20 = A^2/(8 lambda) (1/z - 1/z_f) = 2.7 waves, blur circle c = f A |1/z - 1/z_f|.
   // The spread of the occupancy derivative grows by the disc's variance R^2 / 4.
   auto scene = [&](const std::string& name, double focus, bool reference) {
-    std::ostringstream o;
-    o << "rig:\n  camera: " << rig_file(0) << "\n"
-      << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: 0.004}\n"
-      << "projector: {power_w: 1.0e-9}\nrender: {supersampling: 3}\n"
-      << "sun: {direction_to_sun: [0, 0, -1]}\n"
-      << "objects:\n  - {name: p, type: plane, size: " << (reference ? "[2, 2]" : "[0.1, 0.3]")
-      << ", material: white_plastic, pose: {position: [" << (reference ? 0.0 : -0.1) << ", 0, " << kZ
-      << "], rotation_deg: [0, 0, " << kSlantDeg << "]}}\n";
-    scenes::Scene s = scene_from_text(name, o.str());
-    s.rig.focus_distance_m = focus;
-    return s;
+    return edge_scene(name, "projector: {power_w: 1.0e-9}\nrender: {supersampling: 3}\nsun: {direction_to_sun: [0, 0, -1]}\n",
+                      focus, reference);
   };
   const double focus = 0.15;
   const scenes::Scene blurred = scene("defocus_edge", focus, false), sharp = scene("focus_edge", kZ, false);
@@ -558,16 +569,7 @@ TEST_CASE("lens PSF: a defocused laser-lit edge spreads by the geometric blur ci
   // a flat envelope across the edge, no sun): the plane edge at 0.6 m, the lens focused at
   // 0.15 m (2.7 waves); the spread of the occupancy derivative grows by the blur circle's R^2/4.
   auto scene = [&](const std::string& name, double focus, bool reference) {
-    std::ostringstream o;
-    o << "rig:\n  camera: " << rig_file(0) << "\n"
-      << "sensor: {shot_noise: false, read_noise: false, fixed_exposure_s: 0.004}\n"
-      << "projector: {visibility: 0, beam_half_angle_deg: 50}\nrender: {supersampling: 3}\n"
-      << "objects:\n  - {name: p, type: plane, size: " << (reference ? "[2, 2]" : "[0.1, 0.3]")
-      << ", material: white_plastic, pose: {position: [" << (reference ? 0.0 : -0.1) << ", 0, " << kZ
-      << "], rotation_deg: [0, 0, " << kSlantDeg << "]}}\n";
-    scenes::Scene s = scene_from_text(name, o.str());
-    s.rig.focus_distance_m = focus;
-    return s;
+    return edge_scene(name, "projector: {visibility: 0, beam_half_angle_deg: 50}\nrender: {supersampling: 3}\n", focus, reference);
   };
   const double focus = 0.15;
   const scenes::Scene blurred = scene("laser_defocus_edge", focus, false), sharp = scene("laser_focus_edge", kZ, false);
@@ -706,12 +708,7 @@ TEST_CASE("lens PSF: output is bit-identical for 1 and 2 threads", "[physics]") 
   };
   const sim::RenderResult a = with_threads(1), b = with_threads(2);
   REQUIRE(a.meta.extra.at("lens_psf").get<bool>());
-  std::size_t differing = 0;
-  for (int f = 0; f < int(a.left.size()); ++f) {
-    differing += a.left[f].data != b.left[f].data;
-    differing += a.right[f].data != b.right[f].data;
-    for (int c = 0; c < 2; ++c) differing += a.signal[c][f].data != b.signal[c][f].data;
-  }
+  const std::size_t differing = differing_images(a, b);
   CHECK(differing == 0);
   // The PSF is in these images: without it they differ.
   scenes::Scene ideal = scene;

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <new>
 #include <string>
+#include <Eigen/Core>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -172,6 +173,10 @@ struct ReconWorkspace {
 };
 ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOptions& opt,
                         ReconWorkspace* workspace = nullptr);
+
+// The reconstructed points (left-camera frame, m) with their ZNCC scores, in grid order,
+// skipping invalid pixels: the scene cloud for localization.
+void valid_points(const ReconResult& r, std::vector<Eigen::Vector3d>& points, std::vector<float>& scores);
 
 // Writes cloud.ply, depth.exr, disparity.exr, score.exr, rectification.yaml and recon.json
 // into a directory, atomically.
