@@ -11,13 +11,13 @@ nlohmann::json bench_recon(const Stack& stack, const calib::StereoCalibration& c
                            int repeats);
 // Time of the ZNCC stage against resolution, disparities and frames (synthetic codes).
 nlohmann::json bench_scaling(const std::string& isa, int threads, int repeats);
+// Point-to-plane ICP (20k scene points, 20k-point model, 2 mm / 1 deg start) against PCL's
+// IterativeClosestPointWithNormals on the same data, median over `repeats` starts.
+nlohmann::json bench_icp(int threads, int repeats);
 #ifdef SLTWIN_HAVE_SIM
 // Renders the shipped plane scenes with and without sensor noise, reconstructs each with every
 // subpixel method and evaluates against the rendered truth.
 nlohmann::json bench_subpixel();
-// Point-to-plane ICP (20k scene points, 20k-point model, 2 mm / 1 deg start) against PCL's
-// IterativeClosestPointWithNormals on the same data, median over `repeats` starts.
-nlohmann::json bench_icp(int threads, int repeats);
 // Render time of a stack for the scene with each physical effect switched on in turn (median
 // over `repeats`), with ray throughput and the stage times.
 nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats);
