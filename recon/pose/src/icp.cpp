@@ -107,8 +107,6 @@ struct ModelIndex::Impl {
       ++first[c + 1];
     }
     for (std::size_t c = 0; c < cells; ++c) first[c + 1] += first[c];
-    pf.resize(n);
-    for (std::size_t i = 0; i < n; ++i) pf[i] << out.points[i].cast<float>(), 0.f;  // for the seeds' scan
     grid = grid_pending = true;
     return out;
   }
