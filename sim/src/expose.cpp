@@ -10,6 +10,22 @@
 
 namespace sltwin::sim {
 
+void expose_frames(const calib::SensorParams& sensor, const std::vector<ImageF>& rate, double exposure,
+                   std::uint64_t seed, int c, const std::vector<int>& frames, std::vector<ImageU16>& out,
+                   tbb::task_arena& arena) {
+  if (frames.empty()) return;
+  const int W = rate[std::size_t(frames[0])].width, H = rate[std::size_t(frames[0])].height;
+  arena.execute([&] {
+    tbb::parallel_for(0, int(frames.size()) * H, [&](int fy) {
+      const int f = frames[std::size_t(fy / H)], y = fy % H;
+      for (int x = 0; x < W; ++x) {
+        Rng rng(hash_coords({seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
+        out[std::size_t(f)](x, y) = expose_pixel(sensor, rate[std::size_t(f)](x, y), exposure, rng, pixel_fpn(sensor, std::uint64_t(c), x, y));
+      }
+    });
+  });
+}
+
 Stack reexpose(const scenes::Scene& scene, const RenderResult& r, std::uint64_t capture_seed, int threads) {
   if (scene.has_motion()) throw std::invalid_argument("reexpose: the scene moves; render each capture instead");
   const auto& proj = scene.rig.projector;
@@ -23,21 +39,16 @@ Stack reexpose(const scenes::Scene& scene, const RenderResult& r, std::uint64_t 
   Stack s;
   s.meta = r.meta;
   tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
+  for (int c = 0; c < 2; ++c)
+    for (const ImageF& img : r.signal[c])
+      if (img.width != r.meta.width || img.height != r.meta.height)
+        throw std::invalid_argument("reexpose: the render did not shade every frame (RenderOptions::frames)");
+  std::vector<int> frames(static_cast<std::size_t>(F));
+  for (int f = 0; f < F; ++f) frames[std::size_t(f)] = f;
   for (int c = 0; c < 2; ++c) {
-    const std::vector<ImageF>& rate = r.signal[c];
-    const int W = rate[0].width, H = rate[0].height;
     auto& out = c == 0 ? s.left : s.right;
-    out.assign(F, ImageU16(W, H));
-    // The same hashed noise streams as the renderer's sensor stage.
-    arena.execute([&] {
-      tbb::parallel_for(0, F * H, [&](int fy) {
-        const int f = fy / H, y = fy % H;
-        for (int x = 0; x < W; ++x) {
-          Rng rng(hash_coords({capture_seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
-          out[f](x, y) = expose_pixel(sensor, rate[f](x, y), exposure, rng, pixel_fpn(sensor, std::uint64_t(c), x, y));
-        }
-      });
-    });
+    out.assign(F, ImageU16(r.signal[c][0].width, r.signal[c][0].height));
+    expose_frames(sensor, r.signal[c], exposure, capture_seed, c, frames, out, arena);
   }
   return s;
 }

@@ -22,6 +22,7 @@
 #include "sltwin/materials/brdf.h"
 #include "sltwin/sim/ray_scene.h"
 #include "sltwin/sim/sensor.h"
+#include "sltwin/sim/expose.h"
 #include "sltwin/sim/speckle.h"
 #include "sltwin/sim/spectral.h"
 
@@ -954,15 +955,7 @@ RenderResult StackRenderer::run() {
   for (int c = 0; c < 2; ++c) {
     auto& out = c == 0 ? res.left : res.right;
     out.assign(F, ImageU16(W, H));
-    arena_.execute([&] {
-      tbb::parallel_for(0, int(nf) * H, [&](int fy) {
-        const int f = all_frames[fy / H], y = fy % H;
-        for (int x = 0; x < W; ++x) {
-          Rng rng(hash_coords({scene_.seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
-          out[f](x, y) = expose_pixel(rig.sensor, rate[c][f](x, y), exposure, rng, pixel_fpn(rig.sensor, std::uint64_t(c), x, y));
-        }
-      });
-    });
+    expose_frames(rig.sensor, rate[c], exposure, scene_.seed, c, all_frames, out, arena_);
   }
   res.timings_ms["sensor"] = ms_since(t_sensor);
   if (opt_.keep_signal) {

@@ -39,16 +39,15 @@ struct ModelIndex::Impl {
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   double cell = 0, inv_cell = 0;
   Eigen::Vector3i dims = Eigen::Vector3i::Zero();
-  bool grid = false, grid_pending = false;
+  bool grid = false;
   // Declared after the grid: bucket() fills the grid while `model` is initialised.
   PointModel model;
-  IndexOptions opt;
   Cloud cloud{&model.points};
   Tree tree{3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10)};
   static constexpr std::uint32_t npos = std::numeric_limits<std::uint32_t>::max();
 
-  Impl(PointModel m, const IndexOptions& o) : model(o.search == NeighbourSearch::grid ? bucket(std::move(m), o) : std::move(m)), opt(o) {
-    if (grid_pending) build_seeds();
+  Impl(PointModel m, const IndexOptions& o) : model(o.search == NeighbourSearch::grid ? bucket(std::move(m), o) : std::move(m)) {
+    if (grid) build_seeds();
     pf.resize(model.points.size());
     nf.resize(model.points.size());
     for (std::size_t i = 0; i < model.points.size(); ++i) {
@@ -107,7 +106,7 @@ struct ModelIndex::Impl {
       ++first[c + 1];
     }
     for (std::size_t c = 0; c < cells; ++c) first[c + 1] += first[c];
-    grid = grid_pending = true;
+    grid = true;
     return out;
   }
 
@@ -177,7 +176,6 @@ ModelIndex::ModelIndex(ModelIndex&&) noexcept = default;
 ModelIndex& ModelIndex::operator=(ModelIndex&&) noexcept = default;
 
 const PointModel& ModelIndex::model() const { return impl_->model; }
-const IndexOptions& ModelIndex::options() const { return impl_->opt; }
 std::span<const Eigen::Vector4f> ModelIndex::packed_points() const { return impl_->pf; }
 std::span<const Eigen::Vector4f> ModelIndex::packed_normals() const { return impl_->nf; }
 double ModelIndex::cell_m() const { return impl_->cell; }

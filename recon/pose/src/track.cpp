@@ -81,8 +81,8 @@ TrackFrame Tracker::update(std::span<const Eigen::Vector3d> points, std::span<co
   out.time_s = time_s;
   // The first frame has no previous pose; frame 1 only the initial one, which is a guess, not
   // a measurement, so the velocity needs two accepted fits.
-  const bool have_velocity = opt_.constant_velocity && previous_.has_value() && accepted_ >= 2;
-  out.predicted = have_velocity ? extrapolate(*previous_, previous_time_, last_, last_time_, time_s) : last_;
+  const bool have_velocity = opt_.constant_velocity && accepted_ >= 2;
+  out.predicted = have_velocity ? extrapolate(previous_, previous_time_, last_, last_time_, time_s) : last_;
 
   struct Attempt {
     Pose start;

@@ -60,7 +60,6 @@ class ModelIndex {
   std::pair<std::size_t, double> nearest_from(const Eigen::Vector3d& p, std::size_t start) const;
   // The same by the k-d tree, whatever the search option.
   std::pair<std::size_t, double> nearest_exact(const Eigen::Vector3d& p) const;
-  const IndexOptions& options() const;
   // Float copies (x, y, z, 0) of model().points and model().normals, for the ICP kernels.
   std::span<const Eigen::Vector4f> packed_points() const;
   std::span<const Eigen::Vector4f> packed_normals() const;

@@ -67,7 +67,7 @@ class Tracker {
   std::optional<ModelIndex> index_;
   Eigen::Vector3d index_view_ = Eigen::Vector3d::Zero();  // unit viewing direction it was culled for
   Pose last_ = Pose::Identity();
-  std::optional<Pose> previous_;  // the accepted pose before last_
+  Pose previous_ = Pose::Identity();  // the accepted pose before last_ (once accepted_ >= 2)
   double last_time_ = 0, previous_time_ = 0;  // of last_ and previous_
   double latest_time_ = 0;                     // of the latest frame, accepted or not
   int frames_ = 0, accepted_ = 0;
