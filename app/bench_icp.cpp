@@ -130,6 +130,9 @@ nlohmann::json bench_icp(int threads, int repeats) {
       return std::tuple{res.scene_from_model, res.iterations, res.converged};
     });
   };
+  // Warm-up, untimed: the first fits of a process pay for thread start-up and for growing the
+  // allocator's heap.
+  run_ours(grid, pose::RobustKernel::tukey);
   const Runs ours = run_ours(grid, pose::RobustKernel::tukey);
   const Runs ours_plain = run_ours(grid, pose::RobustKernel::none);
   const Runs ours_nocorr = run_ours(grid, pose::RobustKernel::tukey, false);

@@ -4,6 +4,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <set>
 #include <vector>
@@ -361,6 +362,59 @@ TEST_CASE("the bucket-grid search finds the k-d tree's nearest point") {
   // Only exact float ties may differ, and then by float rounding of the distance.
   CHECK(differ <= 2);
   CHECK(worst_excess < 1e-8);
+}
+
+TEST_CASE("the grid bounds every other model point's distance, so a small move keeps the match") {
+  Rng rng(18);
+  const PointModel m = sample_mesh(cube(), 1.7e-3, 4);
+  const ModelIndex grid(m);
+  const auto& pts = grid.model().points;
+  int useful = 0, kept = 0, moved = 0;
+  double worst_violation = -1;
+  for (int i = 0; i < 4000; ++i) {
+    // Near the surface, as ICP asks, with or without a warm start.
+    const double r = 0.052;
+    const Eigen::Vector3d q = r * Eigen::Vector3d(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2;
+    const std::size_t start = i % 2 ? std::size_t(-1) : grid.nearest(q).first;
+    const ModelIndex::Nearest n = grid.nearest_bounded(q, start);
+    double second = std::numeric_limits<double>::infinity();
+    for (std::size_t k = 0; k < pts.size(); ++k)
+      if (k != n.index) second = std::min(second, (pts[k] - q).norm());
+    worst_violation = std::max(worst_violation, n.others - second);
+    const double d = std::sqrt(n.d2);
+    if (n.others > d + 1e-6) {
+      ++useful;
+      // Any move below half the gap keeps the nearest point.
+      const double delta = 0.499 * (n.others - d);
+      const Eigen::Vector3d dir = Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized();
+      ++moved;
+      kept += grid.nearest_exact(q + delta * dir).first == n.index;
+    }
+  }
+  std::printf("[pose] bound: %d of 4000 queries with a gap, %d of %d moved by half the gap kept their match\n", useful, kept, moved);
+  CHECK(worst_violation <= 1e-9);  // a lower bound of the true second-nearest distance
+  CHECK(useful > 3000);            // and a useful one: ICP's shortcut needs a gap
+  CHECK(kept == moved);
+}
+
+TEST_CASE("ICP gives the same pose with the grid and with the k-d tree") {
+  Rng rng(19);
+  const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+  const auto pts = observe(cube(), truth, 56);
+  IndexOptions kd;
+  kd.search = NeighbourSearch::kdtree;
+  const ModelIndex tree(cube_index().model(), kd);
+  for (int k = 0; k < 3; ++k) {
+    const Pose init = perturbed(truth, 4e-3, 0.05, rng);
+    const IcpResult a = refine_pose(cube_index(), pts, init, IcpOptions{});
+    const IcpResult b = refine_pose(tree, pts, init, IcpOptions{});
+    REQUIRE(a.converged);
+    REQUIRE(b.converged);
+    CHECK(a.iterations == b.iterations);
+    CHECK((a.scene_from_model.translation() - b.scene_from_model.translation()).norm() < 1e-9);
+    CHECK(Eigen::AngleAxisd((a.scene_from_model.inverse() * b.scene_from_model).linear()).angle() < 1e-8);
+    CHECK(a.correlation_inflation == Approx(b.correlation_inflation).epsilon(1e-9));
+  }
 }
 
 TEST_CASE("the coarse warm-up reaches the same optimum as iterating on every point") {

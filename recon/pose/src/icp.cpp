@@ -9,6 +9,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <tuple>
 #include <nanoflann.hpp>
 
 #include "sltwin/core/error.h"
@@ -133,14 +134,41 @@ struct ModelIndex::Impl {
   // Exact nearest point (up to float rounding of the distances): a candidate (the cell's seed
   // or the given start, whichever is nearer) bounds the distance, and every cell that the
   // ball of that radius overlaps is scanned. Of exactly equal distances the candidate wins.
-  std::pair<std::size_t, double> search(const Eigen::Vector3d& p, std::uint32_t start) const {
+  // `others`, when given, receives a lower bound on the distance to every other model point:
+  // the second-nearest scanned, or the distance from p to the scanned box's outside.
+  std::pair<std::size_t, double> search(const Eigen::Vector3d& p, std::uint32_t start, double* others = nullptr) const {
     const Eigen::Vector3d g = (p - origin) * inv_cell;
-    if (!(g.x() >= 0 && g.y() >= 0 && g.z() >= 0 && g.x() < dims.x() && g.y() < dims.y() && g.z() < dims.z()))
+    if (!(g.x() >= 0 && g.y() >= 0 && g.z() >= 0 && g.x() < dims.x() && g.y() < dims.y() && g.z() < dims.z())) {
+      if (others) *others = 0;
       return exact(p);
+    }
     const Eigen::Vector4f q(float(p.x()), float(p.y()), float(p.z()), 0.f);
     // Any candidate bounds the search; the result does not depend on which.
-    std::uint32_t best = start != npos ? start : seed[cell_of(int(g.x()), int(g.y()), int(g.z()))];
-    float bd = d2f(best, q);
+    const int cx = int(g.x()), cy = int(g.y()), cz = int(g.z());
+    const std::size_t own = cell_of(cx, cy, cz);
+    const std::uint32_t s = seed[own];
+    float bd = d2f(s, q);
+    std::uint32_t cand = s;
+    if (start != npos && start != s) {
+      const float ds = d2f(start, q);
+      if (ds <= bd) {
+        cand = start;
+        bd = ds;
+      }
+    }
+    std::uint32_t best = cand;
+    float second = std::numeric_limits<float>::infinity();
+    auto scan = [&](std::uint32_t b, std::uint32_t e) {
+      for (std::uint32_t i = b; i < e; ++i) {
+        if (i == cand) continue;
+        const float d = d2f(i, q);
+        second = std::min(second, std::max(d, bd));
+        best = d < bd ? i : best;  // strict: of equal distances the candidate or the first scanned stays
+        bd = std::min(d, bd);
+      }
+    };
+    // The query's own cell first: its points often shrink the ball before the box is sized.
+    scan(first[own], first[own + 1]);
     // The ball's radius, padded for float rounding.
     const double r = std::sqrt(double(bd)) * (1 + 1e-6) + 1e-9;
     const Eigen::Vector3i lo = clamp_cell(g.array() - r * inv_cell), hi = clamp_cell(g.array() + r * inv_cell);
@@ -148,14 +176,26 @@ struct ModelIndex::Impl {
       for (int y = lo.y(); y <= hi.y(); ++y) {
         const std::size_t row = cell_of(0, y, z);
         const std::uint32_t b = first[row + std::size_t(lo.x())], e = first[row + std::size_t(hi.x()) + 1];
-        for (std::uint32_t i = b; i < e; ++i) {
-          const float d = d2f(i, q);
-          best = d < bd ? i : best;  // strict: of equal distances the candidate or the first scanned stays
-          bd = std::min(d, bd);
+        if (y == cy && z == cz) {
+          scan(b, first[own]);
+          scan(first[own + 1], e);
+        } else {
+          scan(b, e);
         }
       }
+    if (others) {
+      // Cells beyond the grid's edge hold nothing (clamping sends every point inside).
+      double edge = std::numeric_limits<double>::infinity();
+      for (int a = 0; a < 3; ++a) {
+        if (lo[a] > 0) edge = std::min(edge, (g[a] - lo[a]) * cell);
+        if (hi[a] < dims[a] - 1) edge = std::min(edge, (hi[a] + 1 - g[a]) * cell);
+      }
+      // Float distances: shrink the bound by a rounding margin.
+      *others = std::max(0.0, std::min(std::sqrt(double(second)), edge) * (1 - 1e-5) - 1e-8);
+    }
     return {best, double(bd)};
   }
+
 };
 
 void IndexOptions::check() const {
@@ -192,6 +232,17 @@ std::pair<std::size_t, double> ModelIndex::nearest_from(const Eigen::Vector3d& p
 
 std::pair<std::size_t, double> ModelIndex::nearest_exact(const Eigen::Vector3d& p) const { return impl_->exact(p); }
 
+ModelIndex::Nearest ModelIndex::nearest_bounded(const Eigen::Vector3d& p, std::size_t start) const {
+  const Impl& m = *impl_;
+  if (!m.grid) {
+    const auto [i, d2] = m.exact(p);
+    return {i, d2, 0.0};
+  }
+  Nearest n;
+  std::tie(n.index, n.d2) = m.search(p, start < m.model.points.size() ? std::uint32_t(start) : Impl::npos, &n.others);
+  return n;
+}
+
 void IcpOptions::check() const {
   auto bad = [](const char* f, const char* m) { throw_input("<options>", f, m); };
   if (max_iterations < 1) bad("max_iterations", "must be >= 1");
@@ -212,9 +263,74 @@ namespace {
 // floating-point sums do not depend on how TBB schedules them.
 constexpr std::size_t kChunk = 256;
 
+// A spatial hash of points (cell edge h, buckets by a hash of the cell), rebuilt per query
+// set in O(n) by a counting sort; within a bucket points keep their input order. Each point
+// keeps its cell, so that a bucket shared by two scanned cells is not counted twice.
+class PointHash {
+ public:
+  PointHash(std::span<const Eigen::Vector3d> pts, std::span<const std::uint32_t> ids, double h)
+      : pts_(pts), inv_h_(1 / h) {
+    std::size_t buckets = 1024;
+    while (buckets < ids.size()) buckets *= 2;
+    mask_ = buckets - 1;
+    first_.assign(buckets + 1, 0);
+    std::vector<Eigen::Vector3i> cell_of(ids.size());
+    std::vector<std::uint32_t> bucket(ids.size());
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      cell_of[k] = cell(pts[ids[k]]);
+      ++first_[(bucket[k] = hash(cell_of[k])) + 1];
+    }
+    for (std::size_t b = 0; b < buckets; ++b) first_[b + 1] += first_[b];
+    std::vector<std::uint32_t> fill(first_.begin(), first_.end() - 1);
+    order_.resize(ids.size());
+    cells_.resize(ids.size());
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      const std::uint32_t at = fill[bucket[k]]++;
+      order_[at] = ids[k];
+      cells_[at] = cell_of[k];
+    }
+  }
+  // f(id, squared distance) for every point within rho of x, bucket by bucket in a fixed order.
+  template <class F>
+  void near(const Eigen::Vector3d& x, double rho, F&& f) const {
+    const Eigen::Vector3i lo = cell(x.array() - rho), hi = cell(x.array() + rho);
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y)
+        for (int xx = lo.x(); xx <= hi.x(); ++xx) {
+          const Eigen::Vector3i c(xx, y, z);
+          const std::uint32_t b = hash(c);
+          for (std::uint32_t k = first_[b]; k < first_[b + 1]; ++k) {
+            if (cells_[k] != c) continue;
+            const double d2 = (pts_[order_[k]] - x).squaredNorm();
+            if (d2 <= rho * rho) f(order_[k], d2);
+          }
+        }
+  }
+
+ private:
+  Eigen::Vector3i cell(const Eigen::Vector3d& p) const {
+    const Eigen::Vector3d g = (p * inv_h_).array().floor();
+    return g.cast<int>();
+  }
+  std::uint32_t hash(const Eigen::Vector3i& c) const {
+    return std::uint32_t((std::uint32_t(c.x()) * 73856093u) ^ (std::uint32_t(c.y()) * 19349663u) ^
+                         (std::uint32_t(c.z()) * 83492791u)) & std::uint32_t(mask_);
+  }
+  std::span<const Eigen::Vector3d> pts_;
+  double inv_h_;
+  std::size_t mask_ = 0;
+  std::vector<std::uint32_t> first_, order_;
+  std::vector<Eigen::Vector3i> cells_;
+};
+
 struct Pair {
-  double r = 0;  // point-to-plane residual n·(T p − m)
-  std::uint32_t match = std::numeric_limits<std::uint32_t>::max();  // the last nearest model point
+  static constexpr std::uint32_t none = std::numeric_limits<std::uint32_t>::max();
+  double r = 0;                // point-to-plane residual n·(T p − m)
+  std::uint32_t match = none;  // the last nearest model point
+  // Where the last full search ran (model frame, float as the search computes), the distance
+  // to the match there, and the bound on every other model point's distance there.
+  Eigen::Vector3f anchor = Eigen::Vector3f::Zero();
+  float anchor_dist = 0, anchor_others = 0;
   bool valid = false;
 };
 
@@ -267,56 +383,83 @@ class Solver {
   // distance. Held at >= 1 (conservative); deterministic.
   std::pair<double, double> correlation_inflation(double R, double scale) const {
     constexpr std::size_t kMaxCentres = 1000;
-    std::vector<Eigen::Vector3d> pts;
-    std::vector<double> psi;
+    std::vector<std::uint32_t> weighted;
+    std::vector<double> psi(scene_.size(), 0.0);
     for (std::size_t i = 0; i < scene_.size(); ++i) {
       const Pair& p = pairs_[i];
       if (!p.valid) continue;
       const double w = weight(p.r, scale).first;
       if (w == 0) continue;
-      pts.push_back(scene_[i]);
-      psi.push_back(w * p.r);
+      weighted.push_back(std::uint32_t(i));
+      psi[i] = w * p.r;
     }
-    if (pts.size() < 16) return {1.0, 0.0};
-    Cloud cloud{&pts};
-    Tree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(32));  // few queries: a cheap build
-    const std::size_t step = std::max<std::size_t>(1, pts.size() / kMaxCentres);
-    std::vector<std::size_t> centres;
-    for (std::size_t i = 0; i < pts.size(); i += step) centres.push_back(i);
-    if (!(R > 0)) {
-      std::vector<double> nn;
-      std::uint32_t idx[2];
-      double d2[2];
-      for (std::size_t c : centres)
-        if (tree.knnSearch(pts[c].data(), 2, idx, d2) == 2) nn.push_back(std::sqrt(d2[1]));
-      if (nn.empty()) return {1.0, 0.0};
-      std::nth_element(nn.begin(), nn.begin() + std::ptrdiff_t(nn.size() / 2), nn.end());
-      R = 1.5 * nn[nn.size() / 2];
-    }
-    // Fixed chunks of centres, summed in order: deterministic for any thread count.
-    const std::size_t nchunks = (centres.size() + kChunk - 1) / kChunk;
-    std::vector<std::pair<double, double>> part(nchunks);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nchunks), [&](const auto& range) {
-      std::vector<std::pair<std::uint32_t, double>> found;  // nanoflann 1.4: (index, squared distance)
-      for (std::size_t k = range.begin(); k != range.end(); ++k) {
-        double cross = 0, self = 0;
-        for (std::size_t ci = k * kChunk; ci < std::min(centres.size(), (k + 1) * kChunk); ++ci) {
-          const std::size_t c = centres[ci];
-          found.clear();
-          tree.radiusSearch(pts[c].data(), R * R, found, nanoflann::SearchParams(32, 0, true));
-          for (const auto& f : found)
-            if (f.first != c) cross += psi[c] * psi[f.first];
-          self += psi[c] * psi[c];
-        }
-        part[k] = {cross, self};
+    if (weighted.size() < 16) return {1.0, 0.0};
+    const std::size_t step = std::max<std::size_t>(1, weighted.size() / kMaxCentres);
+    std::vector<std::uint32_t> centres;
+    for (std::size_t i = 0; i < weighted.size(); i += step) centres.push_back(weighted[i]);
+    // One pass over a hash of the weighted points collects each centre's neighbours within h,
+    // about twice the mean point spacing (from the model's size); the hash's cells are 2h, so
+    // the 8 cells around a centre hold that ball. R then picks among the neighbours. The pass
+    // repeats with h doubled while h cannot resolve the median nearest-neighbour distance or
+    // does not hold R. It runs serially: a few hundred microseconds of latency-bound lookups,
+    // which threads only slow down here.
+    const double L = index_.model().radius > 0 ? index_.model().radius : 1.0;
+    struct Near {
+      float d2;
+      double psi;
+    };
+    // The centres' neighbours back to back, and where each centre's end.
+    std::vector<Near> found;
+    std::vector<std::uint32_t> ends(centres.size());
+    std::vector<double> nn(centres.size());
+    for (double h = std::max(2 * L / std::sqrt(double(weighted.size())), 1e-9);; h *= 2) {
+      if (h > 8 * L) return {1.0, 0.0};
+      if (R > h) continue;
+      const PointHash hash(scene_, weighted, 2 * h);
+      found.clear();
+      for (std::size_t ci = 0; ci < centres.size(); ++ci) {
+        const std::uint32_t c = centres[ci];
+        double best = std::numeric_limits<double>::infinity();
+        hash.near(scene_[c], h, [&](std::uint32_t j, double d2) {
+          if (j == c) return;
+          best = std::min(best, d2);
+          found.push_back({float(d2), psi[j]});
+        });
+        nn[ci] = std::sqrt(best);
+        ends[ci] = std::uint32_t(found.size());
       }
-    });
+      if (R > 0) break;
+      // The median nearest-neighbour distance (+inf beyond h): exact once more than half lie
+      // within h.
+      std::vector<double> sorted = nn;
+      std::nth_element(sorted.begin(), sorted.begin() + std::ptrdiff_t(sorted.size() / 2), sorted.end());
+      const double median = sorted[sorted.size() / 2];
+      if (std::isfinite(median) && 1.5 * median <= h) {
+        R = 1.5 * median;
+        break;
+      }
+    }
+    // Sums over centres in order, neighbours in the hash's fixed order: deterministic.
+    const float R2 = float(R * R);
     double cross = 0, self = 0;
-    for (const auto& [a, b] : part) {
-      cross += a;
-      self += b;
+    for (std::size_t ci = 0; ci < centres.size(); ++ci) {
+      const double pc = psi[centres[ci]];
+      for (std::uint32_t e = ci ? ends[ci - 1] : 0; e < ends[ci]; ++e)
+        if (found[e].d2 <= R2) cross += pc * found[e].psi;
+      self += pc * pc;
     }
     return {self > 0 ? std::max(1.0, 1.0 + cross / self) : 1.0, R};
+  }
+
+  // Starts from the matches of a solver over every stride-th of these scene points: each
+  // point takes its subset neighbour's match as the first candidate (scan-order neighbours lie
+  // close), and the shared points keep their whole state. Search results do not depend on it.
+  void inherit(const Solver& from, std::size_t stride) {
+    for (std::size_t i = 0; i < pairs_.size(); ++i) {
+      const Pair& p = from.pairs_[std::min(i / stride, from.pairs_.size() - 1)];
+      if (i % stride == 0) pairs_[i] = p;
+      else pairs_[i].match = p.match;
+    }
   }
 
  private:
@@ -328,8 +471,29 @@ class Solver {
         for (std::size_t i = c * kChunk; i < std::min(scene_.size(), (c + 1) * kChunk); ++i) {
           const Eigen::Vector3d q = T * scene_[i];
           Pair& p = pairs_[i];
-          const auto [j, d2] = index_.nearest_from(q, p.match);
-          p.match = std::uint32_t(j);
+          // The match found at the anchor stays the nearest while the point has moved by less
+          // than half the gap to every other model point (ModelIndex::nearest_bounded).
+          const Eigen::Vector3f qf = q.cast<float>();
+          std::uint32_t j = p.match;
+          double d2 = 0;
+          const double moved = (qf - p.anchor).cast<double>().norm();
+          if (j != Pair::none && double(p.anchor_dist) + 2 * moved < double(p.anchor_others)) {
+            d2 = double((mp[j].head<3>() - qf).squaredNorm());
+          } else {
+            // A point without a match of its own here takes its scan-order predecessor's, if
+            // nearer, as the first candidate (neighbours in a scan lie close).
+            if (i > c * kChunk && p.anchor_others == 0) {
+              const std::uint32_t prev = pairs_[i - 1].match;
+              if (j == Pair::none || (mp[prev].head<3>() - qf).squaredNorm() < (mp[j].head<3>() - qf).squaredNorm()) j = prev;
+            }
+            const ModelIndex::Nearest n = index_.nearest_bounded(q, j);
+            j = std::uint32_t(n.index);
+            d2 = n.d2;
+            p.anchor = qf;
+            p.anchor_dist = float(std::sqrt(n.d2));
+            p.anchor_others = float(n.others);
+          }
+          p.match = j;
           p.valid = d2 <= max_d2;
           if (!p.valid) continue;
           // The model in float (model frame: ~1e-8 m at 0.1 m), the arithmetic in double.
@@ -339,9 +503,13 @@ class Solver {
   }
 
   double robust_scale() {
+    // 1.4826 MAD over every k-th scene point, k chosen for about kScaleSamples of them: the
+    // scale's relative standard error is then about 2 %, and it only sets the kernel's width.
+    constexpr std::size_t kScaleSamples = 4096;
+    const std::size_t k = std::max<std::size_t>(1, pairs_.size() / kScaleSamples);
     abs_r_.clear();
-    for (const Pair& p : pairs_)
-      if (p.valid) abs_r_.push_back(float(std::abs(p.r)));
+    for (std::size_t i = 0; i < pairs_.size(); i += k)
+      if (pairs_[i].valid) abs_r_.push_back(float(std::abs(pairs_[i].r)));
     if (abs_r_.empty()) return opt_.min_scale_m;
     auto mid = abs_r_.begin() + std::ptrdiff_t(abs_r_.size() / 2);
     std::nth_element(abs_r_.begin(), mid, abs_r_.end());
@@ -489,13 +657,18 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   std::optional<Solver> warm;
   if (!coarse_points.empty()) warm.emplace(index, coarse_points, warm_opt);
   else if (warm_opt.kernel != opt.kernel) warm.emplace(index, scene, warm_opt);
+  const std::size_t stride = coarse_points.empty() ? 1 : std::size_t(opt.coarse_stride);
+  auto end_warm_up = [&] {
+    solver.inherit(*warm, stride);
+    warm.reset();
+  };
   std::optional<Evaluation> last;  // the last fine-phase evaluation
   for (int it = 0; it < opt.max_iterations; ++it) {
     const Evaluation ev = (warm ? *warm : solver).evaluate(model_from_scene);
     if (!warm) last = ev;
     if (ev.sums.pairs < opt.min_correspondences) {
       if (warm) {  // too few pairs in the subset: go on with every point
-        warm.reset();
+        end_warm_up();
         --it;
         continue;
       }
@@ -514,7 +687,7 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
     res.iterations = it + 1;
     if (warm) {
       if ((t.norm() < opt.coarse_until_m && w.norm() * L < opt.coarse_until_m) || 3 * (it + 1) >= opt.max_iterations)
-        warm.reset();
+        end_warm_up();
       continue;
     }
     if (t.norm() < opt.converge_translation_m && w.norm() < opt.converge_rotation_rad) {

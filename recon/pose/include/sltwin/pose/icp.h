@@ -60,6 +60,16 @@ class ModelIndex {
   std::pair<std::size_t, double> nearest_from(const Eigen::Vector3d& p, std::size_t start) const;
   // The same by the k-d tree, whatever the search option.
   std::pair<std::size_t, double> nearest_exact(const Eigen::Vector3d& p) const;
+  // nearest_from, plus a lower bound `others` on the distance (m, not squared) from p to every
+  // other model point: the second-nearest point scanned, or the distance from p to the edge of
+  // the scanned cells. A query that has moved by delta since keeps the same nearest point as
+  // long as sqrt(d2) + 2 delta < others. With the k-d tree, others = 0 (no bound).
+  struct Nearest {
+    std::size_t index = 0;
+    double d2 = 0;
+    double others = 0;
+  };
+  Nearest nearest_bounded(const Eigen::Vector3d& p, std::size_t start) const;
   // Float copies (x, y, z, 0) of model().points and model().normals, for the ICP kernels.
   std::span<const Eigen::Vector4f> packed_points() const;
   std::span<const Eigen::Vector4f> packed_normals() const;
