@@ -13,7 +13,12 @@
 namespace sltwin::sim {
 
 double micro_height(const SpeckleParams& p, std::uint64_t object_id, const Eigen::Vector3d& local) {
-  const auto cell = [&](double v) { return std::uint64_t(std::int64_t(std::floor(v / p.cell_m))); };
+  // The lattice is offset by an irrational fraction of a cell: surfaces at round object
+  // coordinates (a plane at z = 0, a box face at +-size/2) would otherwise lie on cell faces,
+  // where the rounding noise of a hit point (1e-9 m) picks one cell or its neighbour at random,
+  // and the speckle would change with any change of the viewing rays (a moving rig).
+  constexpr double kOffset = 0.3819660112501051;  // 2 - golden ratio
+  const auto cell = [&](double v) { return std::uint64_t(std::int64_t(std::floor(v / p.cell_m + kOffset))); };
   Rng rng(hash_coords({0x5bec1e5eedULL, object_id, cell(local.x()), cell(local.y()), cell(local.z())}));
   return p.height_range_m * rng.uniform();
 }
