@@ -214,6 +214,7 @@ TEST_CASE("rendered cube: static precision and trueness over 10 captures, predic
       // real camera.
       const Cloud cloud = reconstruct(sim::reexpose(scene, r, capture), r.calib);
       const pose::IcpResult res = fit(model, cloud, init);
+      INFO("capture " << capture << ": " << res.iterations << " iterations, " << res.correspondences << " pairs");
       REQUIRE(res.converged);
       xs.push_back(error_xi(res.scene_from_model, truth));
       ts.push_back(res.scene_from_model.translation());

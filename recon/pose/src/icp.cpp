@@ -663,6 +663,8 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
     warm.reset();
   };
   std::optional<Evaluation> last;  // the last fine-phase evaluation
+  Vector6d last_step = Vector6d::Zero();  // the previous fine-phase step, rotations times L
+  double trust = std::numeric_limits<double>::infinity();  // bound on the fine-phase steps (m)
   for (int it = 0; it < opt.max_iterations; ++it) {
     const Evaluation ev = (warm ? *warm : solver).evaluate(model_from_scene);
     if (!warm) last = ev;
@@ -678,7 +680,22 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
     // Gauss-Newton: H δ = −g, solved only in the well-constrained subspace so that a
     // degenerate geometry leaves its free directions at the initial guess.
     const Scaled s(ev.sums.H, L);
-    const Vector6d delta = -s.pseudo_inverse(opt.degenerate_ratio) * ev.sums.g;
+    Vector6d delta = -s.pseudo_inverse(opt.degenerate_ratio) * ev.sums.g;
+    if (!warm) {
+      // A step that turns back on the previous one (cosine below -1/2, rotations weighted by
+      // L) is an overshoot: where a few correspondences or weights flip, the gradient jumps
+      // and the fine phase can oscillate about the optimum without decaying. Each reversal
+      // halves a trust radius that bounds the steps from then on, so they close in on it.
+      Vector6d scaled = delta;
+      scaled.head<3>() *= L;
+      if (scaled.dot(last_step) < -0.5 * scaled.norm() * last_step.norm())
+        trust = 0.5 * std::min(trust, last_step.norm());
+      if (scaled.norm() > trust) {
+        delta *= trust / scaled.norm();
+        scaled *= trust / scaled.norm();
+      }
+      last_step = scaled;
+    }
     const Eigen::Vector3d w = delta.head<3>(), t = delta.tail<3>();
     Pose step = Pose::Identity();
     if (w.norm() > 0) step.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
