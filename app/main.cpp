@@ -16,6 +16,9 @@
 #include "bench.h"
 #include "calibrate.h"
 #include "localize.h"
+#ifdef SLTWIN_HAVE_SIM
+#include "study.h"
+#endif
 #include "track.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
@@ -257,6 +260,14 @@ int main(int argc, char** argv) {
 #ifdef SLTWIN_HAVE_SIM
   std::string demo_out = "results/demo", demo_scene;
   ReconArgs da;
+  app::StudyArgs sa;
+  auto* study_cmd = app.add_subcommand("study", "run a study (precision, motion): data.csv, summary.json, plots, report.html");
+  study_cmd->add_option("NAME", sa.name, "study name: precision | motion")->required();
+  study_cmd->add_option("CONFIG", sa.config, "study config YAML (scenes/studies/NAME.yaml holds the defaults)")->required();
+  study_cmd->add_option("--out", sa.out, "output directory (finished points in it are reused)")->required();
+  study_cmd->add_flag("--quick", sa.quick, "the small CI size (about a minute)");
+  study_cmd->add_flag("--plots,!--no-plots", sa.plots, "draw the plots with /usr/bin/python3 and matplotlib (default on)");
+  study_cmd->add_option("--threads", sa.threads, "worker threads (0 = all)");
   auto* demo = app.add_subcommand("demo", "render the default scene, reconstruct, evaluate, report");
   demo->add_option("--out", demo_out, "output directory")->capture_default_str();
   demo->add_option("--scene", demo_scene, "scene (default: scenes/satellite_mockup.yaml)");
@@ -290,6 +301,13 @@ int main(int argc, char** argv) {
       sim::write_stack(render_out, scene, r);
       std::fprintf(stderr, "rendered %zu frame pairs, exposure %.3f ms, in %.2f s -> %s\n", r.left.size(),
                    r.meta.exposure_s * 1e3, seconds_since(t0), render_out.c_str());
+      return 0;
+    }
+    if (study_cmd->parsed()) {
+      const nlohmann::json sum = app::run_study(sa);
+      for (const auto& [k, v] : sum.items())
+        if (v.is_number()) std::printf("%-44s %s\n", k.c_str(), v.dump().c_str());
+      std::fprintf(stderr, "wrote %s (data.csv, summary.json, report.html, report.md)\n", sa.out.c_str());
       return 0;
     }
     if (demo->parsed()) {

@@ -1,4 +1,4 @@
-add_library(sltwin_sim src/ray_scene.cpp src/render.cpp src/spectral.cpp src/speckle.cpp src/calib_targets.cpp src/expose.cpp)
+add_library(sltwin_sim src/ray_scene.cpp src/render.cpp src/spectral.cpp src/speckle.cpp src/calib_targets.cpp src/expose.cpp src/theory.cpp)
 add_library(sltwin::sim ALIAS sltwin_sim)
 target_include_directories(sltwin_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Single-precision FFTW for the speckle and OTF image-plane filters.

@@ -37,6 +37,17 @@ if(SLTWIN_WITH_SIM)
   sltwin_test(test_cli LABEL integration SOURCES integration/test_cli.cpp LIBS sltwin::sim sltwin::scenes)
   target_compile_definitions(test_cli PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_cli sltwin)
+  # The studies at their --quick size (and the reports they leave for the browser check).
+  sltwin_test(test_studies LABEL integration SOURCES integration/test_studies.cpp LIBS sltwin::core)
+  target_compile_definitions(test_studies PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
+  add_dependencies(test_studies sltwin)
+  set_tests_properties(test_studies PROPERTIES FIXTURES_SETUP study_reports)
+  # Each report in a real browser (headless Chromium): every image decodes, no console
+  # messages, a screenshot saved next to it.
+  add_test(NAME study_reports_in_browser
+    COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/browser_check.sh
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/precision ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/motion)
+  set_tests_properties(study_reports_in_browser PROPERTIES LABELS integration FIXTURES_REQUIRED study_reports)
 endif()
 
 # The per-ISA kernel objects must export only their suffixed entry points: a weak (inline or

@@ -131,8 +131,8 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
 
 }  // namespace
 
-Scene load_scene(const std::string& path) {
-  const YamlReader r = YamlReader::load_file(path);
+namespace {
+Scene load_scene_from(const YamlReader& r, const std::string& path) {
   Scene s;
   s.file = path;
   s.seed = r.get<std::uint64_t>("seed");
@@ -224,6 +224,13 @@ Scene load_scene(const std::string& path) {
   }
   r.finish();
   return s;
+}
+}  // namespace
+
+Scene load_scene(const std::string& path) { return load_scene_from(YamlReader::load_file(path), path); }
+
+Scene load_scene_text(const std::string& text, const std::string& relative_to, const std::string& name) {
+  return load_scene_from(YamlReader::load_string(text, name), relative_to);
 }
 
 std::string resolved_yaml(const Scene& s) {

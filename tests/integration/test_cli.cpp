@@ -9,6 +9,7 @@
 #include <vector>
 #include <sys/wait.h>
 
+#include "support/cli_run.h"
 #include "sltwin/calib/stereo.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/stack.h"
@@ -23,18 +24,8 @@ namespace fs = std::filesystem;
 namespace {
 const fs::path kTmp = fs::path(SLTWIN_TEST_TMP) / "cli";
 
-struct Run {
-  int code;
-  std::string err;
-};
-
-Run run(const std::string& args) {
-  const fs::path errf = kTmp / "stderr.txt";
-  const std::string cmd = std::string(SLTWIN_EXE) + " -q " + args + " >/dev/null 2>" + errf.string();
-  const int st = std::system(cmd.c_str());
-  std::ifstream in(errf);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, std::string(std::istreambuf_iterator<char>(in), {})};
-}
+using test::Run;
+Run run(const std::string& args) { return test::run_sltwin(kTmp, args); }
 
 // Nothing named out or out.tmp-* exists.
 bool no_output(const fs::path& out) {

@@ -12,6 +12,7 @@
 #include "sltwin/recon/recon.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
+#include "sltwin/sim/theory.h"
 
 using namespace sltwin;
 namespace fs = std::filesystem;
@@ -58,53 +59,14 @@ TEST_CASE("unfiltered disparity scatter matches the temporal-code matching limit
   ro.keep_signal = true;
   ro.progress = false;
   const sim::RenderResult r = sim::render(scene, ro);
-  const double t_exp = r.meta.exposure_s;
-  const auto& pats = scene.rig.projector.patterns;
-  const int N = int(pats.size());
-
-  // Closed form per raw pixel of each camera, from its noise-free signal: A = mean electrons,
-  // B_i = fringe amplitude of frequency i (three phase steps), f_i = its local frequency along x
-  // (cycles per raw px, from the phase gradient). Per camera sigma_x^2 = 2 A / ((2 pi)^2 sum_t
-  // (B_i sin)^2 ... ) = A / (2 pi^2 sum_i n_i B_i^2 f_i^2); the stereo disparity adds both cameras.
-  auto variance_map = [&](int c, int x, int y) {
-    double A = 0;
-    for (int t = 0; t < N; ++t) A += r.signal[c][t](x, y) * t_exp;
-    A /= N;
-    double info = 0;  // sum_i n_i B_i^2 f_i^2
-    for (int i = 0; i < N; i += 3) {
-      auto phase = [&](int xx, double& B) {
-        double re = 0, im = 0;
-        for (int k = 0; k < 3; ++k) {
-          const double e = r.signal[c][i + k](xx, y) * t_exp, ph = pats[i + k].phase_rad;
-          re += e * std::cos(ph);
-          im -= e * std::sin(ph);
-        }
-        B = 2.0 / 3.0 * std::hypot(re, im);
-        return std::atan2(im, re);
-      };
-      double B0, B1;
-      const double p0 = phase(x, B0), p1 = phase(x + 1, B1);
-      double dp = p1 - p0;
-      while (dp > M_PI) dp -= 2 * M_PI;
-      while (dp < -M_PI) dp += 2 * M_PI;
-      const double f = dp / (2 * M_PI);
-      info += 3 * B0 * B0 * f * f;
-    }
-    return A / (2 * M_PI * M_PI * info);
-  };
-  double var_sum = 0;
-  long var_n = 0;
-  for (int y = 150; y < 350; y += 10)
-    for (int x = 150; x < 350; x += 10) {
-      var_sum += variance_map(0, x, y) + variance_map(1, x, y);
-      ++var_n;
-    }
+  // Closed form per raw pixel of each camera, summed over both (sim/theory.h), shot noise only.
+  const double var_mean = sim::code_disparity_variance_px2(scene, r, 150, 350, 150, 350, 10, 0.0);
   // Raw px -> rectified px, and the bilinear rectification: the noise variance of each
   // interpolated code is ((1-fx)^2 + fx^2)((1-fy)^2 + fy^2), 4/9 on average.
   recon::ReconOptions opt;
   const recon::ReconPlan plan = recon::make_plan(r.calib, opt);
   const double scale = plan.rect.fx() / r.calib.left.fx;
-  const double sigma_theory = std::sqrt(var_sum / double(var_n) * 4.0 / 9.0) * scale;
+  const double sigma_theory = std::sqrt(var_mean * 4.0 / 9.0) * scale;
 
   Stack stack;
   stack.meta = r.meta;

@@ -88,6 +88,9 @@ struct Scene {
 
 // Loads and validates a scene; every error names the file, line and field.
 Scene load_scene(const std::string& path);
+// The same from YAML text (a scene with overrides applied, say): relative paths resolve
+// against `relative_to` as if the text were that file, and errors name `name`.
+Scene load_scene_text(const std::string& text, const std::string& relative_to, const std::string& name);
 // The resolved scene (all defaults filled in) as YAML text, for truth/scene.yaml.
 std::string resolved_yaml(const Scene& s);
 // Directory of the shipped scenes.

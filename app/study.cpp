@@ -1,0 +1,538 @@
+// The study runner: config, resumable points, data.csv, summary.json, plots and reports.
+#include "study.h"
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <set>
+#include <sstream>
+
+#include "study_core.h"
+#include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
+#include "sltwin/core/progress.h"
+
+#ifndef SLTWIN_PROJECT_VERSION
+#define SLTWIN_PROJECT_VERSION "unknown"
+#endif
+
+namespace sltwin::app {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// ---------------------------------------------------------------------------------------
+// Base scene and helpers
+
+void BaseScene::set(const std::string& dotted, const YAML::Node& value, const std::string& origin) {
+  std::vector<std::string> keys;
+  std::stringstream ss(dotted);
+  for (std::string k; std::getline(ss, k, '.');) {
+    if (k.empty()) throw_input(origin, dotted, "empty component in a dotted key");
+    keys.push_back(k);
+  }
+  if (keys.empty()) throw_input(origin, dotted, "empty key");
+  // yaml-cpp nodes are handles: walk by reassigning a handle into the tree.
+  std::vector<YAML::Node> path{root_};
+  for (std::size_t i = 0; i + 1 < keys.size(); ++i) {
+    YAML::Node cur = path.back();
+    const std::string& k = keys[i];
+    if (cur.IsSequence()) {
+      char* end = nullptr;
+      const long idx = std::strtol(k.c_str(), &end, 10);
+      if (*end || idx < 0 || std::size_t(idx) >= cur.size())
+        throw_input(origin, dotted, "'" + k + "' is not an index of the sequence (size " + std::to_string(cur.size()) + ")");
+      path.push_back(cur[std::size_t(idx)]);
+    } else if (cur.IsMap() || cur.IsNull()) {
+      if (!cur[k]) cur[k] = YAML::Node(YAML::NodeType::Map);
+      path.push_back(cur[k]);
+    } else {
+      throw_input(origin, dotted, "'" + keys[i - (i > 0)] + "' is a scalar, it has no key '" + k + "'");
+    }
+  }
+  YAML::Node last = path.back();
+  if (last.IsSequence()) {
+    char* end = nullptr;
+    const long idx = std::strtol(keys.back().c_str(), &end, 10);
+    if (*end || idx < 0 || std::size_t(idx) >= last.size())
+      throw_input(origin, dotted, "'" + keys.back() + "' is not an index of the sequence");
+    last[std::size_t(idx)] = value;
+  } else if (last.IsMap() || last.IsNull()) {
+    last[keys.back()] = value;
+  } else {
+    throw_input(origin, dotted, "the key's parent is a scalar");
+  }
+}
+
+std::string BaseScene::text_with(const std::vector<std::pair<std::string, YAML::Node>>& sets) const {
+  BaseScene copy(path_, YAML::Clone(root_), origin_);
+  for (const auto& [k, v] : sets) copy.set(k, v, path_);
+  YAML::Emitter e;
+  e << copy.root_;
+  return std::string(e.c_str()) + "\n";
+}
+
+scenes::Scene BaseScene::load(const std::string& text, const std::string& point_id) const {
+  return scenes::load_scene_text(text, path_, path_ + " with the settings of " + origin_ + " [study point " + point_id + "]");
+}
+
+YAML::Node yaml_value(double v) { return YAML::Node(v); }
+
+YAML::Node yaml_vec(const std::vector<double>& v) {
+  YAML::Node n(YAML::NodeType::Sequence);
+  for (double x : v) n.push_back(x);
+  n.SetStyle(YAML::EmitterStyle::Flow);
+  return n;
+}
+
+std::string point_id(const std::string& prefix, double value, int decimals) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%s_%.*f", prefix.c_str(), decimals, value);
+  return buf;
+}
+
+std::pair<double, double> loglog_fit(const std::vector<double>& x, const std::vector<double>& y) {
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  int n = 0;
+  for (std::size_t i = 0; i < x.size() && i < y.size(); ++i) {
+    if (!(x[i] > 0 && y[i] > 0)) continue;
+    const double lx = std::log(x[i]), ly = std::log(y[i]);
+    sx += lx;
+    sy += ly;
+    sxx += lx * lx;
+    sxy += lx * ly;
+    ++n;
+  }
+  if (n < 2) return {std::nan(""), std::nan("")};
+  const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+  return {slope, (sy - slope * sx) / n};
+}
+
+double loglog_interp(const std::vector<double>& x, const std::vector<double>& y, double at) {
+  for (std::size_t i = 0; i < x.size(); ++i)
+    if (x[i] == at) return y[i];
+  for (std::size_t i = 0; i + 1 < x.size(); ++i)
+    if (x[i] < at && at < x[i + 1] && y[i] > 0 && y[i + 1] > 0) {
+      const double u = std::log(at / x[i]) / std::log(x[i + 1] / x[i]);
+      return std::exp(std::log(y[i]) + u * std::log(y[i + 1] / y[i]));
+    }
+  return std::nan("");
+}
+
+void Study::configure(const YamlReader& cfg, bool quick) {
+  read(cfg);
+  validate(cfg);
+  const std::optional<YamlReader> q = cfg.opt_child("quick");
+  if (quick) {
+    quick_sizes();
+    if (q) {
+      read(*q);
+      q->finish();
+      validate(*q);
+    }
+  } else if (q) {
+    const std::unique_ptr<Study> scratch = clone();
+    scratch->read(*q);
+    q->finish();
+    scratch->validate(*q);
+  }
+}
+
+PlaneFit fit_plane(const recon::ReconResult& r, double roi) {
+  const int w = r.Z.width, h = r.Z.height;
+  const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+  std::vector<Eigen::Vector3d> pts;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x)
+      if (std::isfinite(r.Z(x, y))) pts.emplace_back(r.X(x, y), r.Y(x, y), r.Z(x, y));
+  PlaneFit f;
+  if (pts.size() < 3) return f;
+  auto fit = [](const std::vector<Eigen::Vector3d>& p, Eigen::Vector3d& c, Eigen::Vector3d& n) {
+    c.setZero();
+    for (const auto& q : p) c += q;
+    c /= double(p.size());
+    Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+    for (const auto& q : p) C += (q - c) * (q - c).transpose();
+    n = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(C).eigenvectors().col(0);
+  };
+  Eigen::Vector3d c, n;
+  fit(pts, c, n);
+  std::vector<double> d(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) d[i] = std::abs((pts[i] - c).dot(n));
+  std::vector<double> s = d;
+  std::nth_element(s.begin(), s.begin() + std::ptrdiff_t(s.size() / 2), s.end());
+  const double cut = 5 * 1.4826 * s[s.size() / 2];
+  std::vector<Eigen::Vector3d> kept;
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    if (d[i] <= cut) kept.push_back(pts[i]);
+  if (kept.size() < 3) return f;
+  fit(kept, c, n);
+  double ss = 0, sa = 0, z = 0;
+  for (const auto& q : kept) {
+    const double e = (q - c).dot(n);
+    ss += e * e;
+    sa += std::abs(e);
+    z += q.z();
+  }
+  f.rms_m = std::sqrt(ss / double(kept.size()));
+  f.mean_abs_m = sa / double(kept.size());
+  f.mean_z_m = z / double(kept.size());
+  f.points = long(kept.size());
+  f.rejected = long(pts.size() - kept.size());
+  return f;
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------------------
+// Point cache
+
+std::uint64_t fnv1a(const std::string& s, std::uint64_t h = 1469598103934665603ull) {
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+std::string hex64(std::uint64_t v) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+// Bump when the meaning of a point's result changes: every cached point is then recomputed.
+constexpr int kPointFormat = 1;
+
+std::string point_hash(const Study& s, const StudyPoint& p) {
+  std::uint64_t h = fnv1a(s.name());
+  h = fnv1a(p.id, h);
+  h = fnv1a(p.params.dump(), h);
+  h = fnv1a(p.scene_text, h);
+  h = fnv1a(std::to_string(kPointFormat) + " " + SLTWIN_PROJECT_VERSION, h);
+  return hex64(h);
+}
+
+// A finished point's rows, or null when it must be computed.
+json cached_rows(const fs::path& file, const std::string& hash) {
+  std::ifstream in(file);
+  if (!in) return nullptr;
+  try {
+    const json j = json::parse(in);
+    if (j.value("hash", "") == hash && j.value("status", "") == "done" && j.contains("rows") && j["rows"].is_array())
+      return j["rows"];
+  } catch (const std::exception&) {
+  }
+  return nullptr;  // unreadable or stale: recompute
+}
+
+// ---------------------------------------------------------------------------------------
+// Outputs
+
+std::string csv_cell(const json& v) {
+  if (v.is_null()) return "";
+  if (v.is_string()) {
+    const std::string s = v.get<std::string>();
+    if (s.find_first_of(",\"\n") == std::string::npos) return s;
+    std::string q = "\"";
+    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+  }
+  if (v.is_boolean()) return v.get<bool>() ? "1" : "0";
+  if (v.is_number_integer()) return std::to_string(v.get<long long>());
+  if (v.is_number()) {
+    const double d = v.get<double>();
+    if (!std::isfinite(d)) return "nan";
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.9g", d);
+    return buf;
+  }
+  return v.dump();
+}
+
+std::string to_csv(const std::vector<json>& rows) {
+  std::vector<std::string> cols;
+  std::set<std::string> seen;
+  for (const json& r : rows)
+    for (const auto& [k, v] : r.items())
+      if (seen.insert(k).second) cols.push_back(k);
+  std::ostringstream o;
+  for (std::size_t i = 0; i < cols.size(); ++i) o << (i ? "," : "") << cols[i];
+  o << "\n";
+  for (const json& r : rows) {
+    for (std::size_t i = 0; i < cols.size(); ++i) o << (i ? "," : "") << (r.contains(cols[i]) ? csv_cell(r[cols[i]]) : "");
+    o << "\n";
+  }
+  return o.str();
+}
+
+json plot_json(const Plot& p) {
+  json s = json::array();
+  for (const PlotSeries& ser : p.series) {
+    auto clean = [](const std::vector<double>& v) {
+      json a = json::array();
+      for (double d : v) a.push_back(std::isfinite(d) ? json(d) : json(nullptr));
+      return a;
+    };
+    s.push_back({{"label", ser.label}, {"x", clean(ser.x)}, {"y", clean(ser.y)}, {"yerr", clean(ser.yerr)}, {"style", ser.style}});
+  }
+  json h = json::array();
+  for (const auto& [y, label] : p.hlines) h.push_back({{"y", y}, {"label", label}});
+  return {{"file", p.file}, {"title", p.title}, {"xlabel", p.xlabel}, {"ylabel", p.ylabel},
+          {"logx", p.logx}, {"logy", p.logy}, {"series", s}, {"hlines", h}};
+}
+
+std::string base64(const std::string& in) {
+  static const char* t = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((in.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < in.size(); i += 3) {
+    const unsigned v = (unsigned char)in[i] << 16 | (unsigned char)in[i + 1] << 8 | (unsigned char)in[i + 2];
+    out += t[v >> 18 & 63];
+    out += t[v >> 12 & 63];
+    out += t[v >> 6 & 63];
+    out += t[v & 63];
+  }
+  if (i + 1 == in.size()) {
+    const unsigned v = (unsigned char)in[i] << 16;
+    out += t[v >> 18 & 63];
+    out += t[v >> 12 & 63];
+    out += "==";
+  } else if (i + 2 == in.size()) {
+    const unsigned v = (unsigned char)in[i] << 16 | (unsigned char)in[i + 1] << 8;
+    out += t[v >> 18 & 63];
+    out += t[v >> 12 & 63];
+    out += t[v >> 6 & 63];
+    out += '=';
+  }
+  return out;
+}
+
+std::string html_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    switch (c) {
+      case '&': o += "&amp;"; break;
+      case '<': o += "&lt;"; break;
+      case '>': o += "&gt;"; break;
+      case '"': o += "&quot;"; break;
+      default: o += c;
+    }
+  }
+  return o;
+}
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string number(double v, int prec = 4) {
+  if (!std::isfinite(v)) return "n/a";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*g", prec, v);
+  return buf;
+}
+
+std::string summary_value(const json& v) { return v.is_number() ? number(v.get<double>(), 5) : v.dump(); }
+
+// Markdown's paragraphs and "- " lists as HTML (the notes use nothing else).
+std::string notes_html(const std::string& md) {
+  std::ostringstream o;
+  std::istringstream in(md);
+  bool list = false;
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("- ", 0) == 0) {
+      if (!list) o << "<ul>\n";
+      list = true;
+      o << "<li>" << html_escape(line.substr(2)) << "</li>\n";
+      continue;
+    }
+    if (list) o << "</ul>\n";
+    list = false;
+    if (!line.empty()) o << "<p>" << html_escape(line) << "</p>\n";
+  }
+  if (list) o << "</ul>\n";
+  return o.str();
+}
+
+void write_reports(const fs::path& out, const Study& study, const StudySummary& sum, const json& resolved,
+                   std::size_t n_rows, bool plots) {
+  const std::string title = "sltwin study " + study.name() + ": " + study.title();
+  std::ostringstream md, html;
+  md << "# " << title << "\n\n";
+  html << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" << html_escape(title)
+       << "</title>\n<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em;color:#222}"
+          "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:.3em .6em;text-align:left}"
+          "th{background:#eee}img{max-width:100%;border:1px solid #ddd}pre{background:#f6f6f6;padding:1em;"
+          "overflow-x:auto;font-size:85%}</style></head><body>\n<h1>"
+       << html_escape(title) << "</h1>\n";
+  const std::string meta = "sltwin " + std::string(SLTWIN_PROJECT_VERSION) + ", seed " +
+                           std::to_string(resolved["seed"].get<std::uint64_t>()) + (resolved["quick"].get<bool>() ? ", quick size" : "") +
+                           ", " + std::to_string(n_rows) + " rows in data.csv";
+  md << meta << "\n\n";
+  html << "<p>" << html_escape(meta) << "</p>\n";
+
+  if (!sum.paper.empty()) {
+    md << "## Paper against twin\n\n| figure | paper | twin | twin / paper |\n|---|---|---|---|\n";
+    html << "<h2>Paper against twin</h2>\n<table><tr><th>figure</th><th>paper</th><th>twin</th><th>twin / paper</th></tr>\n";
+    for (const PaperRow& r : sum.paper) {
+      const std::string ratio = std::isfinite(r.ratio) ? number(r.ratio, 3) : "";
+      md << "| " << r.figure << " | " << r.paper << " | " << r.twin << " | " << ratio << " |\n";
+      html << "<tr><td>" << html_escape(r.figure) << "</td><td>" << html_escape(r.paper) << "</td><td>" << html_escape(r.twin)
+           << "</td><td>" << ratio << "</td></tr>\n";
+    }
+    md << "\n";
+    html << "</table>\n";
+  }
+  md << "## Headline figures (summary.json)\n\n| key | value | meaning |\n|---|---|---|\n";
+  html << "<h2>Headline figures (summary.json)</h2>\n<table><tr><th>key</th><th>value</th><th>meaning</th></tr>\n";
+  for (const auto& [k, v] : sum.values.items()) {
+    const std::string doc = sum.doc.contains(k) ? sum.doc[k].get<std::string>() : "";
+    md << "| `" << k << "` | " << summary_value(v) << " | " << doc << " |\n";
+    html << "<tr><td><code>" << html_escape(k) << "</code></td><td>" << html_escape(summary_value(v)) << "</td><td>"
+         << html_escape(doc) << "</td></tr>\n";
+  }
+  md << "\n";
+  html << "</table>\n";
+  if (plots) {
+    md << "## Plots\n\n";
+    html << "<h2>Plots</h2>\n";
+    for (const Plot& p : sum.plots) {
+      md << "![" << p.title << "](" << p.file << ")\n\n";
+      html << "<figure><img alt=\"" << html_escape(p.title) << "\" src=\"data:image/png;base64,"
+           << base64(read_file(out / p.file)) << "\"><figcaption>" << html_escape(p.title) << "</figcaption></figure>\n";
+    }
+  }
+  if (!sum.notes_md.empty()) {
+    md << "## Method and caveats\n\n" << sum.notes_md << "\n";
+    html << "<h2>Method and caveats</h2>\n" << notes_html(sum.notes_md);
+  }
+  md << "## Resolved configuration\n\n```json\n" << resolved.dump(2) << "\n```\n";
+  html << "<h2>Resolved configuration</h2>\n<pre>" << html_escape(resolved.dump(2)) << "</pre>\n</body></html>\n";
+  write_text_atomic(out / "report.md", md.str());
+  write_text_atomic(out / "report.html", html.str());
+}
+
+std::unique_ptr<Study> make_study(const std::string& name) {
+  if (name == "precision") return make_precision_study();
+  if (name == "motion") return make_motion_study();
+  return nullptr;
+}
+
+}  // namespace
+
+std::vector<std::string> study_names() { return {"precision", "motion"}; }
+
+json run_study(const StudyArgs& a) {
+  std::unique_ptr<Study> study = make_study(a.name);
+  if (!study) {
+    std::string names;
+    for (const auto& n : study_names()) names += (names.empty() ? "" : ", ") + n;
+    throw_input("<args>", "NAME", "unknown study '" + a.name + "' (" + names + ")");
+  }
+  if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
+  const YamlReader cfg = YamlReader::load_file(a.config);
+  std::string scene_path = scenes::scenes_dir() + "/" + study->default_scene();
+  if (cfg.has("scene")) {
+    scene_path = resolve_relative(a.config, cfg.get<std::string>("scene")).string();
+    if (!fs::exists(scene_path)) cfg.fail("scene", "scene file '" + scene_path + "' does not exist");
+  }
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(scene_path);
+  } catch (const YAML::Exception& e) {
+    throw_input(scene_path, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
+  }
+  if (!root.IsMap()) throw_input(scene_path, "", "a scene is a YAML map");
+  BaseScene base(scene_path, root, a.config);
+  std::uint64_t seed = 1;
+  cfg.opt("seed", seed);
+  json overrides = json::object();
+  if (auto ov = cfg.opt_child("overrides")) {
+    if (!ov->node().IsMap()) cfg.fail("overrides", "expected a map of dotted scene keys to values");
+    for (const auto& kv : ov->node()) {
+      const std::string k = kv.first.as<std::string>();
+      ov->has(k);  // marks it read
+      base.set(k, kv.second, a.config + " (overrides)");
+      YAML::Emitter e;
+      e << YAML::Flow << kv.second;
+      overrides[k] = e.c_str();
+    }
+  }
+  study->configure(cfg, a.quick);
+  cfg.finish();
+
+  const std::vector<StudyPoint> points = study->plan(base, seed);
+  {
+    std::set<std::string> ids;
+    for (const StudyPoint& p : points)
+      if (!ids.insert(p.id).second) throw std::logic_error("study " + study->name() + ": duplicate point id " + p.id);
+  }
+  // Each point's scene must load before anything runs: a bad override fails fast, exit 2.
+  for (const StudyPoint& p : points)
+    if (!p.scene_text.empty()) base.load(p.scene_text, p.id);
+
+  const fs::path out(a.out);
+  fs::create_directories(out / "points");
+  json resolved = {{"study", study->name()},     {"version", SLTWIN_PROJECT_VERSION}, {"seed", seed},
+                   {"quick", a.quick},           {"config", fs::absolute(a.config).string()},
+                   {"scene", scene_path},        {"overrides", overrides},
+                   {"parameters", study->resolved()}, {"points", points.size()}};
+  write_json(out / "config_resolved.json", resolved);
+
+  std::vector<json> rows;
+  int computed = 0, reused = 0;
+  double compute_s = 0;
+  {
+    Progress bar("study " + study->name(), long(points.size()));
+    for (const StudyPoint& p : points) {
+      const std::string hash = point_hash(*study, p);
+      const fs::path file = out / "points" / (p.id + ".json");
+      json r = cached_rows(file, hash);
+      if (r.is_null()) {
+        const auto t0 = std::chrono::steady_clock::now();
+        r = study->compute(p, base, a.threads);
+        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        compute_s += s;
+        write_json(file, {{"id", p.id}, {"hash", hash}, {"status", "done"}, {"params", p.params}, {"seconds", s}, {"rows", r}});
+        if (!p.scene_text.empty()) write_text_atomic(out / "points" / (p.id + ".scene.yaml"), p.scene_text);
+        ++computed;
+      } else {
+        ++reused;
+      }
+      for (const json& row : r) rows.push_back(row);
+      bar.add();
+    }
+  }
+  std::fprintf(stderr, "study %s: %d points computed (%.1f s), %d reused from %s\n", study->name().c_str(), computed,
+               compute_s, reused, (out / "points").string().c_str());
+  write_text_atomic(out / "data.csv", to_csv(rows));
+  StudySummary sum = study->summarize(rows);
+  json summary = sum.values;
+  summary["study"] = study->name();
+  summary["quick"] = a.quick;
+  summary["keys"] = sum.doc;
+  write_json(out / "summary.json", summary);
+  if (a.plots) {
+    json pj = json::array();
+    for (const Plot& p : sum.plots) pj.push_back(plot_json(p));
+    write_json(out / "plots.json", pj);
+    const std::string script = std::string(SLTWIN_DATA_DIR) + "/scripts/plot_study.py";
+    const std::string cmd = "/usr/bin/python3 '" + script + "' '" + (out / "plots.json").string() + "' '" + out.string() + "'";
+    if (std::system(cmd.c_str()) != 0)
+      throw std::runtime_error("plotting failed (" + cmd +
+                               "): it needs /usr/bin/python3 with python3-matplotlib (scripts/setup-deps); "
+                               "--no-plots writes the data and summary without plots");
+  }
+  write_reports(out, *study, sum, resolved, rows.size(), a.plots);
+  return summary;
+}
+
+}  // namespace sltwin::app

@@ -1,0 +1,20 @@
+// `sltwin study NAME CONFIG --out DIR`: see study_core.h and docs/studies.md.
+#pragma once
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace sltwin::app {
+
+struct StudyArgs {
+  std::string name, config, out;
+  bool quick = false;  // the CI size (each study <= 1 minute)
+  bool plots = true;   // false: data.csv and summary.json only (no matplotlib)
+  int threads = 0;
+};
+
+std::vector<std::string> study_names();
+// Runs the study; returns its summary.json. Bad input throws InputError (exit 2).
+nlohmann::json run_study(const StudyArgs& a);
+
+}  // namespace sltwin::app

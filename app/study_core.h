@@ -1,0 +1,126 @@
+// The study framework (`sltwin study NAME CONFIG --out DIR`): a study plans independent
+// points, each keyed by a hash of its resolved configuration; the runner computes the points
+// that are not already on disk (resumable: finished points are skipped, each written
+// atomically), then the study summarizes the rows into headline figures, plots and a
+// paper-versus-twin table, and the runner writes data.csv, summary.json, the plots (PNG, by
+// scripts/plot_study.py and matplotlib), report.md and a self-contained report.html.
+#pragma once
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "sltwin/core/yaml.h"
+#include "sltwin/recon/recon.h"
+#include "sltwin/scenes/scene.h"
+
+namespace sltwin::app {
+
+// The base scene of a study with the config's global overrides applied; each point derives its
+// scene from it with its own overrides.
+class BaseScene {
+ public:
+  BaseScene() = default;
+  // origin: the study config, named in errors of the scenes derived from it.
+  BaseScene(std::string path, YAML::Node root, std::string origin)
+      : path_(std::move(path)), root_(std::move(root)), origin_(std::move(origin)) {}
+  const std::string& path() const { return path_; }
+  // Sets a dotted key (`objects.0.pose.position`, `sun.scale`; integers index sequences).
+  // Throws InputError naming `origin` and the key when the path runs through a scalar.
+  void set(const std::string& dotted, const YAML::Node& value, const std::string& origin);
+  // The scene YAML with these overrides on top.
+  std::string text_with(const std::vector<std::pair<std::string, YAML::Node>>& sets) const;
+  // Loads a point's scene text; relative paths resolve against the base scene's file.
+  scenes::Scene load(const std::string& text, const std::string& point_id) const;
+
+ private:
+  std::string path_;
+  YAML::Node root_;
+  std::string origin_;
+};
+
+struct StudyPoint {
+  std::string id;          // unique within the study, safe as a file name
+  nlohmann::json params;   // what compute() needs besides the scene
+  std::string scene_text;  // the point's resolved scene YAML ("" when it has none)
+};
+
+struct PlotSeries {
+  std::string label;
+  std::vector<double> x, y, yerr;  // yerr empty: no error bars
+  std::string style = "o-";        // matplotlib format string
+};
+
+struct Plot {
+  std::string file;  // PNG name inside the output directory
+  std::string title, xlabel, ylabel;
+  bool logx = false, logy = false;
+  std::vector<PlotSeries> series;
+  std::vector<std::pair<double, std::string>> hlines;  // horizontal reference lines
+};
+
+// One row of the paper-versus-twin table.
+struct PaperRow {
+  std::string figure, paper, twin;
+  double ratio = std::nan("");  // twin / paper where both are numbers
+};
+
+struct StudySummary {
+  nlohmann::json values = nlohmann::json::object();  // the headline figures (summary.json)
+  nlohmann::json doc = nlohmann::json::object();     // key -> meaning and unit
+  std::vector<Plot> plots;
+  std::vector<PaperRow> paper;
+  std::string notes_md;  // method and caveats, Markdown (paragraphs and lists)
+};
+
+class Study {
+ public:
+  virtual ~Study() = default;
+  virtual std::string name() const = 0;
+  virtual std::string title() const = 0;
+  virtual std::string default_scene() const = 0;  // relative to scenes_dir()
+  // Reads the study's own keys of the config (unread keys are errors afterwards), then for
+  // --quick the quick sizes and the config's `quick:` section, each validated where it was
+  // read; an unused `quick:` section is checked too.
+  void configure(const YamlReader& cfg, bool quick);
+  virtual nlohmann::json resolved() const = 0;
+  virtual std::vector<StudyPoint> plan(const BaseScene& base, std::uint64_t seed) const = 0;
+  // The point's data.csv rows: an array of flat objects (numbers and strings).
+  virtual nlohmann::json compute(const StudyPoint& p, const BaseScene& base, int threads) const = 0;
+  virtual StudySummary summarize(const std::vector<nlohmann::json>& rows) const = 0;
+
+ protected:
+  virtual void read(const YamlReader& cfg) = 0;      // the keys present
+  virtual void validate(const YamlReader& cfg) = 0;  // fails naming cfg's file and the key
+  virtual void quick_sizes() = 0;                    // the built-in --quick size
+  virtual std::unique_ptr<Study> clone() const = 0;
+};
+
+std::unique_ptr<Study> make_precision_study();
+std::unique_ptr<Study> make_motion_study();
+
+// Helpers for studies.
+YAML::Node yaml_value(double v);
+YAML::Node yaml_vec(const std::vector<double>& v);
+std::string point_id(const std::string& prefix, double value, int decimals = 3);
+// A plane through the reconstructed points (rectified X, Y, Z) in the central `roi` fraction of
+// the rectified grid, robustly: a first fit, rejection beyond 5 x 1.4826 MAD of the distances,
+// a refit. Truth-free, so it works on hardware clouds too.
+struct PlaneFit {
+  double rms_m = std::nan("");     // RMS orthogonal distance of the kept points
+  double mean_abs_m = std::nan("");  // their mean absolute distance
+  double mean_z_m = std::nan("");  // mean z of the kept points (left-camera frame)
+  long points = 0, rejected = 0;
+};
+PlaneFit fit_plane(const recon::ReconResult& r, double roi = 0.8);
+// Least-squares slope and intercept of log(y) against log(x) (points with x, y > 0).
+std::pair<double, double> loglog_fit(const std::vector<double>& x, const std::vector<double>& y);
+// y at x by linear interpolation in log-log between the two nearest samples (x sorted).
+double loglog_interp(const std::vector<double>& x, const std::vector<double>& y, double at);
+
+}  // namespace sltwin::app

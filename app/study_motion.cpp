@@ -1,0 +1,212 @@
+// `sltwin study motion` (paper Fig. 4): the camera moving perpendicular to a plane; mean
+// distance and deviation from planarity per capture, against velocity.
+#include <algorithm>
+#include <cmath>
+
+#include "study_core.h"
+#include "sltwin/core/error.h"
+#include "sltwin/sim/render.h"
+
+namespace sltwin::app {
+
+namespace {
+using nlohmann::json;
+
+class MotionStudy final : public Study {
+ public:
+  std::string name() const override { return "motion"; }
+  std::string title() const override { return "plane deviation with the camera moving perpendicular to it (paper Fig. 4)"; }
+  std::string default_scene() const override { return "plane_600mm.yaml"; }
+
+  // Config keys (Study::configure).
+  void quick_sizes() override {
+    velocities_ = {0, 0.08};
+    captures_ = 1;
+  }
+  std::unique_ptr<Study> clone() const override { return std::make_unique<MotionStudy>(*this); }
+
+  void validate(const YamlReader& cfg) override {
+    if (velocities_.empty()) cfg.fail("velocities_cm_s", "needs at least one velocity");
+    if (captures_ < 1 || captures_ > 100) cfg.fail("captures_per_velocity", "must be in [1, 100]");
+    if (!(z0_ >= 0.3 && z0_ <= 3)) cfg.fail("start_distance_m", "must be in [0.3, 3] m");
+    if (!(interval_ > 0 && interval_ <= 10)) cfg.fail("capture_interval_s", "must be in (0, 10] s");
+    if (!(roi_ > 0 && roi_ <= 1)) cfg.fail("roi_fraction", "must be in (0, 1]");
+    // The approach must stay in front of the working range's near end.
+    const double vmax = *std::max_element(velocities_.begin(), velocities_.end());
+    if (z0_ - vmax * (interval_ * captures_ + 0.5) < 0.45)
+      cfg.fail("captures_per_velocity", "the fastest approach would come nearer than 0.45 m");
+    std::sort(velocities_.begin(), velocities_.end());
+  }
+
+  void read(const YamlReader& cfg) override {
+    if (cfg.has("velocities_cm_s")) {
+      velocities_.clear();
+      for (double x : cfg.get<std::vector<double>>("velocities_cm_s")) {
+        if (!(x >= 0 && x <= 100)) cfg.fail("velocities_cm_s", "velocities must lie in [0, 100] cm/s");
+        velocities_.push_back(x / 100);
+      }
+    }
+    cfg.opt("captures_per_velocity", captures_);
+    cfg.opt("start_distance_m", z0_);
+    cfg.opt("capture_interval_s", interval_);
+    cfg.opt("speckle", speckle_);
+    cfg.opt("roi_fraction", roi_);
+  }
+
+  json resolved() const override {
+    std::vector<double> cm;
+    for (double v : velocities_) cm.push_back(v * 100);
+    return {{"velocities_cm_s", cm}, {"captures_per_velocity", captures_}, {"start_distance_m", z0_},
+            {"capture_interval_s", interval_}, {"speckle", speckle_}, {"roi_fraction", roi_}};
+  }
+
+  std::vector<StudyPoint> plan(const BaseScene& base, std::uint64_t seed) const override {
+    std::vector<StudyPoint> pts;
+    for (double v : velocities_)
+      for (int k = 0; k < captures_; ++k) {
+        const double t = k * interval_;
+        std::vector<std::pair<std::string, YAML::Node>> sets = {
+            {"seed", YAML::Node(seed + std::uint64_t(k))},
+            {"objects.0.pose.position", yaml_vec({0, 0, z0_})},
+            {"objects.0.size", yaml_vec({0.4 * z0_ + 0.2, 0.4 * z0_ + 0.2})},
+            {"render.speckle", YAML::Node(speckle_)},
+            {"capture_start_s", YAML::Node(t)}};
+        if (v > 0) {
+          // The rig moves along its optical axis toward the plane; the capture starts t into it.
+          YAML::Node m(YAML::NodeType::Map);
+          m["velocity_m_s"] = yaml_vec({0, 0, v});
+          sets.push_back({"rig.motion", m});
+        }
+        const std::string id = point_id("v", v * 100, 1) + "cm_s_capture" + std::to_string(k);
+        pts.push_back({id, {{"velocity_m_s", v}, {"capture", k}, {"roi_fraction", roi_}}, base.text_with(sets)});
+      }
+    return pts;
+  }
+
+  json compute(const StudyPoint& p, const BaseScene& base, int threads) const override {
+    const scenes::Scene scene = base.load(p.scene_text, p.id);
+    sim::RenderOptions ro;
+    ro.threads = threads;
+    ro.progress = false;
+    sim::RenderResult r = sim::render(scene, ro);
+    recon::ReconOptions opt;
+    opt.threads = threads;
+    opt.z_min_m = scene.rig.z_min_m;
+    opt.z_max_m = scene.rig.z_max_m;
+    const calib::StereoCalibration cal = r.calib;
+    const double exposure = r.meta.exposure_s, period = r.meta.frame_period_s;
+    const int frames = int(r.left.size());
+    // The true distance at the truth instant (mid-exposure of the middle frame), over the
+    // central region of the raw left image.
+    const int w = r.meta.width, h = r.meta.height;
+    const double roi = p.params["roi_fraction"].get<double>();
+    const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+    double zt = 0;
+    long nt = 0;
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x)
+        if (r.truth[0].depth(x, y) > 0) zt += r.truth[0].depth(x, y), ++nt;
+    const recon::ReconResult rec = recon::reconstruct(sim::take_stack(r), cal, opt);
+    const PlaneFit f = fit_plane(rec, roi);
+    long valid = 0, region = 0;
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) {
+        region += 1;
+        valid += rec.depth(x, y) > 0;
+      }
+    const double v = p.params["velocity_m_s"].get<double>();
+    return json::array({{{"velocity_cm_s", 100 * v},
+                         {"capture", p.params["capture"]},
+                         {"capture_start_s", scene.capture_start_s},
+                         {"exposure_ms", exposure * 1e3},
+                         {"capture_duration_ms", 1e3 * ((frames - 1) * period + exposure)},
+                         {"travel_during_capture_mm", 1e3 * v * ((frames - 1) * period + exposure)},
+                         {"mean_distance_m", f.mean_z_m},
+                         {"true_distance_m", nt > 0 ? zt / double(nt) : std::nan("")},
+                         {"deviation_rms_um", 1e6 * f.rms_m},
+                         {"deviation_mean_abs_um", 1e6 * f.mean_abs_m},
+                         {"rejected_fraction", f.points + f.rejected > 0 ? double(f.rejected) / double(f.points + f.rejected) : 0.0},
+                         {"coverage", region > 0 ? double(valid) / double(region) : 0.0}}});
+  }
+
+  StudySummary summarize(const std::vector<json>& rows) const override {
+    // Mean over the captures of each velocity.
+    std::vector<double> vs, dev, dev_sd, cov;
+    for (double v : velocities_) {
+      std::vector<double> d;
+      double c = 0;
+      for (const json& r : rows)
+        if (std::abs(r["velocity_cm_s"].get<double>() - 100 * v) < 1e-9) {
+          d.push_back(r["deviation_rms_um"].is_number() ? r["deviation_rms_um"].get<double>() : std::nan(""));
+          c += r["coverage"].get<double>();
+        }
+      double m = 0, s2 = 0;
+      for (double x : d) m += x;
+      m /= double(d.size());
+      for (double x : d) s2 += (x - m) * (x - m);
+      vs.push_back(100 * v);
+      dev.push_back(m);
+      dev_sd.push_back(d.size() > 1 ? std::sqrt(s2 / double(d.size() - 1)) : 0.0);
+      cov.push_back(c / double(d.size()));
+    }
+    auto at = [&](double cm) {
+      for (std::size_t i = 0; i < vs.size(); ++i)
+        if (std::abs(vs[i] - cm) < 1e-9) return dev[i];
+      return std::nan("");
+    };
+    StudySummary out;
+    out.values["deviation_um_at_0"] = at(0);
+    out.values["deviation_um_at_4cm_s"] = at(4);
+    out.values["deviation_um_at_8cm_s"] = at(8);
+    out.doc = {{"deviation_um_at_0", "RMS deviation of the reconstructed plane from a fitted plane, camera at rest (um; mean over captures)"},
+               {"deviation_um_at_4cm_s", "the same with the camera moving at 4 cm/s toward the plane (um)"},
+               {"deviation_um_at_8cm_s", "the same at 8 cm/s (um)"}};
+    Plot p1{"deviation.png", "Deviation from the plane against velocity (paper Fig. 4)", "camera velocity (cm/s)",
+            "RMS deviation from the fitted plane (um)", false, false, {}, {}};
+    p1.series.push_back({"twin (mean and std over captures)", vs, dev, dev_sd, "o-"});
+    p1.series.push_back({"paper", {0, 4, 8}, {400, 450, 1500}, {}, "kv"});
+    std::vector<double> t, zm, ztr;
+    for (const json& r : rows)
+      if (std::abs(r["velocity_cm_s"].get<double>() - vs.back()) < 1e-9) {
+        t.push_back(r["capture"].get<double>());
+        zm.push_back(r["mean_distance_m"].is_number() ? r["mean_distance_m"].get<double>() : std::nan(""));
+        ztr.push_back(r["true_distance_m"].is_number() ? r["true_distance_m"].get<double>() : std::nan(""));
+      }
+    Plot p2{"distance.png", "Mean distance per capture at the fastest velocity", "3D image index", "mean distance (m)", false, false, {}, {}};
+    p2.series.push_back({"reconstructed", t, zm, {}, "o-"});
+    p2.series.push_back({"truth (mid-exposure of the middle frame)", t, ztr, {}, "x--"});
+    out.plots = {p1, p2};
+    auto row = [&](const char* fig, const char* paper, double twin, double ref) {
+      char b[64];
+      std::snprintf(b, sizeof b, std::isfinite(twin) ? "%.0f um" : "n/a", twin);
+      out.paper.push_back({fig, paper, b, twin / ref});
+    };
+    row("plane deviation at rest (Fig. 4, Sec. IV.B)", "about 400 um", at(0), 400);
+    row("plane deviation at 4 cm/s (Fig. 4)", "about 450 um", at(4), 450);
+    row("plane deviation at 8 cm/s (Sec. IV.B)", "> 1500 um", at(8), 1500);
+    out.notes_md =
+        "- The rig moves along its optical axis toward the plane (the base scene's first object) at each velocity; capture k "
+        "starts k x capture_interval_s into the approach. At 0 cm/s the scene has no motion section (a static render, equal "
+        "bit for bit to a zero-velocity one).\n"
+        "- Deviation: a plane fitted to the reconstructed points of the central roi_fraction of the rectified grid, gross "
+        "outliers (beyond 5 x 1.4826 MAD) rejected, then the RMS orthogonal distance; data.csv also holds the mean absolute "
+        "distance. The paper does not define its average deviation exactly.\n"
+        "- The frame period is max(10 ms, exposure + 2 ms) (DESIGN.md), so a 15-frame capture lasts about 150 ms.";
+    return out;
+  }
+
+ private:
+  std::vector<double> velocities_{0, 0.02, 0.04, 0.06, 0.08};
+  int captures_ = 3;
+  double z0_ = 0.6;
+  double interval_ = 0.3;
+  // Off by default: with speckle on, the renderer's speckle decorrelates between the frames of a
+  // moving rig far beyond the physics (docs/studies.md), which ruins the code at 2 cm/s already.
+  bool speckle_ = false;
+  double roi_ = 0.8;
+};
+}  // namespace
+
+std::unique_ptr<Study> make_motion_study() { return std::make_unique<MotionStudy>(); }
+
+}  // namespace sltwin::app
