@@ -14,12 +14,16 @@
 #include <sstream>
 
 #include "study_core.h"
+#include "sltwin/calib/camera.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
 
 #ifndef SLTWIN_PROJECT_VERSION
 #define SLTWIN_PROJECT_VERSION "unknown"
+#endif
+#ifndef SLTWIN_BUILD_ID
+#define SLTWIN_BUILD_ID "unknown"
 #endif
 
 namespace sltwin::app {
@@ -138,10 +142,47 @@ void Study::configure(const YamlReader& cfg, bool quick) {
     }
   } else if (q) {
     const std::unique_ptr<Study> scratch = clone();
+    scratch->quick_sizes();
     scratch->read(*q);
     q->finish();
     scratch->validate(*q);
   }
+}
+
+sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal) {
+  sim::RenderOptions ro;
+  ro.threads = threads;
+  ro.keep_signal = keep_signal;
+  ro.progress = false;
+  return sim::render(scene, ro);
+}
+
+recon::ReconOptions recon_options(const scenes::Scene& scene, int threads) {
+  recon::ReconOptions opt;
+  opt.threads = threads;
+  opt.z_min_m = scene.rig.z_min_m;
+  opt.z_max_m = scene.rig.z_max_m;
+  return opt;
+}
+
+std::vector<unsigned char> seen_by_both(const sim::RenderResult& r, double roi, long* count) {
+  const int w = r.meta.width, h = r.meta.height;
+  const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+  std::vector<unsigned char> seen(std::size_t(w) * h, 0);
+  long n = 0;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) {
+      const float zt = r.truth[0].depth(x, y);
+      if (!(zt > 0)) continue;
+      const Eigen::Vector3d q = r.calib.R * (calib::unproject(r.calib.left, Eigen::Vector2d(x, y)) * zt) + r.calib.T;
+      if (!(q.z() > 0)) continue;
+      const Eigen::Vector2d u = calib::project<double>(r.calib.right, q);
+      if (u.x() < 8 || u.y() < 8 || u.x() > w - 9 || u.y() > h - 9) continue;
+      seen[std::size_t(y) * w + x] = 1;
+      ++n;
+    }
+  if (count) *count = n;
+  return seen;
 }
 
 PlaneFit fit_plane(const recon::ReconResult& r, double roi) {
@@ -207,12 +248,15 @@ std::string hex64(std::uint64_t v) {
 // Bump when the meaning of a point's result changes: every cached point is then recomputed.
 constexpr int kPointFormat = 1;
 
-std::string point_hash(const Study& s, const StudyPoint& p) {
+// resolved: the point's scene as loaded, with every default and every value from the files it
+// names (camera definition, materials) filled in: editing those files changes the key too.
+std::string point_hash(const Study& s, const StudyPoint& p, const std::string& resolved) {
   std::uint64_t h = fnv1a(s.name());
   h = fnv1a(p.id, h);
   h = fnv1a(p.params.dump(), h);
   h = fnv1a(p.scene_text, h);
-  h = fnv1a(std::to_string(kPointFormat) + " " + SLTWIN_PROJECT_VERSION, h);
+  h = fnv1a(resolved, h);
+  h = fnv1a(std::to_string(kPointFormat) + " " + SLTWIN_PROJECT_VERSION + " " + SLTWIN_BUILD_ID, h);
   return hex64(h);
 }
 
@@ -423,12 +467,13 @@ void write_reports(const fs::path& out, const Study& study, const StudySummary& 
 std::unique_ptr<Study> make_study(const std::string& name) {
   if (name == "precision") return make_precision_study();
   if (name == "motion") return make_motion_study();
+  if (name == "materials") return make_materials_study();
   return nullptr;
 }
 
 }  // namespace
 
-std::vector<std::string> study_names() { return {"precision", "motion"}; }
+std::vector<std::string> study_names() { return {"precision", "motion", "materials"}; }
 
 json run_study(const StudyArgs& a) {
   std::unique_ptr<Study> study = make_study(a.name);
@@ -473,11 +518,15 @@ json run_study(const StudyArgs& a) {
   {
     std::set<std::string> ids;
     for (const StudyPoint& p : points)
-      if (!ids.insert(p.id).second) throw std::logic_error("study " + study->name() + ": duplicate point id " + p.id);
+      if (!ids.insert(p.id).second)
+        throw_input(a.config, "points", "two points share the id '" + p.id +
+                                            "': repeated values, or values closer than the id's precision");
   }
-  // Each point's scene must load before anything runs: a bad override fails fast, exit 2.
+  // Each point's scene must load before anything runs (a bad override fails fast, exit 2); its
+  // resolved form keys the point.
+  std::vector<std::string> resolved_scenes;
   for (const StudyPoint& p : points)
-    if (!p.scene_text.empty()) base.load(p.scene_text, p.id);
+    resolved_scenes.push_back(p.scene_text.empty() ? "" : scenes::resolved_yaml(base.load(p.scene_text, p.id)));
 
   const fs::path out(a.out);
   fs::create_directories(out / "points");
@@ -492,13 +541,16 @@ json run_study(const StudyArgs& a) {
   double compute_s = 0;
   {
     Progress bar("study " + study->name(), long(points.size()));
-    for (const StudyPoint& p : points) {
-      const std::string hash = point_hash(*study, p);
+    for (std::size_t k = 0; k < points.size(); ++k) {
+      const StudyPoint& p = points[k];
+      const std::string hash = point_hash(*study, p, resolved_scenes[k]);
       const fs::path file = out / "points" / (p.id + ".json");
       json r = cached_rows(file, hash);
       if (r.is_null()) {
         const auto t0 = std::chrono::steady_clock::now();
-        r = study->compute(p, base, a.threads);
+        // Through JSON text, as a reused point comes back (NaN becomes null): a resumed run
+        // and an uninterrupted one then write the same data.csv.
+        r = json::parse(study->compute(p, base, a.threads).dump());
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         compute_s += s;
         write_json(file, {{"id", p.id}, {"hash", hash}, {"status", "done"}, {"params", p.params}, {"seconds", s}, {"rows", r}});
@@ -525,7 +577,12 @@ json run_study(const StudyArgs& a) {
     for (const Plot& p : sum.plots) pj.push_back(plot_json(p));
     write_json(out / "plots.json", pj);
     const std::string script = std::string(SLTWIN_DATA_DIR) + "/scripts/plot_study.py";
-    const std::string cmd = "/usr/bin/python3 '" + script + "' '" + (out / "plots.json").string() + "' '" + out.string() + "'";
+    auto quote = [](const std::string& v) {  // single-quoted for sh, with ' as '\''
+      std::string q = "'";
+      for (char c : v) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+      return q + "'";
+    };
+    const std::string cmd = "/usr/bin/python3 " + quote(script) + " " + quote((out / "plots.json").string()) + " " + quote(out.string());
     if (std::system(cmd.c_str()) != 0)
       throw std::runtime_error("plotting failed (" + cmd +
                                "): it needs /usr/bin/python3 with python3-matplotlib (scripts/setup-deps); "

@@ -18,6 +18,7 @@
 #include "sltwin/core/yaml.h"
 #include "sltwin/recon/recon.h"
 #include "sltwin/scenes/scene.h"
+#include "sltwin/sim/render.h"
 
 namespace sltwin::app {
 
@@ -103,6 +104,7 @@ class Study {
 
 std::unique_ptr<Study> make_precision_study();
 std::unique_ptr<Study> make_motion_study();
+std::unique_ptr<Study> make_materials_study();
 
 // Helpers for studies.
 YAML::Node yaml_value(double v);
@@ -118,6 +120,14 @@ struct PlaneFit {
   long points = 0, rejected = 0;
 };
 PlaneFit fit_plane(const recon::ReconResult& r, double roi = 0.8);
+// A point's render (no progress bar) and the reconstruction options for its scene (the
+// scene's working range sets the disparity window).
+sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal = false);
+recon::ReconOptions recon_options(const scenes::Scene& scene, int threads);
+// Pixels of the central `roi` fraction of the raw left image whose surface point both cameras
+// see (from the left truth depth, 8 px inside the right image), as a row-major mask; `count`
+// receives how many.
+std::vector<unsigned char> seen_by_both(const sim::RenderResult& r, double roi, long* count);
 // Least-squares slope and intercept of log(y) against log(x) (points with x, y > 0).
 std::pair<double, double> loglog_fit(const std::vector<double>& x, const std::vector<double>& y);
 // y at x by linear interpolation in log-log between the two nearest samples (x sorted).

@@ -85,14 +85,8 @@ class MotionStudy final : public Study {
 
   json compute(const StudyPoint& p, const BaseScene& base, int threads) const override {
     const scenes::Scene scene = base.load(p.scene_text, p.id);
-    sim::RenderOptions ro;
-    ro.threads = threads;
-    ro.progress = false;
-    sim::RenderResult r = sim::render(scene, ro);
-    recon::ReconOptions opt;
-    opt.threads = threads;
-    opt.z_min_m = scene.rig.z_min_m;
-    opt.z_max_m = scene.rig.z_max_m;
+    sim::RenderResult r = render_point(scene, threads);
+    const recon::ReconOptions opt = recon_options(scene, threads);
     const calib::StereoCalibration cal = r.calib;
     const double exposure = r.meta.exposure_s, period = r.meta.frame_period_s;
     const int frames = int(r.left.size());

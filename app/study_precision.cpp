@@ -4,7 +4,6 @@
 #include <cmath>
 
 #include "study_core.h"
-#include "sltwin/calib/camera.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/rng.h"
 #include "sltwin/sim/expose.h"
@@ -107,15 +106,8 @@ class PrecisionStudy final : public Study {
     const scenes::Scene scene = base.load(p.scene_text, p.id);
     const double z = p.params["z_m"].get<double>();
     const int repeats = p.params["repeats"].get<int>();
-    sim::RenderOptions ro;
-    ro.threads = threads;
-    ro.keep_signal = true;
-    ro.progress = false;
-    const sim::RenderResult r = sim::render(scene, ro);
-    recon::ReconOptions opt;
-    opt.threads = threads;
-    opt.z_min_m = scene.rig.z_min_m;
-    opt.z_max_m = scene.rig.z_max_m;
+    const sim::RenderResult r = render_point(scene, threads, true);
+    const recon::ReconOptions opt = recon_options(scene, threads);
     const recon::ReconPlan plan = recon::make_plan(r.calib, opt);
 
     // The region: the central roi fraction of the raw left image where the plane is seen.
@@ -125,20 +117,8 @@ class PrecisionStudy final : public Study {
     const double tol = p.params["good_fraction_of_distance"].get<double>() * z;
     std::vector<int> n(std::size_t(w) * h, 0);
     std::vector<double> sum(n.size(), 0), sum2(n.size(), 0);
-    // Counted: pixels whose surface point both cameras see (8 px inside the right image).
-    std::vector<unsigned char> seen(n.size(), 0);
     long region = 0;
-    for (int y = y0; y < y1; ++y)
-      for (int x = x0; x < x1; ++x) {
-        const float zt = r.truth[0].depth(x, y);
-        if (!(zt > 0)) continue;
-        const Eigen::Vector3d q = r.calib.R * (calib::unproject(r.calib.left, Eigen::Vector2d(x, y)) * zt) + r.calib.T;
-        if (!(q.z() > 0)) continue;
-        const Eigen::Vector2d u = calib::project<double>(r.calib.right, q);
-        if (u.x() < 8 || u.y() < 8 || u.x() > w - 9 || u.y() > h - 9) continue;
-        seen[std::size_t(y) * w + x] = 1;
-        ++region;
-      }
+    const std::vector<unsigned char> seen = seen_by_both(r, roi, &region);
     double coverage_sum = 0, bias_sum = 0, plane_sum = 0;
     long bias_n = 0;
     for (int k = 0; k < repeats; ++k) {

@@ -13,6 +13,8 @@ status=0
 for dir in "$@"; do
   report="$dir/report.html"
   if [ ! -f "$report" ]; then echo "browser_check: $report is missing" >&2; status=1; continue; fi
+  ok=1
+  rm -f "$dir/report.png"
   profile=$(mktemp -d)
   probe="$dir/.report_probe.html"
   # The probe: the report plus a script that writes how many images decoded into the DOM.
@@ -26,18 +28,22 @@ for dir in "$@"; do
   total=$(echo "$line" | awk '{print $4}')
   if [ -z "$line" ] || [ "$n" != "$total" ] || [ "$total" = "0" ]; then
     echo "browser_check: $report: images decoded: ${line:-no probe result}" >&2
-    status=1
+    ok=0
   fi
   # Console messages of the page (the probe logs nothing; the report has no other script).
   if grep -q 'CONSOLE' "$dir/.browser_log.txt"; then
     echo "browser_check: $report: console messages:" >&2
     grep 'CONSOLE' "$dir/.browser_log.txt" >&2
-    status=1
+    ok=0
   fi
   # shellcheck disable=SC2086
   "$browser" $flags --window-size=1200,2400 --screenshot="$dir/report.png" "file://$(realpath "$report")" 2>/dev/null || true
-  if [ ! -s "$dir/report.png" ]; then echo "browser_check: no screenshot for $report" >&2; status=1; fi
+  if [ ! -s "$dir/report.png" ]; then echo "browser_check: no screenshot for $report" >&2; ok=0; fi
   rm -rf "$profile" "$probe" "$dir/.browser_log.txt"
-  [ $status -eq 0 ] && echo "browser_check: $report: $line, no console messages, screenshot $dir/report.png"
+  if [ $ok -eq 1 ]; then
+    echo "browser_check: $report: $line, no console messages, screenshot $dir/report.png"
+  else
+    status=1
+  fi
 done
 exit $status

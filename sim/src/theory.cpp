@@ -56,7 +56,8 @@ double code_disparity_variance_px2(const scenes::Scene& scene, const RenderResul
       const double f = dp / (2 * M_PI);
       info += n * B0 * B0 * f * f;
     }
-    return info > 0 ? (A + extra_e2) / (2 * M_PI * M_PI * info) : std::nan("");
+    const double shot = scene.rig.sensor.shot_noise ? A : 0.0;
+    return info > 0 ? (shot + extra_e2) / (2 * M_PI * M_PI * info) : std::nan("");
   };
   const int w = r.meta.width, h = r.meta.height;
   double sum = 0;

@@ -115,6 +115,25 @@ TEST_CASE("study motion --quick: deviation grows with velocity") {
   check_reference(s, "motion_quick_summary.json", "deviation_um_at_8cm_s", 0.10);
 }
 
+TEST_CASE("study materials --quick: a Lambertian plastic tolerant at all angles, a mirror non-compliant") {
+  fs::create_directories(kTmp);
+  const fs::path out = kTmp / "materials";
+  fs::remove_all(out);
+  const sltwin::test::Run r = study("materials " + kStudies + "materials.yaml --quick --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json s = summary(out);
+  // Physics, not tuning: diffuse plastic returns the pattern at every angle; the optical solar
+  // reflector's mirror sends it away from both cameras at every angle tested.
+  CHECK(s["classes"]["white_plastic"] == "tolerant at all angles");
+  CHECK(s["classes"]["osr"] == "non-compliant");
+  CHECK(count(slurp(out / "data.csv"), "\n") == 7);
+  CHECK(is_png(out / "coverage.png"));
+  CHECK(is_png(out / "noise.png"));
+  const json ref = json::parse(slurp(std::string(SLTWIN_DATA_DIR) + "/results/reference/materials_quick_summary.json"));
+  CHECK(s["classes"] == ref["classes"]);
+}
+
 TEST_CASE("study: bad input exits 2, names the file and field, and writes nothing") {
   fs::create_directories(kTmp);
   const fs::path out = kTmp / "bad_out";
@@ -137,6 +156,7 @@ TEST_CASE("study: bad input exits 2, names the file and field, and writes nothin
   bad("override_value.yaml", "overrides: {render.supersampling: -2}\n", "supersampling");
   bad("scene.yaml", "scene: nowhere.yaml\n", "scene");
   bad("velocity.yaml", "velocities_cm_s: [0, -3]\n", "velocities_cm_s", "motion");
+  bad("material.yaml", "materials: [white_plastic, unobtainium]\n", "materials", "materials");
   const sltwin::test::Run r = study("nosuch " + kStudies + "precision.yaml --out " + out.string());
   CHECK(r.code == 2);
   CHECK(r.err.find("nosuch") != std::string::npos);

@@ -412,9 +412,9 @@ class Solver {
     std::vector<Near> found;
     std::vector<std::uint32_t> ends(centres.size());
     std::vector<double> nn(centres.size());
-    for (double h = std::max(2 * L / std::sqrt(double(weighted.size())), 1e-9);; h *= 2) {
-      if (h > 8 * L) return {1.0, 0.0};
-      if (R > h) continue;
+    // A given R is used as it is (h = R); the automatic one is searched for up to 8 L.
+    for (double h = R > 0 ? R : std::max(2 * L / std::sqrt(double(weighted.size())), 1e-9);; h *= 2) {
+      if (!(R > 0) && h > 8 * L) return {1.0, 0.0};
       const PointHash hash(scene_, weighted, 2 * h);
       found.clear();
       for (std::size_t ci = 0; ci < centres.size(); ++ci) {
@@ -688,11 +688,14 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
       // halves a trust radius that bounds the steps from then on, so they close in on it.
       Vector6d scaled = delta;
       scaled.head<3>() *= L;
-      if (scaled.dot(last_step) < -0.5 * scaled.norm() * last_step.norm())
-        trust = 0.5 * std::min(trust, last_step.norm());
+      // A bounded step that keeps its direction doubles the radius again, so a genuine slide
+      // (a weakly constrained direction) is not held back and cannot pass for convergence.
+      const bool reversed = scaled.dot(last_step) < -0.5 * scaled.norm() * last_step.norm();
+      if (reversed) trust = 0.5 * std::min(trust, last_step.norm());
       if (scaled.norm() > trust) {
         delta *= trust / scaled.norm();
         scaled *= trust / scaled.norm();
+        if (!reversed) trust *= 2;
       }
       last_step = scaled;
     }

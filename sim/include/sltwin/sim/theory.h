@@ -10,7 +10,9 @@ namespace sltwin::sim {
 // electrons per frame, B_i the fringe amplitude of frequency i (its phase steps) and f_i its
 // local frequency along x (cycles per raw px, from the phase gradient),
 //   var_x = (A + extra_e2) / (2 pi^2 sum_i n_i B_i^2 f_i^2)   (raw px^2),
-// n_i the phase steps of frequency i. extra_e2 is the per-frame noise variance besides shot
+// n_i the phase steps of frequency i (A drops out when the sensor's shot noise is off). The
+// right camera is evaluated at the same pixel as the left: an approximation that holds where
+// the two see the surface alike (a plane near the convergence distance). extra_e2 is the per-frame noise variance besides shot
 // noise (read noise^2, dark signal, quantisation), in e-^2. Returns the left and right
 // variances summed (a disparity's), averaged over the grid x0 <= x < x1, y0 <= y < y1 with the
 // given step, over pixels where both cameras see a surface with nonzero modulation.
