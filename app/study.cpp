@@ -536,33 +536,37 @@ json run_study(const StudyArgs& a) {
                    {"parameters", study->resolved()}, {"points", points.size()}};
   write_json(out / "config_resolved.json", resolved);
 
-  std::vector<json> rows;
+  // Finished points first, so that the progress bar and its ETA count only the work left.
+  std::vector<std::string> hashes;
+  std::vector<json> results;
   int computed = 0, reused = 0;
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    hashes.push_back(point_hash(*study, points[k], resolved_scenes[k]));
+    results.push_back(cached_rows(out / "points" / (points[k].id + ".json"), hashes.back()));
+    reused += !results.back().is_null();
+  }
   double compute_s = 0;
-  {
-    Progress bar("study " + study->name(), long(points.size()));
+  if (reused < int(points.size())) {
+    Progress bar("study " + study->name(), long(points.size()) - reused);
     for (std::size_t k = 0; k < points.size(); ++k) {
+      if (!results[k].is_null()) continue;
       const StudyPoint& p = points[k];
-      const std::string hash = point_hash(*study, p, resolved_scenes[k]);
-      const fs::path file = out / "points" / (p.id + ".json");
-      json r = cached_rows(file, hash);
-      if (r.is_null()) {
-        const auto t0 = std::chrono::steady_clock::now();
-        // Through JSON text, as a reused point comes back (NaN becomes null): a resumed run
-        // and an uninterrupted one then write the same data.csv.
-        r = json::parse(study->compute(p, base, a.threads).dump());
-        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        compute_s += s;
-        write_json(file, {{"id", p.id}, {"hash", hash}, {"status", "done"}, {"params", p.params}, {"seconds", s}, {"rows", r}});
-        if (!p.scene_text.empty()) write_text_atomic(out / "points" / (p.id + ".scene.yaml"), p.scene_text);
-        ++computed;
-      } else {
-        ++reused;
-      }
-      for (const json& row : r) rows.push_back(row);
+      const auto t0 = std::chrono::steady_clock::now();
+      // Through JSON text, as a reused point comes back (NaN becomes null): a resumed run and
+      // an uninterrupted one then write the same data.csv.
+      results[k] = json::parse(study->compute(p, base, a.threads).dump());
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      compute_s += s;
+      write_json(out / "points" / (p.id + ".json"),
+                 {{"id", p.id}, {"hash", hashes[k]}, {"status", "done"}, {"params", p.params}, {"seconds", s}, {"rows", results[k]}});
+      if (!p.scene_text.empty()) write_text_atomic(out / "points" / (p.id + ".scene.yaml"), p.scene_text);
+      ++computed;
       bar.add();
     }
   }
+  std::vector<json> rows;
+  for (const json& r : results)
+    for (const json& row : r) rows.push_back(row);
   std::fprintf(stderr, "study %s: %d points computed (%.1f s), %d reused from %s\n", study->name().c_str(), computed,
                compute_s, reused, (out / "points").string().c_str());
   write_text_atomic(out / "data.csv", to_csv(rows));
