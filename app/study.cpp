@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
-#include <map>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -149,6 +148,18 @@ void Study::configure(const YamlReader& cfg, bool quick) {
   }
 }
 
+Roi central_roi(int w, int h, double fraction) {
+  const int x0 = int(w * (1 - fraction) / 2), y0 = int(h * (1 - fraction) / 2);
+  return {x0, w - x0, y0, h - y0};
+}
+
+std::string format_number(double v, int prec) {
+  if (!std::isfinite(v)) return "n/a";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*g", prec, v);
+  return buf;
+}
+
 sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal) {
   sim::RenderOptions ro;
   ro.threads = threads;
@@ -167,7 +178,7 @@ recon::ReconOptions recon_options(const scenes::Scene& scene, int threads) {
 
 std::vector<unsigned char> seen_by_both(const sim::RenderResult& r, double roi, long* count) {
   const int w = r.meta.width, h = r.meta.height;
-  const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+  const auto [x0, x1, y0, y1] = central_roi(w, h, roi);
   std::vector<unsigned char> seen(std::size_t(w) * h, 0);
   long n = 0;
   for (int y = y0; y < y1; ++y)
@@ -186,8 +197,7 @@ std::vector<unsigned char> seen_by_both(const sim::RenderResult& r, double roi, 
 }
 
 PlaneFit fit_plane(const recon::ReconResult& r, double roi) {
-  const int w = r.Z.width, h = r.Z.height;
-  const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+  const auto [x0, x1, y0, y1] = central_roi(r.Z.width, r.Z.height, roi);
   std::vector<Eigen::Vector3d> pts;
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; ++x)
@@ -377,14 +387,8 @@ std::string read_file(const fs::path& p) {
   return s.str();
 }
 
-std::string number(double v, int prec = 4) {
-  if (!std::isfinite(v)) return "n/a";
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*g", prec, v);
-  return buf;
-}
 
-std::string summary_value(const json& v) { return v.is_number() ? number(v.get<double>(), 5) : v.dump(); }
+std::string summary_value(const json& v) { return v.is_number() ? format_number(v.get<double>(), 5) : v.dump(); }
 
 // Markdown's paragraphs and "- " lists as HTML (the notes use nothing else).
 std::string notes_html(const std::string& md) {
@@ -427,7 +431,7 @@ void write_reports(const fs::path& out, const Study& study, const StudySummary& 
     md << "## Paper against twin\n\n| figure | paper | twin | twin / paper |\n|---|---|---|---|\n";
     html << "<h2>Paper against twin</h2>\n<table><tr><th>figure</th><th>paper</th><th>twin</th><th>twin / paper</th></tr>\n";
     for (const PaperRow& r : sum.paper) {
-      const std::string ratio = std::isfinite(r.ratio) ? number(r.ratio, 3) : "";
+      const std::string ratio = std::isfinite(r.ratio) ? format_number(r.ratio, 3) : "";
       md << "| " << r.figure << " | " << r.paper << " | " << r.twin << " | " << ratio << " |\n";
       html << "<tr><td>" << html_escape(r.figure) << "</td><td>" << html_escape(r.paper) << "</td><td>" << html_escape(r.twin)
            << "</td><td>" << ratio << "</td></tr>\n";

@@ -120,6 +120,13 @@ struct PlaneFit {
   long points = 0, rejected = 0;
 };
 PlaneFit fit_plane(const recon::ReconResult& r, double roi = 0.8);
+// The central `fraction` of a w x h image: columns [x0, x1), rows [y0, y1).
+struct Roi {
+  int x0, x1, y0, y1;
+};
+Roi central_roi(int w, int h, double fraction);
+// A number with `prec` significant digits ("n/a" when not finite), for reports.
+std::string format_number(double v, int prec = 3);
 // A point's render (no progress bar) and the reconstruction options for its scene (the
 // scene's working range sets the disparity window).
 sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal = false);

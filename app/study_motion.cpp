@@ -94,7 +94,7 @@ class MotionStudy final : public Study {
     // central region of the raw left image.
     const int w = r.meta.width, h = r.meta.height;
     const double roi = p.params["roi_fraction"].get<double>();
-    const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+    const auto [x0, x1, y0, y1] = central_roi(w, h, roi);
     double zt = 0;
     long nt = 0;
     for (int y = y0; y < y1; ++y)

@@ -113,7 +113,7 @@ class PrecisionStudy final : public Study {
     // The region: the central roi fraction of the raw left image where the plane is seen.
     const int w = r.meta.width, h = r.meta.height;
     const double roi = p.params["roi_fraction"].get<double>();
-    const int x0 = int(w * (1 - roi) / 2), x1 = w - x0, y0 = int(h * (1 - roi) / 2), y1 = h - y0;
+    const auto [x0, x1, y0, y1] = central_roi(w, h, roi);
     const double tol = p.params["good_fraction_of_distance"].get<double>() * z;
     std::vector<int> n(std::size_t(w) * h, 0);
     std::vector<double> sum(n.size(), 0), sum2(n.size(), 0);
@@ -231,11 +231,11 @@ class PrecisionStudy final : public Study {
     const double s06 = v["sigma_um_dark_at_0p6m"].get<double>();
     const double p06 = v["plane_rms_um_dark_at_0p6m"].get<double>();
     out.paper = {{"per-pixel precision, dark, 0.6 m (Fig. 3, Table III)", "< 100 um (0.1 mm)", number_um(s06), s06 / 100},
-                 {"scaling with distance, dark (Fig. 3)", "z^2 (exponent 2)", number_plain(v["exponent_dark"].get<double>()),
+                 {"scaling with distance, dark (Fig. 3)", "z^2 (exponent 2)", format_number(v["exponent_dark"].get<double>()),
                   v["exponent_dark"].get<double>() / 2},
                  {"total 3D noise per pixel, 0.6 m (abstract)", "0.3 mm", number_um(p06), p06 / 300},
                  {"reconstruction in direct sunlight (Sec. IV.A)", "up to 1.3 m",
-                  std::isfinite(max_range) ? number_plain(max_range) + " m" : "none", max_range / 1.3}};
+                  std::isfinite(max_range) ? format_number(max_range) + " m" : "none", max_range / 1.3}};
     out.notes_md =
         "- Plane: the base scene's first object, moved to each distance and sized 0.4 z + 0.2 m to fill both fields of view; " +
         std::to_string(repeats_) +
@@ -253,12 +253,7 @@ class PrecisionStudy final : public Study {
   }
 
  private:
-  static std::string number_um(double v) { return std::isfinite(v) ? number_plain(v) + " um" : "n/a"; }
-  static std::string number_plain(double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.3g", v);
-    return buf;
-  }
+  static std::string number_um(double v) { return std::isfinite(v) ? format_number(v) + " um" : "n/a"; }
   std::vector<double> dark_{0.45, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5};
   std::vector<double> sun_{0.45, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0};
   int repeats_ = 5;
