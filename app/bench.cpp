@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "sltwin/calib/stereo.h"
+#include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/eval/eval.h"
 #include "sltwin/recon/zncc.h"
@@ -283,7 +284,7 @@ nlohmann::json bench_subpixel() {
 #endif
 
 #ifdef SLTWIN_HAVE_SIM
-nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats) {
+nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats, const std::vector<int>& only) {
   const scenes::Scene base = scenes::load_scene(scene_file);
   struct Variant {
     std::string name;
@@ -298,9 +299,14 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
                                          {"+ speckle + sun (shadowed)", true, true, 0, false},
                                          {"+ speckle + sun + interreflection depth 3", true, true, 3, false},
                                          {"+ speckle + sun + interreflection 3 + motion blur", true, true, 3, true}};
+  for (int i : only)
+    if (i < 0 || i >= int(variants.size()))
+      throw InputError("<options>", "variants", "index " + std::to_string(i) + " is not in 0.." + std::to_string(variants.size() - 1));
   nlohmann::json rows = nlohmann::json::array();
   double base_ms = 0;
-  for (const Variant& v : variants) {
+  for (std::size_t vi = 0; vi < variants.size(); ++vi) {
+    const Variant& v = variants[vi];
+    if (!only.empty() && std::find(only.begin(), only.end(), int(vi)) == only.end()) continue;
     scenes::Scene sc = base;
     sc.render.speckle = v.speckle;
     sc.render.interreflection_depth = v.interreflection_depth;
@@ -330,6 +336,7 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
     if (rows.empty()) base_ms = med;
     const double trace_ms = last.timings_ms.value("trace", 0.0) + last.timings_ms.value("trace_motion", 0.0);
     rows.push_back({{"variant", v.name},
+                    {"index", int(vi)},
                     {"speckle", v.speckle},
                     {"sun", v.sun},
                     {"interreflection_depth", v.interreflection_depth},

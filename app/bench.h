@@ -20,6 +20,8 @@ nlohmann::json bench_icp(int threads, int repeats);
 nlohmann::json bench_subpixel();
 // Render time of a stack for the scene with each physical effect switched on in turn (median
 // over `repeats`), with ray throughput and the stage times.
-nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats);
+// variants: indices into the variant table (empty: all of them); an index out of range throws
+// InputError.
+nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats, const std::vector<int>& variants = {});
 #endif
 }

@@ -16,12 +16,15 @@ Eigen::Vector2d undistort_normalized(const CameraIntrinsics& c, const Eigen::Vec
     const double u = x(0), v = x(1), r2 = u * u + v * v;
     const double radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
     const double dr = 2 * k1 + r2 * (4 * k2 + r2 * 6 * k3);
-    Eigen::Matrix2d J;
-    J(0, 0) = radial + dr * u * u + 2 * p1 * v + 6 * p2 * u;
-    J(0, 1) = dr * u * v + 2 * p1 * u + 2 * p2 * v;
-    J(1, 0) = J(0, 1);
-    J(1, 1) = radial + dr * v * v + 6 * p1 * v + 2 * p2 * u;
-    x -= J.lu().solve(r);
+    // The symmetric 2x2 Jacobian, solved by Cramer's rule.
+    const double j00 = radial + dr * u * u + 2 * p1 * v + 6 * p2 * u;
+    const double j01 = dr * u * v + 2 * p1 * u + 2 * p2 * v;
+    const double j11 = radial + dr * v * v + 6 * p1 * v + 2 * p2 * u;
+    const double det = j00 * j11 - j01 * j01;
+    const Eigen::Vector2d step((j11 * r(0) - j01 * r(1)) / det, (j00 * r(1) - j01 * r(0)) / det);
+    x -= step;
+    // Quadratic convergence: a step this small leaves a residual far below double precision.
+    if (step.squaredNorm() < 1e-26) break;
   }
   return x;
 }

@@ -388,14 +388,18 @@ double fresnel_dielectric(double cos_i, double eta) {
 }
 
 double fresnel_conductor(double cos_i, double n, double k) {
-  // Complex Snell law: eta cos_t = sqrt(eta^2 - sin^2_i) (the principal root is the decaying
-  // wave for k > 0); then the s and p amplitude coefficients (Born & Wolf, Sec. 14.2).
-  cos_i = std::clamp(cos_i, 0.0, 1.0);
-  const std::complex<double> eta(n, k), eta2 = eta * eta;
-  const std::complex<double> w = std::sqrt(eta2 - (1.0 - cos_i * cos_i));
-  const std::complex<double> rs = (cos_i - w) / (cos_i + w);
-  const std::complex<double> rp = (eta2 * cos_i - w) / (eta2 * cos_i + w);
-  return 0.5 * (std::norm(rs) + std::norm(rp));
+  // Complex Snell law: eta cos_t = w = sqrt(eta^2 - sin^2_i) (the principal root is the decaying
+  // wave for k > 0); then the s and p amplitude coefficients (Born & Wolf, Sec. 14.2),
+  // rs = (c - w) / (c + w) and rp = (eta^2 c - w) / (eta^2 c + w). Written out in real
+  // arithmetic: eta^2 = A + iB, w = a + ib with |w|^2 = sqrt((A - s^2)^2 + B^2).
+  const double c = std::clamp(cos_i, 0.0, 1.0);
+  const double A = n * n - k * k, B = 2.0 * n * k;
+  const double t = A - (1.0 - c * c);
+  const double m = std::sqrt(t * t + B * B);
+  const double a = std::sqrt(std::max(0.0, 0.5 * (m + t))), b = std::sqrt(std::max(0.0, 0.5 * (m - t)));
+  const double rs = (sq(c - a) + b * b) / (sq(c + a) + b * b);
+  const double rp = (sq(A * c - a) + sq(B * c - b)) / (sq(A * c + a) + sq(B * c + b));
+  return 0.5 * (rs + rp);
 }
 
 double ggx_d(const Vec3& m, double alpha_x, double alpha_y) {

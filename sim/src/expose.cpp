@@ -18,8 +18,9 @@ void expose_frames(const calib::SensorParams& sensor, const std::vector<ImageF>&
   arena.execute([&] {
     tbb::parallel_for(0, int(frames.size()) * H, [&](int fy) {
       const int f = frames[std::size_t(fy / H)], y = fy % H;
+      const std::uint64_t row = hash_coords({seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y)});
       for (int x = 0; x < W; ++x) {
-        Rng rng(hash_coords({seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y), std::uint64_t(x)}));
+        Rng rng(hash_extend(row, std::uint64_t(x)));
         out[std::size_t(f)](x, y) = expose_pixel(sensor, rate[std::size_t(f)](x, y), exposure, rng, pixel_fpn(sensor, std::uint64_t(c), x, y));
       }
     });

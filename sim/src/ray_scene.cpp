@@ -133,6 +133,49 @@ Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   return h;
 }
 
+void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s,
+                              Hit* out) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  const float time = ray_time(time_s);
+  alignas(64) RTCRayHit16 rh;
+  alignas(64) int valid[16];
+  for (int base = 0; base < n; base += 16) {
+    const int m = std::min(16, n - base);
+    for (int i = 0; i < 16; ++i) {
+      const int k = base + std::min(i, m - 1);
+      valid[i] = i < m ? -1 : 0;
+      rh.ray.org_x[i] = o.x();
+      rh.ray.org_y[i] = o.y();
+      rh.ray.org_z[i] = o.z();
+      rh.ray.dir_x[i] = d[k].x();
+      rh.ray.dir_y[i] = d[k].y();
+      rh.ray.dir_z[i] = d[k].z();
+      rh.ray.tnear[i] = 0.f;
+      rh.ray.tfar[i] = 1e30f;
+      rh.ray.time[i] = time;
+      rh.ray.mask[i] = ~0u;
+      rh.ray.id[i] = unsigned(i);
+      rh.ray.flags[i] = 0;
+      rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+    }
+    rtcIntersect16(valid, impl_->scene, &ctx, &rh);
+    for (int i = 0; i < m; ++i) {
+      Hit& h = out[base + i];
+      h = Hit{};
+      if (rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID) continue;
+      h.valid = true;
+      h.t = rh.ray.tfar[i];
+      h.mesh = int(rh.hit.geomID[i]);
+      h.prim = int(rh.hit.primID[i]);
+      h.u = rh.hit.u[i];
+      h.v = rh.hit.v[i];
+    }
+  }
+}
+
 bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
                         float tfar, double time_s) const {
   RTCIntersectContext ctx;

@@ -371,7 +371,10 @@ std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, 
   // centre and the path back to the camera centre.
   const double hgt = micro_height(speckle_, std::uint64_t(object), ps.object_from_world[mesh] * X);
   const double path = hgt * (wi.dot(nrm) + wo.dot(nrm)) + (X - ps.projector_center).norm() + path_m;
-  const double phase = std::fmod(k_laser_ * path, 2.0 * M_PI);
+  // Reduced to [0, 2 pi) before the float conversion; the reduction's rounding (about 1e-9 rad
+  // at a metre) is far below the float phase's own.
+  const double kp = k_laser_ * path;
+  const double phase = kp - 2.0 * M_PI * std::floor(kp * (0.5 / M_PI));
   return std::polar(float(std::sqrt(rate)), float(phase));
 }
 
@@ -433,7 +436,8 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
   const int W = W_, H = H_, n = n_, nss = n_ * n_;
   const auto& K = K_[c];
   out.samples.assign(std::size_t(W) * H * nss, Sample{Eigen::Vector3f::Zero(), 0.f, {0.f, 0.f}});
-  out.indirect.assign(H, {});
+  out.indirect.resize(H);
+  for (auto& row : out.indirect) row.clear();
   out.sun = ImageF(W, H, 0.f);
   out.defocus.assign(defocus_per_inv_m_[c] > 0 ? std::size_t(W) * n * H * n : 0, 0.f);
   const bool sun = scene_.sun.enabled && shade_samples;
@@ -460,6 +464,22 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       const Eigen::Vector3d origin = ps.world_from_cam[c].translation();
       const Eigen::Matrix3d R = ps.world_from_cam[c].linear();
       long rc = 0;
+      // The row's camera rays, traced together in packets before any is shaded.
+      const int row_rays = W * nss;
+      std::vector<Eigen::Vector3d> row_dc(row_rays);
+      std::vector<Eigen::Vector3f> row_dw(row_rays);
+      std::vector<Hit> row_hit(row_rays);
+      for (int x = 0; x < W; ++x)
+        for (int sub = 0; sub < nss; ++sub) {
+          const int sx = sub % n, sy = sub / n;
+          const int k = x * nss + sub;
+          row_dc[k] = ray_dirs_[c].empty()
+                          ? calib::unproject(K, Eigen::Vector2d(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n)).normalized()
+                          : ray_dirs_[c][(std::size_t(y) * W + x) * nss + sub];
+          row_dw[k] = (R * row_dc[k]).cast<float>();
+        }
+      rays.intersect_many(origin.cast<float>(), row_dw.data(), row_rays, t, row_hit.data());
+      rc += row_rays;
       for (int x = 0; x < W; ++x) {
         // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
         // A pixel is "pure" when every supersample sees the same lit object: only then does
@@ -472,14 +492,10 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
         for (int sy = 0; sy < n; ++sy)
           for (int sx = 0; sx < n; ++sx) {
             const int sub = sy * n + sx;
-            const Eigen::Vector3d dc =
-                ray_dirs_[c].empty()
-                    ? calib::unproject(K, Eigen::Vector2d(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n)).normalized()
-                    : ray_dirs_[c][(std::size_t(y) * W + x) * nss + sub];
+            const Eigen::Vector3d& dc = row_dc[x * nss + sub];
             const Eigen::Vector3d dw = R * dc;
             Sample& s = out.samples[(std::size_t(y) * W + x) * nss + sub];
-            const Hit h = rays.intersect(origin.cast<float>(), dw.cast<float>(), 0.f, 1e30f, t);
-            ++rc;
+            const Hit& h = row_hit[x * nss + sub];
             if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
             if (!h.valid || h.mesh != first_mesh) pure = false;
             if (!h.valid) continue;
@@ -920,10 +936,12 @@ RenderResult StackRenderer::run() {
     double t_trace = 0, t_shade = 0;
     std::vector<Image<double>> acc[2];
     for (int c = 0; c < 2; ++c) acc[c].assign(F, Image<double>(W, H, 0.0));
+    // The instants' grids keep their capacity from one instant to the next (fresh pages cost a
+    // fault each).
+    Instant inst[2];
     for (int f : all_frames)
       for (int s = 0; s < S; ++s) {
         auto tt = Clock::now();
-        Instant inst[2];
         const double u = (s + 0.5) / S * exposure;
         for (int c = 0; c < 2; ++c)
           trace(rays, c, [&](int y) { return row_start(f, y) + u; }, inst[c], nullptr, res.rays);

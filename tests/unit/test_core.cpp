@@ -33,6 +33,9 @@ TEST_CASE("Hashed RNG streams are reproducible and Poisson moments are right") {
   Rng a(hash_coords({1, 2, 3})), b(hash_coords({1, 2, 3})), c(hash_coords({1, 2, 4}));
   CHECK(a.next_u64() == b.next_u64());
   CHECK(a.next_u64() != c.next_u64());
+  // A hashed prefix extends to the same stream as the whole list (the sensor hashes a row once).
+  CHECK(hash_extend(hash_coords({9, 1, 4, 250}), 17) == hash_coords({9, 1, 4, 250, 17}));
+  CHECK(hash_extend(hash_coords({9, 1, 4, 250}), 17) != hash_coords({9, 1, 4, 251, 17}));
   for (double mean : {3.0, 40.0, 5000.0}) {
     Rng r(hash_coords({7, std::uint64_t(mean)}));
     const int n = 200000;

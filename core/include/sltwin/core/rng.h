@@ -16,9 +16,12 @@ constexpr std::uint64_t mix64(std::uint64_t z) {
   return z ^ (z >> 31);
 }
 
+// hash_coords({a..., c}) == hash_extend(hash_coords({a...}), c): a prefix of the coordinates
+// can be hashed once and extended per element (a row's hash, then each pixel's).
+constexpr std::uint64_t hash_extend(std::uint64_t h, std::uint64_t c) { return mix64(h ^ mix64(c)); }
 inline std::uint64_t hash_coords(std::initializer_list<std::uint64_t> coords) {
   std::uint64_t h = 0x6a09e667f3bcc909ull;
-  for (auto c : coords) h = mix64(h ^ mix64(c));
+  for (auto c : coords) h = hash_extend(h, c);
   return h;
 }
 

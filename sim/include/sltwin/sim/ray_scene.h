@@ -43,6 +43,9 @@ class RayScene {
                 float tfar = 1e30f, double time_s = 0) const;
   bool occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear, float tfar,
                 double time_s = 0) const;
+  // n rays from one origin at one time (a camera row), t in (0, inf): the closest hit of each,
+  // traced in packets of 16. Same hits as intersect() up to the packet kernels' rounding.
+  void intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s, Hit* out) const;
 
   int mesh_count() const { return int(meshes_.size()); }
   bool moving(int i) const { return moving_[i] != 0; }
