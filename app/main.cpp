@@ -250,10 +250,12 @@ int main(int argc, char** argv) {
 #ifdef SLTWIN_HAVE_SIM
   std::string bench_scene;
   int render_repeats = 3;
+  std::vector<int> render_variants;
   auto* bench_rend = bench->add_subcommand("render", "render time of a stack with each effect switched on");
   bench_rend->add_option("--scene", bench_scene, "scene (default: scenes/satellite_mockup.yaml)");
   bench_rend->add_option("--repeats", render_repeats, "renders per variant")->capture_default_str();
   bench_rend->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_rend->add_option("--variants", render_variants, "variant indices to run, 0-4 (default: all)")->delimiter(',');
   bench_rend->add_flag("--json", bench_json, "print JSON only");
 #endif
 
@@ -261,11 +263,12 @@ int main(int argc, char** argv) {
   std::string demo_out = "results/demo", demo_scene;
   ReconArgs da;
   app::StudyArgs sa;
-  auto* study_cmd = app.add_subcommand("study", "run a study (precision, motion, materials): data.csv, summary.json, plots, report.html");
-  study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials")->required();
+  auto* study_cmd = app.add_subcommand("study", "run a study (precision, motion, materials, trajectory): data.csv, summary.json, plots, report.html");
+  study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials | trajectory")->required();
   study_cmd->add_option("CONFIG", sa.config, "study config YAML (scenes/studies/NAME.yaml holds the defaults)")->required();
   study_cmd->add_option("--out", sa.out, "output directory (finished points in it are reused)")->required();
   study_cmd->add_flag("--quick", sa.quick, "the small CI size (about a minute)");
+  study_cmd->add_flag("--full", sa.full, "the full size where a study has one (trajectory: every capture, not one per 20 mm)");
   study_cmd->add_flag("--plots,!--no-plots", sa.plots, "draw the plots with /usr/bin/python3 and matplotlib (default on)");
   study_cmd->add_option("--threads", sa.threads, "worker threads (0 = all)");
   auto* demo = app.add_subcommand("demo", "render the default scene, reconstruct, evaluate, report");
@@ -301,6 +304,9 @@ int main(int argc, char** argv) {
       sim::write_stack(render_out, scene, r);
       std::fprintf(stderr, "rendered %zu frame pairs, exposure %.3f ms, in %.2f s -> %s\n", r.left.size(),
                    r.meta.exposure_s * 1e3, seconds_since(t0), render_out.c_str());
+      std::string stages;
+      for (const auto& [k, v] : r.timings_ms.items()) stages += " " + k + " " + std::to_string(std::lround(v.get<double>()));
+      std::fprintf(stderr, "stage ms:%s; %ld rays\n", stages.c_str(), r.rays);
       return 0;
     }
     if (study_cmd->parsed()) {
@@ -578,7 +584,7 @@ int main(int argc, char** argv) {
     if (bench_rend->parsed()) {
       if (render_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
       if (bench_scene.empty()) bench_scene = scenes::scenes_dir() + "/satellite_mockup.yaml";
-      std::printf("%s\n", app::bench_render(bench_scene, ba.threads, render_repeats).dump(bench_json ? -1 : 2).c_str());
+      std::printf("%s\n", app::bench_render(bench_scene, ba.threads, render_repeats, render_variants).dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
 #endif

@@ -128,8 +128,14 @@ double loglog_interp(const std::vector<double>& x, const std::vector<double>& y,
   return std::nan("");
 }
 
-void Study::configure(const YamlReader& cfg, bool quick) {
+void Study::full_sizes() {
+  throw InputError("<options>", "full", "the " + name() + " study has no --full size (only trajectory has)");
+}
+
+void Study::configure(const YamlReader& cfg, bool quick, bool full) {
+  if (quick && full) throw InputError("<options>", "full", "--quick and --full exclude each other");
   read(cfg);
+  if (full) full_sizes();
   validate(cfg);
   const std::optional<YamlReader> q = cfg.opt_child("quick");
   if (quick) {
@@ -472,12 +478,13 @@ std::unique_ptr<Study> make_study(const std::string& name) {
   if (name == "precision") return make_precision_study();
   if (name == "motion") return make_motion_study();
   if (name == "materials") return make_materials_study();
+  if (name == "trajectory") return make_trajectory_study();
   return nullptr;
 }
 
 }  // namespace
 
-std::vector<std::string> study_names() { return {"precision", "motion", "materials"}; }
+std::vector<std::string> study_names() { return {"precision", "motion", "materials", "trajectory"}; }
 
 json run_study(const StudyArgs& a) {
   std::unique_ptr<Study> study = make_study(a.name);
@@ -515,7 +522,7 @@ json run_study(const StudyArgs& a) {
       overrides[k] = e.c_str();
     }
   }
-  study->configure(cfg, a.quick);
+  study->configure(cfg, a.quick, a.full);
   cfg.finish();
 
   const std::vector<StudyPoint> points = study->plan(base, seed);
@@ -535,7 +542,7 @@ json run_study(const StudyArgs& a) {
   const fs::path out(a.out);
   fs::create_directories(out / "points");
   json resolved = {{"study", study->name()},     {"version", SLTWIN_PROJECT_VERSION}, {"seed", seed},
-                   {"quick", a.quick},           {"config", fs::absolute(a.config).string()},
+                   {"quick", a.quick}, {"full", a.full}, {"config", fs::absolute(a.config).string()},
                    {"scene", scene_path},        {"overrides", overrides},
                    {"parameters", study->resolved()}, {"points", points.size()}};
   write_json(out / "config_resolved.json", resolved);

@@ -9,6 +9,7 @@ namespace sltwin::app {
 struct StudyArgs {
   std::string name, config, out;
   bool quick = false;  // the CI size (each study <= 1 minute)
+  bool full = false;   // the full size, where a study has one (trajectory: every capture)
   bool plots = true;   // false: data.csv and summary.json only (no matplotlib)
   int threads = 0;
 };

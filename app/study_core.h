@@ -88,7 +88,8 @@ class Study {
   // Reads the study's own keys of the config (unread keys are errors afterwards), then for
   // --quick the quick sizes and the config's `quick:` section, each validated where it was
   // read; an unused `quick:` section is checked too.
-  void configure(const YamlReader& cfg, bool quick);
+  // full: the study's full size (--full), where it has one; InputError otherwise.
+  void configure(const YamlReader& cfg, bool quick, bool full = false);
   virtual nlohmann::json resolved() const = 0;
   virtual std::vector<StudyPoint> plan(const BaseScene& base, std::uint64_t seed) const = 0;
   // The point's data.csv rows: an array of flat objects (numbers and strings).
@@ -99,12 +100,14 @@ class Study {
   virtual void read(const YamlReader& cfg) = 0;      // the keys present
   virtual void validate(const YamlReader& cfg) = 0;  // fails naming cfg's file and the key
   virtual void quick_sizes() = 0;                    // the built-in --quick size
+  virtual void full_sizes();                         // --full: throws InputError unless overridden
   virtual std::unique_ptr<Study> clone() const = 0;
 };
 
 std::unique_ptr<Study> make_precision_study();
 std::unique_ptr<Study> make_motion_study();
 std::unique_ptr<Study> make_materials_study();
+std::unique_ptr<Study> make_trajectory_study();
 
 // Helpers for studies.
 YAML::Node yaml_value(double v);

@@ -134,6 +134,36 @@ TEST_CASE("study materials --quick: a Lambertian plastic tolerant at all angles,
   CHECK(s["classes"] == ref["classes"]);
 }
 
+TEST_CASE("study trajectory --quick: the camera follows the approach, the offset is recovered, precision at rest") {
+  fs::create_directories(kTmp);
+  const fs::path out = kTmp / "trajectory";
+  fs::remove_all(out);
+  const sltwin::test::Run r = study("trajectory " + kStudies + "trajectory.yaml --quick --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json s = summary(out);
+  const json cfg = json::parse(slurp(out / "config_resolved.json"))["parameters"];
+  // Three captures along the approach (one per 400 mm of the 850 mm path), two at rest.
+  CHECK(s["captures"] == 3);
+  CHECK(s["captures_failed"] == 0);
+  CHECK(count(slurp(out / "data.csv"), "\n") == 6);
+  // The paper's figures: XYZ within 1 % of distance, precision at rest < 50 um and 1 mrad.
+  CHECK(s["trueness_pct_max"].get<double>() < 1.0);
+  CHECK(s["precision_um_static"].get<double>() < 50);
+  CHECK(s["precision_mrad_static"].get<double>() < 1);
+  // The alignment: the estimated camera-robot offset is the configured one plus the camera's own
+  // time bias (both least-squares shifts of one model), to within the timestamp jitter.
+  const double jitter = cfg["timestamp_jitter_ms"].get<double>();
+  CHECK(std::abs(s["time_offset_ms_estimated"].get<double>() - s["camera_time_bias_ms"].get<double>() -
+                 cfg["time_offset_ms"].get<double>()) < 2 * jitter);
+  // Correcting the robot's clock cannot make the fit worse.
+  CHECK(s["trueness_pct_max_offset_corrected"].get<double>() <= s["trueness_pct_max"].get<double>() + 1e-9);
+  CHECK(is_png(out / "xyz.png"));
+  CHECK(is_png(out / "trueness.png"));
+  check_reference(s, "trajectory_quick_summary.json", "trueness_pct_max_vs_truth", 0.10);
+  check_reference(s, "trajectory_quick_summary.json", "camera_time_bias_ms", 0.10);
+}
+
 TEST_CASE("study: bad input exits 2, names the file and field, and writes nothing") {
   fs::create_directories(kTmp);
   const fs::path out = kTmp / "bad_out";
@@ -157,6 +187,15 @@ TEST_CASE("study: bad input exits 2, names the file and field, and writes nothin
   bad("scene.yaml", "scene: nowhere.yaml\n", "scene");
   bad("velocity.yaml", "velocities_cm_s: [0, -3]\n", "velocities_cm_s", "motion");
   bad("material.yaml", "materials: [white_plastic, unobtainium]\n", "materials", "materials");
+  bad("speeds.yaml", "speeds_cm_s: [1, 0]\n", "speeds_cm_s", "trajectory");
+  bad("rest.yaml", "rest_captures: 1\n", "rest_captures", "trajectory");
+  bad("start.yaml", "start_position_m: [0, 0]\n", "start_position_m", "trajectory");
+  bad("spacing.yaml", "capture_spacing_mm: 900\n", "capture_spacing_mm", "trajectory");
+  fs::remove_all(out);
+  const sltwin::test::Run full = study("precision " + kStudies + "precision.yaml --full --out " + out.string());
+  CHECK(full.code == 2);
+  CHECK(full.err.find("full") != std::string::npos);
+  CHECK(!fs::exists(out));
   const sltwin::test::Run r = study("nosuch " + kStudies + "precision.yaml --out " + out.string());
   CHECK(r.code == 2);
   CHECK(r.err.find("nosuch") != std::string::npos);
