@@ -20,6 +20,7 @@
 #include "study.h"
 #endif
 #include "track.h"
+#include "live.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
@@ -226,6 +227,45 @@ int main(int argc, char** argv) {
   trk->add_option("--min-score", ta.min_score, "drop points with a lower ZNCC score")->capture_default_str();
   trk->add_option("--kernel", ta.kernel, "robust kernel: tukey | huber | none")->capture_default_str();
   trk->add_option("--threads", ta.threads, "worker threads (0 = all); the result does not depend on it");
+
+  // The hardware path: capture one stack, or capture and reconstruct continuously.
+  app::SourceArgs src_args;
+  auto add_source_options = [&](CLI::App* c) {
+    c->add_option("--source", src_args.source, "genicam:ADDR_LEFT,ADDR_RIGHT | replay:DIR[,DIR...] | sim:SCENE.yaml")->required();
+    c->add_option("--projector", src_args.projector, "sim | mems:HOST:PORT (genicam only)")->capture_default_str();
+    c->add_option("--rig", src_args.rig, "rig file with the pattern sequence and wavelength (default calib/prototype.yaml)");
+    c->add_option("--pixel-format", src_args.genicam.pixel_format, "Mono8 | Mono12 | Mono16")->capture_default_str();
+    c->add_option("--exposure-us", src_args.exposure_us, "exposure per frame (us)")->capture_default_str();
+    c->add_option("--gain", src_args.genicam.gain, "camera gain feature value")->capture_default_str();
+    c->add_option("--trigger", src_args.genicam.trigger, "software | line (the projector drives Line0)")->capture_default_str();
+    c->add_option("--frame-timeout-ms", src_args.frame_timeout_ms, "wait for a frame after its trigger")->capture_default_str();
+    c->add_option("--pair-tolerance-ms", src_args.pair_tolerance_ms, "largest arrival difference within a pair")->capture_default_str();
+    c->add_option("--frame-retries", src_args.genicam.frame_retries, "re-triggers of a failed frame")->capture_default_str();
+    c->add_option("--reconnect-tries", src_args.genicam.reconnect_tries, "reopenings of a camera that stopped answering")->capture_default_str();
+    c->add_option("--packet-size", src_args.genicam.packet_size, "GVSP packet size in bytes (0: negotiated)")->capture_default_str();
+    c->add_option("--threads", src_args.threads, "worker threads for sim (0 = all)");
+  };
+  std::string capture_out, capture_calib;
+  auto* cap = app.add_subcommand("capture", "capture one Stack from cameras (or replay, or the renderer), written as the renderer writes one");
+  add_source_options(cap);
+  cap->add_option("--out", capture_out, "Stack directory to write (atomically)")->required();
+  cap->add_option("--calib", capture_calib, "calibration to store with the stack as calib.yaml");
+  app::LiveArgs live_args;
+  ReconArgs lra;
+  auto* live_cmd = app.add_subcommand("live", "capture and reconstruct continuously; prints each stage's rate and latency");
+  add_source_options(live_cmd);
+  live_cmd->add_option("--calib", live_args.calib, "calibration (default: each replayed stack's calib.yaml)");
+  live_cmd->add_option("--out", live_args.out, "directory for the written results (OUT/NNNNNN/)");
+  live_cmd->add_option("--every", live_args.every, "write every Nth reconstruction (0: none)")->capture_default_str();
+  live_cmd->add_option("--count", live_args.count, "stop after this many stacks (0: until the source ends or Ctrl-C)")->capture_default_str();
+  live_cmd->add_option("--model", live_args.model, "localize and track this object (glTF 2.0, metres), with `sltwin track`'s defaults");
+  live_cmd->add_option("--init", live_args.init, "its initial scene_from_model (JSON 4x4, left-camera frame)");
+  add_recon_options(live_cmd, lra);
+  int emu_port = 0;
+  double emu_settle_ms = 2;
+  auto* emu = app.add_subcommand("mems-emulator", "serve the mems projector protocol on 127.0.0.1 (for trying capture without hardware)");
+  emu->add_option("--port", emu_port, "TCP port (0: any free one, printed)")->capture_default_str();
+  emu->add_option("--settle-ms", emu_settle_ms, "the mirror's settle time per move")->capture_default_str();
 
   auto* bench = app.add_subcommand("bench", "benchmarks (JSON output)");
   auto* bench_recon = bench->add_subcommand("recon", "time the reconstruction pipeline on a stack");
@@ -535,6 +575,21 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "  poorly constrained: %s\n", w["description"].get<std::string>().c_str());
       return r["converged"].get<bool>() ? 0 : 3;
     }
+    if (cap->parsed()) {
+      const nlohmann::json r = app::run_capture(src_args, capture_out, capture_calib);
+      std::fprintf(stderr, "captured %d frame pairs (%dx%d, %d bit) from %s in %.0f ms -> %s\n", r["frames"].get<int>(),
+                   r["width"].get<int>(), r["height"].get<int>(), r["bit_depth"].get<int>(), r["source"].get<std::string>().c_str(),
+                   r["capture_ms"].get<double>(), capture_out.c_str());
+      return 0;
+    }
+    if (live_cmd->parsed()) {
+      lra.threads = src_args.threads;
+      finish_recon_options(lra);
+      const nlohmann::json r = app::run_live(src_args, live_args, lra.opt);
+      std::printf("%s\n", r.dump(2).c_str());
+      return 0;
+    }
+    if (emu->parsed()) return app::run_mems_emulator(emu_port, emu_settle_ms);
     if (rec->parsed()) {
       finish_recon_options(ra);
       const ReconRun r = run_recon(ra.stack, ra.calib, ra.opt);
@@ -606,6 +661,9 @@ int main(int argc, char** argv) {
   } catch (const InputError& e) {
     std::fprintf(stderr, "sltwin: error: %s\n", e.what());
     return 2;
+  } catch (const live::HardwareError& e) {
+    std::fprintf(stderr, "sltwin: hardware error: %s\n", e.what());
+    return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "sltwin: internal error: %s\n", e.what());
     return 1;

@@ -29,12 +29,6 @@ struct Input {
   fs::path stack_dir;  // the stack itself, or the one a reconstruction names in its provenance
 };
 
-// Mid-exposure of the middle frame, where the renderer takes its truth.
-double mid_exposure_s(const StackMeta& m) {
-  const FrameInfo& f = m.frames[m.frames.size() / 2];
-  return f.timestamp_s + 0.5 * f.exposure_s;
-}
-
 // The rendered truth of the tracked object in the left-camera frame at the middle frame, if
 // the stack has one.
 std::optional<Pose> truth_pose(const fs::path& stack_dir, const std::string& object) {
@@ -67,10 +61,31 @@ std::string num(double v, int prec) {
 }
 }  // namespace
 
-nlohmann::json run_track(const TrackArgs& a) {
-  if (a.inputs.empty()) throw InputError("<options>", "inputs", "give at least one stack or reconstruction directory");
+double mid_exposure_s(const StackMeta& m) {
+  const FrameInfo& f = m.frames[m.frames.size() / 2];
+  return f.timestamp_s + 0.5 * f.exposure_s;
+}
+
+pose::TrackOptions track_options(const TrackArgs& a) {
   if (!(a.spacing_mm > 0 && a.voxel_mm >= 0 && a.crop_margin_mm >= 0 && a.max_distance_mm > 0 && a.max_rmse_mm > 0))
     throw InputError("<options>", "spacing/voxel/margin/max-distance/max-rmse", "must be positive (voxel and margin may be 0)");
+  pose::TrackOptions to;
+  to.constant_velocity = a.constant_velocity;
+  to.max_rmse_m = a.max_rmse_mm * 1e-3;
+  to.min_inliers = a.min_inliers;
+  to.min_inlier_fraction = a.min_inlier_fraction;
+  to.scene.voxel_m = a.voxel_mm * 1e-3;
+  to.scene.crop_margin_m = a.crop_margin_mm * 1e-3;
+  to.scene.min_score = a.min_score;
+  to.icp.max_correspondence_m = a.max_distance_mm * 1e-3;
+  to.icp.kernel = parse_kernel(a.kernel);
+  to.check();
+  return to;
+}
+
+nlohmann::json run_track(const TrackArgs& a) {
+  if (a.inputs.empty()) throw InputError("<options>", "inputs", "give at least one stack or reconstruction directory");
+  const pose::TrackOptions to = track_options(a);
   if (!fs::exists(a.model)) throw InputError(a.model, "model", "file does not exist");
   const Pose init = read_initial_pose(a.init);
   // Every input is checked before anything runs or is written.
@@ -94,17 +109,6 @@ nlohmann::json run_track(const TrackArgs& a) {
     inputs.push_back(in);
   }
 
-  pose::TrackOptions to;
-  to.constant_velocity = a.constant_velocity;
-  to.max_rmse_m = a.max_rmse_mm * 1e-3;
-  to.min_inliers = a.min_inliers;
-  to.min_inlier_fraction = a.min_inlier_fraction;
-  to.scene.voxel_m = a.voxel_mm * 1e-3;
-  to.scene.crop_margin_m = a.crop_margin_mm * 1e-3;
-  to.scene.min_score = a.min_score;
-  to.icp.max_correspondence_m = a.max_distance_mm * 1e-3;
-  to.icp.kernel = parse_kernel(a.kernel);
-  to.check();
   std::unique_ptr<tbb::global_control> limit;
   if (a.threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, a.threads);
 

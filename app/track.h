@@ -6,6 +6,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "sltwin/core/stack.h"
+#include "sltwin/pose/track.h"
+
 namespace sltwin::app {
 
 struct TrackArgs {
@@ -21,6 +24,12 @@ struct TrackArgs {
   std::string kernel = "tukey";
   int threads = 0;
 };
+
+// The tracker's options from the command's (InputError naming the option when out of range).
+pose::TrackOptions track_options(const TrackArgs& a);
+// Mid-exposure of a stack's middle frame: a 3D image's timestamp (where the renderer takes its
+// truth).
+double mid_exposure_s(const StackMeta& m);
 
 // Writes track.csv and track.json (summary) beside it; returns the summary. Throws InputError
 // (exit code 2) for bad input, before anything is written.

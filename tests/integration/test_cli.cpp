@@ -325,6 +325,24 @@ TEST_CASE("track a cube along an approach through the command line") {
   CHECK(summary["lost"].get<int>() == 0);
   CHECK(summary["frames_with_truth"].get<int>() == 4);
   // Bad input: a directory that is neither, named, exit code 2, nothing written.
+  // The same sequence through `sltwin live` (replayed stacks, the same tracker): every stack
+  // localized, each pose within 0.5 mm of its rendered truth.
+  const std::string replay = stacks[0] + "," + stacks[1] + "," + stacks[2] + "," + stacks[3];
+  const Run lv = run("-q live --source replay:" + replay + " --model " + (dir / "cube.gltf").string() + " --init " +
+                     (dir / "init.json").string() + " --every 1 --out " + (dir / "live").string());
+  INFO(lv.err);
+  REQUIRE(lv.code == 0);
+  CHECK(lv.err.find("localize") != std::string::npos);
+  for (int k = 0; k < 4; ++k) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%06d_pose.json", k);
+    const nlohmann::json pj = read_json(dir / "live" / name);
+    INFO(name << ": " << pj.dump());
+    CHECK(pj["status"] != "lost");
+    const nlohmann::json pk = read_json(fs::path(stacks[std::size_t(k)]) / "truth" / "poses.json");
+    const Pose tk = pose_from_json(pk["world_from_rig"]).inverse() * pose_from_json(pk["objects"][0]["world_from_object"]);
+    CHECK((pose_from_json(pj["scene_from_model"]).translation() - tk.translation()).norm() < 0.5e-3);
+  }
   const Run bad = run("track " + stacks[0] + " " + dir.string() + " --model " + (dir / "cube.gltf").string() + " --init " +
                       (dir / "init.json").string() + " --out " + (dir / "t2.csv").string());
   CHECK(bad.code == 2);

@@ -1,0 +1,110 @@
+#include "sltwin/live/frame_source.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+
+#include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
+
+namespace sltwin::live {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::vector<std::string> png_names(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.is_regular_file() && e.path().extension() == ".png") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+// An 8- or 16-bit single-channel PNG as 16-bit DN, with its bit depth.
+ImageU16 read_dn(const fs::path& p, int& bits) {
+  const cv::Mat m = cv::imread(p.string(), cv::IMREAD_UNCHANGED);
+  if (m.empty()) throw InputError(p.string(), "", "not a readable image");
+  if (m.type() == CV_8UC1) {
+    bits = 8;
+  } else if (m.type() == CV_16UC1) {
+    bits = 16;
+  } else {
+    throw InputError(p.string(), "", "expected an 8- or 16-bit single-channel PNG");
+  }
+  ImageU16 img(m.cols, m.rows);
+  for (int y = 0; y < m.rows; ++y)
+    for (int x = 0; x < m.cols; ++x) img(x, y) = bits == 8 ? m.at<unsigned char>(y, x) : m.at<unsigned short>(y, x);
+  return img;
+}
+
+}  // namespace
+
+Stack read_image_pairs(const fs::path& dir) {
+  if (!fs::is_directory(dir / "left") || !fs::is_directory(dir / "right"))
+    throw InputError(dir.string(), "left/, right/", "an image-pair folder needs left/ and right/ subfolders (or a stack.json)");
+  const std::vector<std::string> l = png_names(dir / "left"), r = png_names(dir / "right");
+  if (l.empty()) throw InputError((dir / "left").string(), "", "holds no PNG frames");
+  if (l != r) {
+    std::string only;
+    for (const auto& n : l)
+      if (!std::binary_search(r.begin(), r.end(), n)) only = "left/" + n;
+    for (const auto& n : r)
+      if (!std::binary_search(l.begin(), l.end(), n)) only = "right/" + n;
+    throw InputError(dir.string(), only, "left/ and right/ must hold the same file names (this one has no partner)");
+  }
+  if (l.size() > 1000) throw InputError(dir.string(), "left/", "more than 1000 frames");
+  Stack s;
+  s.dir = dir;
+  s.meta.source = "replay";
+  s.meta.camera_models = {"unknown", "unknown"};
+  s.meta.camera_serials = {"unknown", "unknown"};
+  int bits = 0;
+  for (std::size_t i = 0; i < l.size(); ++i)
+    for (int c = 0; c < 2; ++c) {
+      const fs::path p = dir / (c == 0 ? "left" : "right") / l[i];
+      int b = 0;
+      ImageU16 img = read_dn(p, b);
+      if (bits == 0) {
+        bits = b;
+        s.meta.width = img.width;
+        s.meta.height = img.height;
+      }
+      if (b != bits) throw InputError(p.string(), "bit_depth", "mixes " + std::to_string(b) + "-bit and " + std::to_string(bits) + "-bit frames");
+      if (!img.same_size(s.meta.width, s.meta.height))
+        throw InputError(p.string(), "image_size",
+                         std::to_string(img.width) + "x" + std::to_string(img.height) + ", the first frame is " +
+                             std::to_string(s.meta.width) + "x" + std::to_string(s.meta.height));
+      (c == 0 ? s.left : s.right).push_back(std::move(img));
+    }
+  s.meta.bit_depth = bits;
+  for (std::size_t i = 0; i < l.size(); ++i) {
+    FrameInfo fi;
+    fi.index = int(i);
+    s.meta.frames.push_back(fi);
+  }
+  s.meta.extra = {{"image_pairs", l}};
+  return s;
+}
+
+ReplaySource::ReplaySource(std::vector<fs::path> inputs) : inputs_(std::move(inputs)) {
+  if (inputs_.empty()) throw InputError("<options>", "source", "replay needs at least one Stack directory or image-pair folder");
+  for (const auto& p : inputs_)
+    if (!fs::is_directory(p)) throw InputError(p.string(), "", "replay input is not a directory");
+}
+
+std::optional<Stack> ReplaySource::next() {
+  if (at_ >= inputs_.size()) return std::nullopt;
+  const fs::path& p = inputs_[at_++];
+  if (fs::exists(p / "stack.json")) return read_stack(p);
+  return read_image_pairs(p);
+}
+
+void write_stack_dir(const fs::path& dir, const Stack& s, const calib::StereoCalibration* calib) {
+  OutputDir out(dir);
+  write_stack_frames(out.tmp(), s.meta, s.left, s.right);
+  if (calib) calib::write_calibration(out / "calib.yaml", *calib);
+  out.commit();
+}
+
+}  // namespace sltwin::live
