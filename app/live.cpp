@@ -136,7 +136,13 @@ nlohmann::json run_capture(SourceArgs& a, const std::string& out, const std::str
   // The given calibration, or the renderer's true one for a sim capture (as `sltwin render`
   // writes it), goes with the stack.
   std::optional<calib::StereoCalibration> cal = src->calibration();
-  if (!calib.empty()) cal = calib::read_calibration(calib);
+  if (!calib.empty()) {
+    cal = calib::read_calibration(calib);
+    if (cal->left.width != s->meta.width || cal->left.height != s->meta.height)
+      throw InputError(calib, "image_size",
+                       std::to_string(cal->left.width) + "x" + std::to_string(cal->left.height) + " but the cameras deliver " +
+                           std::to_string(s->meta.width) + "x" + std::to_string(s->meta.height) + "; nothing written");
+  }
   live::write_stack_dir(out, *s, cal ? &*cal : nullptr);
   return {{"source", src->describe()}, {"frames", s->frame_count()}, {"width", s->meta.width}, {"height", s->meta.height},
           {"bit_depth", s->meta.bit_depth}, {"capture_ms", ms}, {"out", out}};
@@ -159,6 +165,10 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
   }
   std::unique_ptr<live::Projector> projector;
   std::unique_ptr<live::FrameSource> src = make_source(a, projector);
+  // Replayed stacks without --calib each need their own calib.yaml: all checked before the first.
+  if (const auto* rs = dynamic_cast<const live::ReplaySource*>(src.get()); rs && !fixed)
+    for (const auto& d : rs->inputs())
+      if (!fs::exists(d / "calib.yaml")) throw InputError((d / "calib.yaml").string(), "calib", "missing: give --calib");
   g_stop = 0;
   auto old_int = std::signal(SIGINT, on_signal);
   auto old_term = std::signal(SIGTERM, on_signal);

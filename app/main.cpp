@@ -303,8 +303,8 @@ int main(int argc, char** argv) {
   std::string demo_out = "results/demo", demo_scene;
   ReconArgs da;
   app::StudyArgs sa;
-  auto* study_cmd = app.add_subcommand("study", "run a study (precision, motion, materials, trajectory): data.csv, summary.json, plots, report.html");
-  study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials | trajectory")->required();
+  auto* study_cmd = app.add_subcommand("study", "run a study (precision, motion, materials, trajectory, mockup): data.csv, summary.json, plots, report.html");
+  study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials | trajectory | mockup")->required();
   study_cmd->add_option("CONFIG", sa.config, "study config YAML (scenes/studies/NAME.yaml holds the defaults)")->required();
   study_cmd->add_option("--out", sa.out, "output directory (finished points in it are reused)")->required();
   study_cmd->add_flag("--quick", sa.quick, "the small CI size (about a minute)");

@@ -316,9 +316,10 @@ std::string csv_cell(const json& v) {
 std::string to_csv(const std::vector<json>& rows) {
   std::vector<std::string> cols;
   std::set<std::string> seen;
+  // Array fields (a study's images) stay in points/*.json; data.csv holds the scalars.
   for (const json& r : rows)
     for (const auto& [k, v] : r.items())
-      if (seen.insert(k).second) cols.push_back(k);
+      if (!v.is_structured() && seen.insert(k).second) cols.push_back(k);
   std::ostringstream o;
   for (std::size_t i = 0; i < cols.size(); ++i) o << (i ? "," : "") << cols[i];
   o << "\n";
@@ -341,8 +342,19 @@ json plot_json(const Plot& p) {
   }
   json h = json::array();
   for (const auto& [y, label] : p.hlines) h.push_back({{"y", y}, {"label", label}});
-  return {{"file", p.file}, {"title", p.title}, {"xlabel", p.xlabel}, {"ylabel", p.ylabel},
-          {"logx", p.logx}, {"logy", p.logy}, {"series", s}, {"hlines", h}};
+  json j = {{"file", p.file}, {"title", p.title}, {"xlabel", p.xlabel}, {"ylabel", p.ylabel},
+            {"logx", p.logx}, {"logy", p.logy}, {"series", s}, {"hlines", h}};
+  if (!p.image.rows.empty()) {
+    json rows = json::array();
+    for (const auto& r : p.image.rows) {
+      json a = json::array();
+      for (double d : r) a.push_back(std::isfinite(d) ? json(d) : json(nullptr));
+      rows.push_back(a);
+    }
+    j["image"] = {{"rows", rows}, {"cmap", p.image.cmap}, {"vmin", p.image.vmin}, {"vmax", p.image.vmax}, {"label", p.image.label},
+                  {"pixel_step", p.image.pixel_step}};
+  }
+  return j;
 }
 
 std::string base64(const std::string& in) {
@@ -479,12 +491,13 @@ std::unique_ptr<Study> make_study(const std::string& name) {
   if (name == "motion") return make_motion_study();
   if (name == "materials") return make_materials_study();
   if (name == "trajectory") return make_trajectory_study();
+  if (name == "mockup") return make_mockup_study();
   return nullptr;
 }
 
 }  // namespace
 
-std::vector<std::string> study_names() { return {"precision", "motion", "materials", "trajectory"}; }
+std::vector<std::string> study_names() { return {"precision", "motion", "materials", "trajectory", "mockup"}; }
 
 json run_study(const StudyArgs& a) {
   std::unique_ptr<Study> study = make_study(a.name);

@@ -57,12 +57,22 @@ struct PlotSeries {
   std::string style = "o-";        // matplotlib format string
 };
 
+// An image plot: rows top to bottom, NaN where there is no value (drawn blank), a colour map
+// over [vmin, vmax] with a colour bar labelled `label`; pixel_step: image pixels per value.
+struct PlotImage {
+  std::vector<std::vector<double>> rows;
+  std::string cmap = "turbo", label;
+  double vmin = 0, vmax = 1;
+  int pixel_step = 1;
+};
+
 struct Plot {
   std::string file;  // PNG name inside the output directory
   std::string title, xlabel, ylabel;
   bool logx = false, logy = false;
   std::vector<PlotSeries> series;
   std::vector<std::pair<double, std::string>> hlines;  // horizontal reference lines
+  PlotImage image;  // when it has rows, the plot is this image (series and hlines unused)
 };
 
 // One row of the paper-versus-twin table.
@@ -108,6 +118,7 @@ std::unique_ptr<Study> make_precision_study();
 std::unique_ptr<Study> make_motion_study();
 std::unique_ptr<Study> make_materials_study();
 std::unique_ptr<Study> make_trajectory_study();
+std::unique_ptr<Study> make_mockup_study();
 
 // Helpers for studies.
 YAML::Node yaml_value(double v);

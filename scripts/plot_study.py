@@ -19,7 +19,36 @@ def values(v):
     return [math.nan if x is None else x for x in v]
 
 
+def draw_image(p, out_dir):
+    im = p["image"]
+    rows = [values(r) for r in im["rows"]]
+    fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=150)
+    shown = ax.imshow(rows, cmap=im["cmap"], vmin=im["vmin"], vmax=im["vmax"], interpolation="nearest")
+    bar = fig.colorbar(shown, ax=ax, shrink=0.85)
+    bar.set_label(im["label"])
+    ax.set_xlabel(p["xlabel"])
+    ax.set_ylabel(p["ylabel"])
+    ax.set_title(p["title"], fontsize=10)
+    step = im.get("pixel_step", 1)
+    if step != 1:
+        ticks = ax.get_xticks()
+        ax.set_xticks([t for t in ticks if 0 <= t < len(rows[0])])
+        ax.set_xticklabels([str(int(t * step)) for t in ax.get_xticks()])
+        ticks = ax.get_yticks()
+        ax.set_yticks([t for t in ticks if 0 <= t < len(rows)])
+        ax.set_yticklabels([str(int(t * step)) for t in ax.get_yticks()])
+    fig.tight_layout()
+    final = os.path.join(out_dir, p["file"])
+    tmp = final + ".tmp.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, final)
+
+
 def draw(p, out_dir):
+    if "image" in p:
+        draw_image(p, out_dir)
+        return
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=150)
     for s in p["series"]:
         x, y = values(s["x"]), values(s["y"])

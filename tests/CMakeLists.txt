@@ -60,7 +60,8 @@ if(SLTWIN_WITH_SIM)
   add_test(NAME study_reports_in_browser
     COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/browser_check.sh
       ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/precision ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/motion
-      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/materials ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/trajectory)
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/materials ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/trajectory
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/mockup)
   set_tests_properties(study_reports_in_browser PROPERTIES LABELS integration FIXTURES_REQUIRED study_reports)
 endif()
 

@@ -15,7 +15,10 @@ namespace {
 
 std::vector<std::string> png_names(const fs::path& dir) {
   std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir))
+  std::error_code ec;
+  fs::directory_iterator it(dir, ec);
+  if (ec) throw InputError(dir.string(), "", "cannot list the folder: " + ec.message());
+  for (const auto& e : it)
     if (e.is_regular_file() && e.path().extension() == ".png") names.push_back(e.path().filename().string());
   std::sort(names.begin(), names.end());
   return names;
@@ -89,8 +92,16 @@ Stack read_image_pairs(const fs::path& dir) {
 
 ReplaySource::ReplaySource(std::vector<fs::path> inputs) : inputs_(std::move(inputs)) {
   if (inputs_.empty()) throw InputError("<options>", "source", "replay needs at least one Stack directory or image-pair folder");
-  for (const auto& p : inputs_)
+  // Every input's shape is checked before the first stack is given out (the frames themselves
+  // are read, and checked, one stack at a time).
+  for (const auto& p : inputs_) {
     if (!fs::is_directory(p)) throw InputError(p.string(), "", "replay input is not a directory");
+    if (fs::exists(p / "stack.json")) {
+      stack_meta_from_json(read_json(p / "stack.json"), (p / "stack.json").string());
+    } else if (!fs::is_directory(p / "left") || !fs::is_directory(p / "right")) {
+      throw InputError(p.string(), "stack.json", "neither a Stack (stack.json) nor an image-pair folder (left/, right/)");
+    }
+  }
 }
 
 std::optional<Stack> ReplaySource::next() {

@@ -89,6 +89,11 @@ struct Camera {
   guint64 last_id = 0;
   bool have_last = false;
 
+  Camera() = default;
+  Camera(const Camera&) = delete;
+  Camera& operator=(const Camera&) = delete;
+  ~Camera() { close(); }  // also after a half-finished open()
+
   static void on_control_lost(ArvDevice*, gpointer self) { static_cast<Camera*>(self)->lost = true; }
 
   void close() {
@@ -180,9 +185,18 @@ struct GenicamSource::Impl {
   }
 
   // One frame of camera c after its trigger, or a reason it failed.
-  bool take(int c, Frame& f, std::string& why) {
+  // Buffers that completed before `not_before_ns` (host clock) belong to an earlier trigger and
+  // go back to the pool unread.
+  bool take(int c, Frame& f, std::string& why, guint64 not_before_ns) {
     Camera& cam = cams[c];
-    ArvBuffer* b = arv_stream_timeout_pop_buffer(cam.stream, guint64(opt.frame_timeout_s * 1e6));
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(opt.frame_timeout_s));
+    ArvBuffer* b = nullptr;
+    for (;;) {
+      const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
+      b = left > 0 ? arv_stream_timeout_pop_buffer(cam.stream, guint64(left * 1e6)) : nullptr;
+      if (!b || arv_buffer_get_status(b) != ARV_BUFFER_STATUS_SUCCESS || arv_buffer_get_system_timestamp(b) >= not_before_ns) break;
+      arv_stream_push_buffer(cam.stream, b);
+    }
     if (!b) {
       why = "no frame within " + std::to_string(int(opt.frame_timeout_s * 1000)) + " ms";
       return false;
@@ -232,9 +246,12 @@ struct GenicamSource::Impl {
     // Reopen what failed last time (a disconnect), within the budget.
     for (int c = 0; c < 2; ++c) {
       if (!need_reopen[c] && !cams[c].lost) continue;
+      if (opt.reconnect_tries == 0)
+        throw HardwareError(cams[c].name + " camera " + cams[c].address + " stopped answering and --reconnect-tries is 0");
       std::string last;
       bool ok = false;
-      for (int t = 0; t <= opt.reconnect_tries && !ok; ++t) {
+      for (int t = 0; t < opt.reconnect_tries && !ok; ++t) {
+        if (t > 0) std::this_thread::sleep_for(std::chrono::milliseconds(500));
         try {
           cams[c].open(opt);
           ok = true;
@@ -242,7 +259,7 @@ struct GenicamSource::Impl {
           last = e.what();
         }
       }
-      if (!ok) throw HardwareError("reconnect failed after " + std::to_string(opt.reconnect_tries + 1) + " tries: " + last);
+      if (!ok) throw HardwareError("reconnect failed after " + std::to_string(opt.reconnect_tries) + " tries: " + last);
       need_reopen[c] = false;
     }
     const int n = int(opt.patterns.size());
@@ -292,21 +309,28 @@ struct GenicamSource::Impl {
     const int n = int(opt.patterns.size());
     {
       const ProjectorState& ps = opt.patterns[std::size_t(k)];
-      const MirrorReport rep = projector.move({ps.tilt_rad, ps.piston_m});
-      if (opt.settle_s > 0) std::this_thread::sleep_for(std::chrono::duration<double>(opt.settle_s));
+      MirrorReport rep;
       Frame f[2];
       int tries = 0;
       for (;; ++tries) {
+        // Drained before the move: with the line trigger the controller fires as the mirror
+        // settles, before its ack. Each try moves again (absolute, so harmless), which in line
+        // mode is what triggers the cameras again.
         for (auto& c : cams) {
           if (c.lost) throw HardwareError(c.name + " camera " + c.address + ": control lost (disconnected)");
           c.drain();
         }
+        const guint64 not_before = guint64(g_get_real_time()) * 1000;
+        const int resends = rep.retries;
+        rep = projector.move({ps.tilt_rad, ps.piston_m});
+        rep.retries += resends;
+        if (opt.settle_s > 0) std::this_thread::sleep_for(std::chrono::duration<double>(opt.settle_s));
         if (opt.trigger == "software") {
           trigger(0);
           trigger(1);
         }
         std::string why[2];
-        const bool ok0 = take(0, f[0], why[0]), ok1 = take(1, f[1], why[1]);
+        const bool ok0 = take(0, f[0], why[0], not_before), ok1 = take(1, f[1], why[1], not_before);
         bool ok = ok0 && ok1;
         std::string reason;
         for (int c = 0; c < 2; ++c)

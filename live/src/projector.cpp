@@ -6,6 +6,7 @@
 #include <netinet/tcp.h>
 #include <poll.h>
 #include <sys/socket.h>
+#include <sys/time.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -74,12 +75,17 @@ sockaddr_in ipv4(const std::string& host, int port, const std::string& what) {
 MemsProjector::MemsProjector(std::string host, int port, MemsOptions opt) : host_(std::move(host)), port_(port), opt_(opt) {
   if (port_ < 1 || port_ > 65535) throw InputError("<options>", "projector", "port " + std::to_string(port_) + " is not in 1..65535");
   ipv4(host_, port_, "projector");  // validates the address before any connection
-  connect();
-  const std::vector<std::string> w = words(request("HELLO"));
-  // "PROTOCOL 1 DEVICE name"
-  if (w.size() < 2 || w[0] != "PROTOCOL" || w[1] != "1")
-    throw HardwareError(describe() + ": HELLO answered without PROTOCOL 1 (not a mems controller?)");
-  if (w.size() >= 4 && w[2] == "DEVICE") device_ = w[3];
+  try {
+    connect();
+    const std::vector<std::string> w = words(request("HELLO"));
+    // "PROTOCOL 1 DEVICE name"
+    if (w.size() < 2 || w[0] != "PROTOCOL" || w[1] != "1")
+      throw HardwareError(describe() + ": HELLO answered without PROTOCOL 1 (not a mems controller?)");
+    if (w.size() >= 4 && w[2] == "DEVICE") device_ = w[3];
+  } catch (...) {
+    close_socket();  // the destructor does not run for a constructor that throws
+    throw;
+  }
 }
 
 MemsProjector::~MemsProjector() { close_socket(); }
@@ -104,7 +110,11 @@ void MemsProjector::connect() {
   int rc = ::connect(fd_, reinterpret_cast<const sockaddr*>(&a), sizeof a);
   if (rc < 0 && errno == EINPROGRESS) {
     pollfd p{fd_, POLLOUT, 0};
-    rc = ::poll(&p, 1, int(opt_.connect_timeout_s * 1000));
+    const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(opt_.connect_timeout_s));
+    do {
+      const int ms = int(std::max(0.0, seconds_between(Clock::now(), until)) * 1000);
+      rc = ::poll(&p, 1, ms);
+    } while (rc < 0 && errno == EINTR);
     int err = 0;
     socklen_t len = sizeof err;
     if (rc == 1) ::getsockopt(fd_, SOL_SOCKET, SO_ERROR, &err, &len);
@@ -121,8 +131,7 @@ void MemsProjector::connect() {
   ::fcntl(fd_, F_SETFL, flags & ~O_NONBLOCK);
 }
 
-bool MemsProjector::read_line(std::string& line, double timeout_s) {
-  const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout_s));
+bool MemsProjector::read_line_until(std::string& line, std::chrono::steady_clock::time_point deadline) {
   for (;;) {
     if (const auto nl = buffer_.find('\n'); nl != std::string::npos) {
       line = buffer_.substr(0, nl);
@@ -155,25 +164,28 @@ std::string MemsProjector::request(const std::string& body, int* retries) {
   const std::uint64_t seq = ++seq_;
   const std::string tag = std::to_string(seq);
   bool reconnected = false;
-  for (int attempt = 0; attempt <= opt_.retries; ++attempt) {
+  for (int attempt = 0; attempt <= opt_.retries;) {
     try {
       if (fd_ < 0) connect();
       if (!send_all(fd_, tag + " " + body + "\n")) throw HardwareError(describe() + ": send failed");
+      // One deadline per try: replies to earlier requests do not extend it.
+      const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(opt_.ack_timeout_s));
       std::string line;
-      while (read_line(line, opt_.ack_timeout_s)) {
+      while (read_line_until(line, deadline)) {
         const std::vector<std::string> w = words(line);
         if (w.size() < 2 || w[0] != tag) continue;  // a late ack of an earlier request
         if (w[1] == "ERR") throw RefusedError(describe() + ": " + body + " refused:" + line.substr(line.find("ERR") + 3));
-        if (w[1] != "OK") throw HardwareError(describe() + ": malformed reply '" + line + "'");
+        if (w[1] != "OK") throw RefusedError(describe() + ": malformed reply '" + line + "' to " + body);
         if (retries) *retries = attempt;
         const std::size_t at = line.find("OK") + 2;
         return at < line.size() ? line.substr(at + 1) : std::string();
       }
+      ++attempt;  // no ack in time: the same request again
     } catch (const RefusedError&) {
       throw;
-    } catch (const HardwareError&) {
-      // A lost connection is reopened once per command.
-      if (reconnected) throw;
+    } catch (const HardwareError& e) {
+      // A lost connection is reopened once per command, without counting as a resend.
+      if (reconnected) throw HardwareError(describe() + ": connection lost again after reconnecting (" + e.what() + ")");
       reconnected = true;
       close_socket();
     }
@@ -278,7 +290,7 @@ std::string MemsEmulator::handle(const std::string& line) {
     } catch (const std::exception&) {
       return err("SET <tilt_urad> <piston_nm>");
     }
-    if (std::abs(t) > 6.5e-3) return err("tilt beyond the mirror's 6 mrad range");
+    if (std::abs(t) > 6.0e-3 * (1 + 1e-9)) return err("tilt beyond the mirror's +-6 mrad range");
     // The mirror moves and settles; the measured state is off the command by the controller's
     // jitter, drawn per move from the emulator's seed.
     std::this_thread::sleep_for(std::chrono::duration<double>(opt_.settle_s));
@@ -296,7 +308,13 @@ void MemsEmulator::serve() {
     pollfd p{listen_fd_, POLLIN, 0};
     if (::poll(&p, 1, 50) <= 0) continue;
     const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
-    if (fd < 0) continue;
+    if (fd < 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));  // EMFILE and the like: no busy loop
+      continue;
+    }
+    // A client that stops reading cannot block the emulator (or its destructor) forever.
+    const timeval tv{0, 200000};
+    ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
     std::string buffer;
     bool open = true;
     while (open && !stop_) {
@@ -306,21 +324,21 @@ void MemsEmulator::serve() {
       const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
       if (n <= 0) break;
       buffer.append(buf, std::size_t(n));
+      if (buffer.size() > 65536) break;  // no line is this long: drop the client
       for (std::size_t nl; open && (nl = buffer.find('\n')) != std::string::npos;) {
         std::string line = buffer.substr(0, nl);
         buffer.erase(0, nl + 1);
         if (!line.empty() && line.back() == '\r') line.pop_back();
         ++requests_;
         const std::string reply = handle(line);
-        if (drop_acks_ > 0) {
-          --drop_acks_;
-        } else if (!reply.empty()) {
-          send_all(fd, reply + "\n");
+        int d = drop_acks_.load();
+        while (d > 0 && !drop_acks_.compare_exchange_weak(d, d - 1)) {
         }
-        if (close_after_ > 0 && --close_after_ == 0) {
-          close_after_ = -1;
-          open = false;
+        if (d <= 0 && !reply.empty()) send_all(fd, reply + "\n");
+        int c = close_after_.load();
+        while (c > 0 && !close_after_.compare_exchange_weak(c, c == 1 ? -1 : c - 1)) {
         }
+        if (c == 1) open = false;
       }
     }
     ::close(fd);

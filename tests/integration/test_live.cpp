@@ -128,9 +128,20 @@ TEST_CASE("mems protocol: moves report the measured state, acks lost or late are
     CHECK(std::string(e.what()).find("refused") != std::string::npos);
   }
   CHECK(emu.requests() == before + 1);
-  // Nobody listening: a clear error, not a hang.
-  const int dead_port = emu.port();
-  CHECK_THROWS_AS(MemsProjector("127.0.0.1", dead_port == 65535 ? 1 : dead_port + 1, mo), HardwareError);
+  // Nobody listening: a clear error, not a hang (a port just freed by the system).
+  int dead_port = 0;
+  {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+    REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+    socklen_t len = sizeof a;
+    ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+    dead_port = ntohs(a.sin_port);
+    ::close(fd);
+  }
+  CHECK_THROWS_AS(MemsProjector("127.0.0.1", dead_port, mo), HardwareError);
   CHECK_THROWS_AS(make_projector("mems:localhost:5000"), InputError);  // names are never looked up
   CHECK_THROWS_AS(make_projector("mems:127.0.0.1"), InputError);
   CHECK_THROWS_AS(make_projector("laser"), InputError);

@@ -164,6 +164,34 @@ TEST_CASE("study trajectory --quick: the camera follows the approach, the offset
   check_reference(s, "trajectory_quick_summary.json", "camera_time_bias_ms", 0.10);
 }
 
+TEST_CASE("study mockup: the ring, the pyramid marker and the cube are in the 3D image, drawn depth-coloured") {
+  fs::create_directories(kTmp);
+  const fs::path out = kTmp / "mockup";
+  fs::remove_all(out);
+  const sltwin::test::Run r = study("mockup " + kStudies + "mockup.yaml --quick --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json s = summary(out);
+  // The paper's Fig. 7 shows the ring and the marker; the MLI blanket at 20 deg is "limited".
+  CHECK(s["visible_adapter_ring"] == 1);
+  CHECK(s["visible_pyramid_marker"] == 1);
+  CHECK(s["visible_cube"] == 1);
+  CHECK(s["coverage_background"].get<double>() < s["coverage_pyramid_marker"].get<double>());
+  CHECK(is_png(out / "depth.png"));
+  CHECK(is_png(out / "frame.png"));
+  // data.csv: a header, one row per part and the images' scalars (the arrays stay in points/).
+  const std::string csv = slurp(out / "data.csv");
+  CHECK(count(csv, "\n") == 6);
+  std::string header(",");
+  header.append(csv, 0, csv.find('\n'));
+  header.push_back(',');
+  CHECK(header.find(",depth_m,") == std::string::npos);
+  CHECK(header.find(",raw,") == std::string::npos);
+  CHECK(header.find(",coverage,") != std::string::npos);
+  for (const char* k : {"coverage_adapter_ring", "coverage_pyramid_marker", "coverage_cube"})
+    check_reference(s, "mockup_quick_summary.json", k, 0.05);
+}
+
 TEST_CASE("study: bad input exits 2, names the file and field, and writes nothing") {
   fs::create_directories(kTmp);
   const fs::path out = kTmp / "bad_out";
@@ -188,6 +216,7 @@ TEST_CASE("study: bad input exits 2, names the file and field, and writes nothin
   bad("velocity.yaml", "velocities_cm_s: [0, -3]\n", "velocities_cm_s", "motion");
   bad("material.yaml", "materials: [white_plastic, unobtainium]\n", "materials", "materials");
   bad("speeds.yaml", "speeds_cm_s: [1, 0]\n", "speeds_cm_s", "trajectory");
+  bad("mockup_step.yaml", "image_step: 0\n", "image_step", "mockup");
   bad("rest.yaml", "rest_captures: 1\n", "rest_captures", "trajectory");
   bad("start.yaml", "start_position_m: [0, 0]\n", "start_position_m", "trajectory");
   bad("spacing.yaml", "capture_spacing_mm: 900\n", "capture_spacing_mm", "trajectory");

@@ -35,6 +35,7 @@ class ReplaySource final : public FrameSource {
   explicit ReplaySource(std::vector<std::filesystem::path> inputs);
   std::string describe() const override { return "replay"; }
   std::optional<Stack> next() override;
+  const std::vector<std::filesystem::path>& inputs() const { return inputs_; }
 
  private:
   std::vector<std::filesystem::path> inputs_;

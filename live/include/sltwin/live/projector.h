@@ -3,6 +3,7 @@
 // of the `mems` protocol serves tests and dry runs (`sltwin mems-emulator`).
 #pragma once
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -62,6 +63,8 @@ class MemsProjector final : public Projector {
   // host must be an IPv4 address (no name lookup, no broadcast).
   MemsProjector(std::string host, int port, MemsOptions opt = {});
   ~MemsProjector() override;
+  MemsProjector(const MemsProjector&) = delete;
+  MemsProjector& operator=(const MemsProjector&) = delete;
   std::string describe() const override;
   void laser(bool on) override;
   MirrorReport move(const MirrorCommand& c) override;
@@ -72,7 +75,7 @@ class MemsProjector final : public Projector {
   std::string request(const std::string& body, int* retries = nullptr);
   void connect();
   void close_socket();
-  bool read_line(std::string& line, double timeout_s);
+  bool read_line_until(std::string& line, std::chrono::steady_clock::time_point deadline);
   std::string host_;
   int port_;
   MemsOptions opt_;
