@@ -310,6 +310,18 @@ TEST_CASE("genicam: a 15-pair stack through GigE Vision fake cameras and the mem
   MemsEmulator emu;
   MemsProjector mems("127.0.0.1", emu.port());
   GenicamOptions g = fake_options(rig);
+  // Frame k of each camera is the rendered frame of its index on that camera. A frame taken
+  // again (a late pair on a loaded machine, a reopened camera's first frames) makes the fakes
+  // send their next image: frame k then carries rendered frame k + the retries before it.
+  auto check_frames = [&](const Stack& st) {
+    int shift = 0;
+    for (int k = 0; k < n; ++k) {
+      shift += st.meta.extra["frames"][std::size_t(k)]["frame_retries"].get<int>();
+      INFO("frame " << k << ", retries so far " << shift);
+      CHECK(st.left[std::size_t(k)].data == rendered.left[std::size_t((k + shift) % n)].data);
+      CHECK(st.right[std::size_t(k)].data == rendered.right[std::size_t((k + shift) % n)].data);
+    }
+  };
 
   SECTION("Mono16: every frame arrives, in order, paired, with its metadata; the stack reconstructs") {
     GenicamSource src(g, mems);
@@ -323,10 +335,9 @@ TEST_CASE("genicam: a 15-pair stack through GigE Vision fake cameras and the mem
     CHECK(s->meta.source == "live");
     CHECK(s->meta.camera_serials == std::vector<std::string>{"FAKE-L", "FAKE-R"});
     // Pairing by trigger index: frame k of each camera is the rendered frame k, left is left.
+    check_frames(*s);
     for (int k = 0; k < n; ++k) {
       INFO("frame " << k);
-      CHECK(s->left[std::size_t(k)].data == rendered.left[std::size_t(k)].data);
-      CHECK(s->right[std::size_t(k)].data == rendered.right[std::size_t(k)].data);
       CHECK(s->meta.frames[std::size_t(k)].projector.tilt_rad == g.patterns[std::size_t(k)].tilt_rad);
       const auto& fx = s->meta.extra["frames"][std::size_t(k)];
       // Reported mirror state: the emulator's measured one, near the command.
@@ -388,7 +399,9 @@ TEST_CASE("genicam: a 15-pair stack through GigE Vision fake cameras and the mem
     const std::optional<Stack> s = src.next();
     REQUIRE(s);
     CHECK(s->meta.bit_depth == 8);
-    CHECK(s->left[3](10, 10) == rendered.left[3](10, 10) >> 8);
+    int shift = 0;
+    for (int k = 0; k <= 3; ++k) shift += s->meta.extra["frames"][std::size_t(k)]["frame_retries"].get<int>();
+    CHECK(s->left[3](10, 10) == rendered.left[std::size_t((3 + shift) % n)](10, 10) >> 8);
   }
 
   SECTION("the emulator drops an ack: the command is resent and the stack completes") {
@@ -444,15 +457,7 @@ TEST_CASE("genicam: a 15-pair stack through GigE Vision fake cameras and the mem
     const std::optional<Stack> s = src2.next();  // reopens the right camera
     REQUIRE(s);
     CHECK(s->frame_count() == n);
-    // A frame that was taken again (the reopened camera's first frames can arrive late) makes
-    // the fakes send their next image: frame k carries rendered frame k + the retries before it.
-    int shift = 0;
-    for (int k = 0; k < n; ++k) {
-      shift += s->meta.extra["frames"][std::size_t(k)]["frame_retries"].get<int>();
-      INFO("frame " << k << ", retries so far " << shift);
-      CHECK(s->right[std::size_t(k)].data == rendered.right[std::size_t((k + shift) % n)].data);
-      CHECK(s->left[std::size_t(k)].data == rendered.left[std::size_t((k + shift) % n)].data);
-    }
+    check_frames(*s);
   }
 }
 #endif
