@@ -520,7 +520,7 @@ int main(int argc, char** argv) {
          << "The reconstruction above uses " << (cr ? "the calibration estimated from rendered boards (`calibration/`: calib.yaml, calib_report.json, calib_images/)" : "the true calibration") << ".\n\n"
          << "Files: `stack/` (the Stack: stack.json, calib.yaml, left/, right/, truth/), `cloud.ply` "
             "(organized, left-camera frame, m), `depth.exr` (z on the raw left grid, m), `disparity.exr`, "
-            "`score.exr`, `recon.json` (timings, counts, rectification), `eval.json`, `localize.json` (the cube's "
+            "`score.exr`, `recon.json` (counts, rectification, options), `timings.json` (stage times), `eval.json`, `localize.json` (the cube's "
             "pose, errors and covariance); previews "
             "`preview_left_000.png`, `preview_depth.png` (turbo, near to far), `preview_error_pm0.5mm.png` "
             "(depth error, turbo over -0.5..+0.5 mm; black: not covered or no single true depth).\n";

@@ -621,13 +621,14 @@ void write_recon_files(const std::filesystem::path& out, const ReconResult& r,
                   {"subpixel", subpixel_name(opt.subpixel)},
                   {"engine", r.engine}};
   j["counts"] = r.counts;
-  j["timings_ms"] = r.timings_ms;
   j["outputs"] = {{"cloud.ply", "organized, rectified grid, left-camera frame (m), valid flag"},
+                  {"timings.json", "wall-clock and CPU times of the stages (the one output that differs from run to run)"},
                   {"depth.exr", "z in the left-camera frame (m) on the raw left grid, 0 = invalid"},
                   {"disparity.exr", "rectified grid, after LR check and median (px), NaN = invalid"},
                   {"disparity_raw.exr", "rectified grid, subpixel before the median (px)"},
                   {"score.exr", "rectified grid, ZNCC of the best match"}};
   write_json(out / "recon.json", j);
+  write_json(out / "timings.json", {{"timings_ms", r.timings_ms}});
 }
 
 }  // namespace sltwin::recon

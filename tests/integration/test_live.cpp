@@ -164,19 +164,13 @@ TEST_CASE("replay through sltwin live gives byte-identical reconstructions to sl
   for (const auto& e : fs::directory_iterator(rec)) {
     INFO(e.path().filename());
     REQUIRE(fs::exists(live_out / "000000" / e.path().filename()));
-    if (e.path().filename() == "recon.json") {
-      // The same record except the wall-clock timings, which no two runs share.
-      nlohmann::json a = nlohmann::json::parse(slurp(e.path())), b = nlohmann::json::parse(slurp(live_out / "000000" / "recon.json"));
-      CHECK(a.contains("timings_ms"));
-      a.erase("timings_ms");
-      b.erase("timings_ms");
-      CHECK(a == b);
-    } else {
-      CHECK(slurp(e.path()) == slurp(live_out / "000000" / e.path().filename()));
-    }
+    // Every file byte for byte, except the stage timings, which no two runs share.
+    if (e.path().filename() != "timings.json") CHECK(slurp(e.path()) == slurp(live_out / "000000" / e.path().filename()));
     ++files;
   }
-  CHECK(files >= 5);
+  CHECK(files >= 7);
+  CHECK(fs::exists(rec / "recon.json"));
+  CHECK(fs::exists(live_out / "000000" / "timings.json"));
   // A folder of image pairs replays too (bit depth from the PNGs); inconsistent ones are refused.
   const Stack s = read_stack(stack);
   const fs::path pairs = kTmp / "pairs";
