@@ -244,6 +244,11 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
           {"capture_ms_mean", n ? sum_capture / double(n) : 0.0},
           {"reconstruct_ms_mean", n ? sum_recon / double(n) : 0.0},
           {"localize_ms_mean", n && tracker ? sum_localize / double(n) : 0.0},
+          // Each stage's rate were it alone (1 / its mean latency), and the pipeline's.
+          {"rates_hz", {{"capture", n && sum_capture > 0 ? 1e3 * double(n) / sum_capture : 0.0},
+                        {"reconstruct", n && sum_recon > 0 ? 1e3 * double(n) / sum_recon : 0.0},
+                        {"localize", n && sum_localize > 0 ? 1e3 * double(n) / sum_localize : 0.0},
+                        {"overall", n ? double(n) / (ms_since(t_start) * 1e-3) : 0.0}}},
           {"tracked", tracked},
           {"lost", lost}};
 }
