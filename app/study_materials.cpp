@@ -130,9 +130,9 @@ class MaterialsStudy final : public Study {
   StudySummary summarize(const std::vector<json>& rows) const override {
     StudySummary out;
     Plot cov{"coverage.png", "Coverage against tilt, per material (paper Table II)", "surface normal from the camera axis (deg)",
-             "coverage (fraction within the error bound)", false, false, {}, {{good_cov_, "good"}, {limited_cov_, "limited"}}};
+             "coverage (fraction within the error bound)", false, false, {}, {{good_cov_, "good"}, {limited_cov_, "limited"}}, {}};
     Plot noise{"noise.png", "Noise against tilt, per material", "surface normal from the camera axis (deg)",
-               "RMS deviation from the fitted plane (um)", false, true, {}, {}};
+               "RMS deviation from the fitted plane (um)", false, true, {}, {}, {}};
     json classes = json::object();
     int agree = 0, compared = 0;
     for (const auto& m : materials_) {

@@ -156,7 +156,7 @@ class MotionStudy final : public Study {
                {"deviation_um_at_4cm_s", "the same with the camera moving at 4 cm/s toward the plane (um)"},
                {"deviation_um_at_8cm_s", "the same at 8 cm/s (um)"}};
     Plot p1{"deviation.png", "Deviation from the plane against velocity (paper Fig. 4)", "camera velocity (cm/s)",
-            "RMS deviation from the fitted plane (um)", false, false, {}, {}};
+            "RMS deviation from the fitted plane (um)", false, false, {}, {}, {}};
     p1.series.push_back({"twin (mean and std over captures)", vs, dev, dev_sd, "o-"});
     p1.series.push_back({"paper", {0, 4, 8}, {400, 450, 1500}, {}, "kv"});
     std::vector<double> t, zm, ztr;
@@ -166,7 +166,7 @@ class MotionStudy final : public Study {
         zm.push_back(r["mean_distance_m"].is_number() ? r["mean_distance_m"].get<double>() : std::nan(""));
         ztr.push_back(r["true_distance_m"].is_number() ? r["true_distance_m"].get<double>() : std::nan(""));
       }
-    Plot p2{"distance.png", "Mean distance per capture at the fastest velocity", "3D image index", "mean distance (m)", false, false, {}, {}};
+    Plot p2{"distance.png", "Mean distance per capture at the fastest velocity", "3D image index", "mean distance (m)", false, false, {}, {}, {}};
     p2.series.push_back({"reconstructed", t, zm, {}, "o-"});
     p2.series.push_back({"truth (mid-exposure of the middle frame)", t, ztr, {}, "x--"});
     out.plots = {p1, p2};

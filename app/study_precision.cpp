@@ -217,14 +217,14 @@ class PrecisionStudy final : public Study {
                {"exponent_theory_dark", "the same slope of the closed form"},
                {"max_range_m_sun", "farthest sunlit distance with coverage >= min_coverage_for_range and sigma <= max_sigma_um_for_range (m)"}};
     Plot p1{"precision.png", "Per-pixel precision against distance (paper Fig. 3)", "distance to the plane (m)",
-            "per-pixel standard deviation (um)", true, true, {}, {}};
+            "per-pixel standard deviation (um)", true, true, {}, {}, {}};
     p1.series.push_back({"twin, dark", dark.z, dark.sigma, {}, "o-"});
     p1.series.push_back({"twin, direct sunlight", sun.z, sun.sigma, {}, "s-"});
     p1.series.push_back({"closed form, dark (unfiltered disparity)", dark.z, dark.theory, {}, "--"});
     p1.series.push_back({"closed form, sunlight (unfiltered disparity)", sun.z, sun.theory, {}, ":"});
     p1.series.push_back({"paper: < 100 um at 0.6 m, dark", {0.6}, {100}, {}, "kv"});
     Plot p2{"coverage.png", "Coverage of the plane against distance", "distance to the plane (m)",
-            "fraction of pixels within the error bound", false, false, {}, {{min_coverage_, "range threshold"}}};
+            "fraction of pixels within the error bound", false, false, {}, {{min_coverage_, "range threshold"}}, {}};
     p2.series.push_back({"dark", dark.z, dark.coverage, {}, "o-"});
     p2.series.push_back({"direct sunlight", sun.z, sun.coverage, {}, "s-"});
     out.plots = {p1, p2};

@@ -192,6 +192,12 @@ class TrajectoryStudy final : public Study {
     sim::RenderResult r = render_point(scene, threads);
     // The camera's timestamp of the 3D image: mid-exposure of its middle frame, from the
     // stack's own metadata (as hardware would give it).
+    // The capture's waypoints cover kWindow seconds; a longer capture would see the rig stop.
+    const double duration = r.meta.frames.back().timestamp_s + r.meta.exposure_s;
+    if (duration > kWindow)
+      throw InputError(base.path(), "sensor.max_exposure_s",
+                       "a capture lasts " + format_number(duration) + " s, longer than the study's " + format_number(kWindow) +
+                           " s path window per capture");
     const int mid = int(r.meta.frames.size()) / 2;
     const double t_img = r.meta.frames[std::size_t(mid)].timestamp_s + 0.5 * r.meta.exposure_s;
     const Pose world_from_left = scene.device_motion.at(t_img) * scene.rig.device_from_left;
@@ -400,17 +406,17 @@ StudySummary TrajectoryStudy::summarize(const std::vector<json>& rows) const {
       {"precision_mrad_static_max", "the same for the rotation (mrad)"}};
   const char* axis[3] = {"X", "Y", "Z"};
   Plot p1{"xyz.png", "Object position from the camera and from the robot (paper Fig. 8)", "time (s)", "position in the left-camera frame (mm)",
-          false, false, {}, {}};
+          false, false, {}, {}, {}};
   for (int a = 0; a < 3; ++a) {
     p1.series.push_back({std::string(axis[a]) + " robot", t, xs[1][a], {}, "-"});
     p1.series.push_back({std::string(axis[a]) + " camera", t, xs[0][a], {}, "o"});
   }
-  Plot p2{"trueness.png", "Trueness along the approach", "distance (m)", "|camera - reference| (% of distance)", false, false, {}, {}};
+  Plot p2{"trueness.png", "Trueness along the approach", "distance (m)", "|camera - reference| (% of distance)", false, false, {}, {}, {}};
   p2.series.push_back({"against the robot", dist, tr_robot, {}, "o-"});
   p2.series.push_back({"robot clock corrected by the estimated offset", dist, tr_corr, {}, "s-"});
   p2.series.push_back({"against the truth", dist, tr_truth, {}, "x--"});
   p2.hlines.push_back({1.0, "paper: within 1 %"});
-  Plot p3{"speed.png", "Approach speed profile", "time (s)", "speed (cm/s)", false, false, {}, {}};
+  Plot p3{"speed.png", "Approach speed profile", "time (s)", "speed (cm/s)", false, false, {}, {}, {}};
   p3.series.push_back({"speed at each capture", t, speed, {}, "o-"});
   out.plots = {p1, p2, p3};
   char b[96];
