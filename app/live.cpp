@@ -125,7 +125,9 @@ std::unique_ptr<live::FrameSource> make_source(SourceArgs& a, std::unique_ptr<li
 
 nlohmann::json run_capture(SourceArgs& a, const std::string& out, const std::string& calib) {
   if (!calib.empty() && !fs::exists(calib)) throw InputError(calib, "", "calibration file is missing");
-  if (!calib.empty()) calib::read_calibration(calib);  // validated before any capture (read again to write)
+  // Read (and so validated) before any capture.
+  std::optional<calib::StereoCalibration> given;
+  if (!calib.empty()) given = calib::read_calibration(calib);
   std::unique_ptr<live::Projector> projector;
   std::unique_ptr<live::FrameSource> src = make_source(a, projector);
   const auto t0 = Clock::now();
@@ -136,8 +138,8 @@ nlohmann::json run_capture(SourceArgs& a, const std::string& out, const std::str
   // The given calibration, or the renderer's true one for a sim capture (as `sltwin render`
   // writes it), goes with the stack.
   std::optional<calib::StereoCalibration> cal = src->calibration();
-  if (!calib.empty()) {
-    cal = calib::read_calibration(calib);
+  if (given) {
+    cal = given;
     if (cal->left.width != s->meta.width || cal->left.height != s->meta.height)
       throw InputError(calib, "image_size",
                        std::to_string(cal->left.width) + "x" + std::to_string(cal->left.height) + " but the cameras deliver " +

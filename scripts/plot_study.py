@@ -19,6 +19,16 @@ def values(v):
     return [math.nan if x is None else x for x in v]
 
 
+def save(fig, out_dir, name):
+    """Writes the figure under a temporary name, then renames it into place."""
+    fig.tight_layout()
+    final = os.path.join(out_dir, name)
+    tmp = final + ".tmp.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, final)
+
+
 def draw_image(p, out_dir):
     im = p["image"]
     rows = [values(r) for r in im["rows"]]
@@ -37,12 +47,7 @@ def draw_image(p, out_dir):
         ticks = ax.get_yticks()
         ax.set_yticks([t for t in ticks if 0 <= t < len(rows)])
         ax.set_yticklabels([str(int(t * step)) for t in ax.get_yticks()])
-    fig.tight_layout()
-    final = os.path.join(out_dir, p["file"])
-    tmp = final + ".tmp.png"
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, final)
+    save(fig, out_dir, p["file"])
 
 
 def draw(p, out_dir):
@@ -70,12 +75,7 @@ def draw(p, out_dir):
     ax.set_title(p["title"], fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    final = os.path.join(out_dir, p["file"])
-    tmp = final + ".tmp.png"
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, final)
+    save(fig, out_dir, p["file"])
 
 
 def main():
