@@ -81,6 +81,12 @@ std::string BaseScene::text_with(const std::vector<std::pair<std::string, YAML::
   return std::string(e.c_str()) + "\n";
 }
 
+BaseScene BaseScene::with(const std::vector<std::pair<std::string, YAML::Node>>& sets) const {
+  BaseScene copy(path_, YAML::Clone(root_), origin_);
+  for (const auto& [k, v] : sets) copy.set(k, v, origin_);
+  return copy;
+}
+
 scenes::Scene BaseScene::load(const std::string& text, const std::string& point_id) const {
   return scenes::load_scene_text(text, path_, path_ + " with the settings of " + origin_ + " [study point " + point_id + "]");
 }
@@ -406,7 +412,12 @@ std::string read_file(const fs::path& p) {
 }
 
 
-std::string summary_value(const json& v) { return v.is_number() ? format_number(v.get<double>(), 5) : v.dump(); }
+std::string summary_value(const json& v) {
+  if (v.is_number()) return format_number(v.get<double>(), 5);
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_structured()) return "(" + std::to_string(v.size()) + " entries: summary.json)";
+  return v.dump();
+}
 
 // Markdown's paragraphs and "- " lists as HTML (the notes use nothing else).
 std::string notes_html(const std::string& md) {
@@ -457,6 +468,30 @@ void write_reports(const fs::path& out, const Study& study, const StudySummary& 
     md << "\n";
     html << "</table>\n";
   }
+  for (const Table& t : sum.tables) {
+    md << "## " << t.title << "\n\n|";
+    html << "<h2>" << html_escape(t.title) << "</h2>\n<table><tr>";
+    for (const std::string& h : t.header) {
+      md << " " << h << " |";
+      html << "<th>" << html_escape(h) << "</th>";
+    }
+    md << "\n|";
+    for (std::size_t i = 0; i < t.header.size(); ++i) md << "---|";
+    md << "\n";
+    html << "</tr>\n";
+    for (const auto& row : t.rows) {
+      md << "|";
+      html << "<tr>";
+      for (const std::string& c : row) {
+        md << " " << c << " |";
+        html << "<td>" << html_escape(c) << "</td>";
+      }
+      md << "\n";
+      html << "</tr>\n";
+    }
+    md << "\n";
+    html << "</table>\n";
+  }
   md << "## Headline figures (summary.json)\n\n| key | value | meaning |\n|---|---|---|\n";
   html << "<h2>Headline figures (summary.json)</h2>\n<table><tr><th>key</th><th>value</th><th>meaning</th></tr>\n";
   for (const auto& [k, v] : sum.values.items()) {
@@ -486,18 +521,20 @@ void write_reports(const fs::path& out, const Study& study, const StudySummary& 
   write_text_atomic(out / "report.html", html.str());
 }
 
+}  // namespace
+
 std::unique_ptr<Study> make_study(const std::string& name) {
   if (name == "precision") return make_precision_study();
   if (name == "motion") return make_motion_study();
   if (name == "materials") return make_materials_study();
   if (name == "trajectory") return make_trajectory_study();
   if (name == "mockup") return make_mockup_study();
+  if (name == "patterns") return make_patterns_study();
+  if (name == "sweep") return make_sweep_study();
   return nullptr;
 }
 
-}  // namespace
-
-std::vector<std::string> study_names() { return {"precision", "motion", "materials", "trajectory", "mockup"}; }
+std::vector<std::string> study_names() { return {"precision", "motion", "materials", "trajectory", "mockup", "patterns", "sweep"}; }
 
 json run_study(const StudyArgs& a) {
   std::unique_ptr<Study> study = make_study(a.name);
@@ -508,6 +545,8 @@ json run_study(const StudyArgs& a) {
   }
   if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
   const YamlReader cfg = YamlReader::load_file(a.config);
+  // The study's keys first: a sweep's default scene is that of the study it runs.
+  study->configure(cfg, a.quick, a.full);
   std::string scene_path = scenes::scenes_dir() + "/" + study->default_scene();
   if (cfg.has("scene")) {
     scene_path = resolve_relative(a.config, cfg.get<std::string>("scene")).string();
@@ -535,7 +574,6 @@ json run_study(const StudyArgs& a) {
       overrides[k] = e.c_str();
     }
   }
-  study->configure(cfg, a.quick, a.full);
   cfg.finish();
 
   const std::vector<StudyPoint> points = study->plan(base, seed);
@@ -595,6 +633,7 @@ json run_study(const StudyArgs& a) {
                compute_s, reused, (out / "points").string().c_str());
   write_text_atomic(out / "data.csv", to_csv(rows));
   StudySummary sum = study->summarize(rows);
+  study->write_outputs(out, rows);
   json summary = sum.values;
   summary["study"] = study->name();
   summary["quick"] = a.quick;

@@ -36,6 +36,8 @@ class BaseScene {
   void set(const std::string& dotted, const YAML::Node& value, const std::string& origin);
   // The scene YAML with these overrides on top.
   std::string text_with(const std::vector<std::pair<std::string, YAML::Node>>& sets) const;
+  // A copy with these keys set (the original is unchanged); errors name this scene's origin.
+  BaseScene with(const std::vector<std::pair<std::string, YAML::Node>>& sets) const;
   // Loads a point's scene text; relative paths resolve against the base scene's file.
   scenes::Scene load(const std::string& text, const std::string& point_id) const;
 
@@ -81,11 +83,19 @@ struct PaperRow {
   double ratio = std::nan("");  // twin / paper where both are numbers
 };
 
+// A table for the reports (Markdown and HTML), cells already formatted.
+struct Table {
+  std::string title;
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+};
+
 struct StudySummary {
   nlohmann::json values = nlohmann::json::object();  // the headline figures (summary.json)
   nlohmann::json doc = nlohmann::json::object();     // key -> meaning and unit
   std::vector<Plot> plots;
   std::vector<PaperRow> paper;
+  std::vector<Table> tables;
   std::string notes_md;  // method and caveats, Markdown (paragraphs and lists)
 };
 
@@ -99,12 +109,17 @@ class Study {
   // --quick the quick sizes and the config's `quick:` section, each validated where it was
   // read; an unused `quick:` section is checked too.
   // full: the study's full size (--full), where it has one; InputError otherwise.
-  void configure(const YamlReader& cfg, bool quick, bool full = false);
+  virtual void configure(const YamlReader& cfg, bool quick, bool full = false);
   virtual nlohmann::json resolved() const = 0;
   virtual std::vector<StudyPoint> plan(const BaseScene& base, std::uint64_t seed) const = 0;
   // The point's data.csv rows: an array of flat objects (numbers and strings).
   virtual nlohmann::json compute(const StudyPoint& p, const BaseScene& base, int threads) const = 0;
   virtual StudySummary summarize(const std::vector<nlohmann::json>& rows) const = 0;
+  // Files a study writes besides the standard ones (written atomically), after summarize.
+  virtual void write_outputs(const std::filesystem::path& out, const std::vector<nlohmann::json>& rows) const {
+    (void)out;
+    (void)rows;
+  }
 
  protected:
   virtual void read(const YamlReader& cfg) = 0;      // the keys present
@@ -119,6 +134,10 @@ std::unique_ptr<Study> make_motion_study();
 std::unique_ptr<Study> make_materials_study();
 std::unique_ptr<Study> make_trajectory_study();
 std::unique_ptr<Study> make_mockup_study();
+std::unique_ptr<Study> make_sweep_study();
+std::unique_ptr<Study> make_patterns_study();
+// A study by name (study_names()); null when there is none.
+std::unique_ptr<Study> make_study(const std::string& name);
 
 // Helpers for studies.
 YAML::Node yaml_value(double v);

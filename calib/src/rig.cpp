@@ -148,7 +148,25 @@ void read_projector(const YamlReader& s, ProjectorParams& o) {
   s.opt("tilt_drift_urad_per_s", o.tilt_drift_urad_per_s);
   s.opt("piston_drift_nm_per_s", o.piston_drift_nm_per_s);
   std::string pf;
-  if (s.opt("patterns", pf)) {
+  if (s.has("patterns") && s.node()["patterns"].IsMap()) {
+    // Inline: the pattern file's content as YAML, {frames: [{tilt_mrad, phase_deg}, ...]}.
+    const YamlReader pr = s.child("patterns");
+    std::string unused;
+    pr.opt("name", unused);
+    pr.opt("description", unused);
+    o.patterns.clear();
+    for (const YamlReader& f : pr.seq("frames")) {
+      const double tilt = f.get<double>("tilt_mrad"), phase = f.get<double>("phase_deg");
+      f.finish();
+      if (!(tilt > 0 && tilt <= o.max_tilt_mrad + 1e-9))
+        f.fail("tilt_mrad", "must be in (0, " + std::to_string(o.max_tilt_mrad) + "] mrad");
+      if (!std::isfinite(phase)) f.fail("phase_deg", "must be finite");
+      o.patterns.push_back({tilt * 1e-3, phase * M_PI / 180.0});
+    }
+    pr.finish();
+    if (o.patterns.size() < 3) pr.fail("frames", "at least 3 frames are needed");
+    o.patterns_file = "<inline in " + s.file() + ">";
+  } else if (s.opt("patterns", pf)) {
     o.patterns_file = resolve_relative(s.file(), pf).string();
     o.patterns = load_patterns(o.patterns_file, o.max_tilt_mrad);
   }
@@ -184,8 +202,46 @@ CameraIntrinsics read_camera(const YamlReader& s, int w, int h, double f_nominal
 }
 }  // namespace
 
-RigDefinition load_rig(const std::string& path) {
+namespace {
+RigDefinition load_rig_from(const YamlReader& r, const std::string& path);
+
+// Merges `over` into `base` key by key (maps recursively; anything else replaces).
+void merge_into(YAML::Node base, const YAML::Node& over, const std::string& prefix, const std::string& origin) {
+  for (const auto& kv : over) {
+    const std::string k = kv.first.as<std::string>();
+    const std::string dotted = prefix.empty() ? k : prefix + "." + k;
+    if (!base[k]) {
+      // Unknown to the camera definition: finish() names it, from the merged node.
+      base[k] = YAML::Clone(kv.second);
+    } else if (kv.second.IsMap()) {
+      if (!base[k].IsMap()) throw_input(origin, dotted, "the camera definition's key is not a map");
+      merge_into(base[k], kv.second, dotted, origin);
+    } else {
+      base[k] = YAML::Clone(kv.second);
+    }
+  }
+}
+}  // namespace
+
+RigDefinition load_rig(const std::string& path) { return load_rig_from(YamlReader::load_file(path), path); }
+
+RigDefinition load_rig(const std::string& path, const YAML::Node& overrides, const std::string& origin_file,
+                       const std::string& origin_field) {
+  if (!overrides || overrides.IsNull()) return load_rig(path);
+  if (!overrides.IsMap()) throw_input(origin_file, origin_field, "expected a map shaped like the camera definition");
   const YamlReader r = YamlReader::load_file(path);
+  YAML::Node merged = YAML::Clone(r.node());
+  merge_into(merged, overrides, origin_field, origin_file);
+  try {
+    return load_rig_from(YamlReader(merged, path, ""), path);
+  } catch (const InputError& e) {
+    throw_input(origin_file, origin_field + "." + e.field(),
+                std::string("the camera definition with these overrides is invalid: ") + e.what());
+  }
+}
+
+namespace {
+RigDefinition load_rig_from(const YamlReader& r, const std::string& path) {
   RigDefinition rig;
   rig.file = path;
   rig.name = r.get<std::string>("name");
@@ -244,5 +300,6 @@ RigDefinition load_rig(const std::string& path) {
   r.finish();
   return rig;
 }
+}  // namespace
 
 }  // namespace sltwin::calib

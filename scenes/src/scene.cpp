@@ -143,7 +143,10 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
   const std::string cam_path = resolve_relative(path, cam).string();
   if (!std::filesystem::exists(cam_path))
     rig.fail("camera", "camera definition '" + cam_path + "' does not exist");
-  s.rig = calib::load_rig(cam_path);
+  if (rig.has("camera_overrides"))
+    s.rig = calib::load_rig(cam_path, rig.node()["camera_overrides"], r.file(), rig.field("camera_overrides"));
+  else
+    s.rig = calib::load_rig(cam_path);
   if (auto p = rig.opt_child("pose")) s.world_from_device = read_pose(*p);
   s.device_motion = Trajectory::fixed(s.world_from_device);
   if (auto m = rig.opt_child("motion")) {
@@ -278,7 +281,12 @@ std::string resolved_yaml(const Scene& s) {
     << pr.max_tilt_mrad << YAML::Key << "tilt_jitter_urad" << YAML::Value << pr.tilt_jitter_urad << YAML::Key
     << "piston_jitter_nm" << YAML::Value << pr.piston_jitter_nm << YAML::Key << "tilt_drift_urad_per_s" << YAML::Value
     << pr.tilt_drift_urad_per_s << YAML::Key << "piston_drift_nm_per_s" << YAML::Value << pr.piston_drift_nm_per_s
-    << YAML::Key << "patterns" << YAML::Value << pr.patterns_file << YAML::EndMap;
+    << YAML::Key << "patterns" << YAML::Value << YAML::BeginMap << YAML::Key << "name" << YAML::Value << pr.patterns_file
+    << YAML::Key << "frames" << YAML::Value << YAML::BeginSeq;
+  for (const calib::PatternStep& st : pr.patterns)
+    e << YAML::Flow << YAML::BeginMap << YAML::Key << "tilt_mrad" << YAML::Value << st.tilt_rad * 1e3 << YAML::Key << "phase_deg"
+      << YAML::Value << st.phase_rad * 180.0 / M_PI << YAML::EndMap;
+  e << YAML::EndSeq << YAML::EndMap << YAML::EndMap;
   e << YAML::Key << "working_range_m" << YAML::Value << YAML::Flow << YAML::BeginSeq << s.rig.z_min_m
     << s.rig.z_max_m << YAML::EndSeq;
   e << YAML::Key << "render" << YAML::Value << YAML::BeginMap << YAML::Key << "supersampling"

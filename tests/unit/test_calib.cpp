@@ -7,6 +7,7 @@
 
 #include "sltwin/calib/camera.h"
 #include "sltwin/calib/compare.h"
+#include "sltwin/calib/pattern_search.h"
 #include "sltwin/calib/rig.h"
 #include "sltwin/calib/stereo.h"
 #include "sltwin/core/error.h"
@@ -148,4 +149,77 @@ TEST_CASE("calibration comparison: zero for the truth, depth bias follows f and 
   const calib::CrossValidation cv1 = calib::projection_difference(t, shifted, 0.8);
   CHECK(cv1.left_rms_px == Approx(3.0).epsilon(0.05));
   CHECK(cv1.left_aligned_rms_px < 0.05);
+}
+
+TEST_CASE("code ZNCC closed form equals the ZNCC of the N-phase codes") {
+  const std::vector<double> f = {0.04, 0.0325, 0.015, 0.0125, 0.01};
+  for (int phases : {3, 4}) {
+    auto code = [&](double x) {
+      Eigen::VectorXd c(int(f.size()) * phases);
+      for (std::size_t k = 0; k < f.size(); ++k)
+        for (int p = 0; p < phases; ++p) c(int(k) * phases + p) = std::cos(2 * M_PI * f[k] * x + 2 * M_PI * p / phases + 0.7 * k);
+      c.array() -= c.mean();
+      return Eigen::VectorXd(c.normalized());
+    };
+    for (double x0 : {0.0, 37.3, 211.9})
+      for (double d : {0.0, 0.4, 3.0, 17.25, 123.0, 301.5})
+        CHECK(code(x0).dot(code(x0 + d)) == Approx(calib::code_zncc(f, d)).margin(1e-9));
+  }
+}
+
+TEST_CASE("pattern search: the highest frequency is in, the side lobe is the lowest of all sets, any thread count") {
+  calib::PatternSearchOptions o;
+  o.frequencies = 3;
+  o.max_cycles_per_px = 0.04;
+  o.min_cycles_per_px = 0.005;
+  o.grid_cycles_per_px = 0.001;
+  o.window_px = 200;
+  o.tie_tolerance = 0;
+  const calib::PatternSearchResult a = calib::search_patterns(o, 5, 1), b = calib::search_patterns(o, 5, 2);
+  REQUIRE(a.best.cycles_per_px.size() == 3);
+  CHECK(a.best.cycles_per_px == b.best.cycles_per_px);
+  CHECK(a.best.cycles_per_px[0] == 0.04);
+  CHECK(a.candidates == 35);
+  CHECK(a.evaluated == 35 * 34 / 2);
+  // Brute force over every pair of candidates.
+  double lowest = 2;
+  for (int i = 0; i < 35; ++i)
+    for (int j = i + 1; j < 35; ++j) {
+      const auto s = calib::evaluate_pattern_set({0.04, 0.005 + 0.001 * i, 0.005 + 0.001 * j}, o);
+      lowest = std::min(lowest, s.side_lobe);
+    }
+  CHECK(a.best.side_lobe == Approx(lowest).margin(1e-6));
+  REQUIRE(a.top.size() == 5);
+  CHECK(a.top[0].side_lobe <= a.top[4].side_lobe);
+  // A set with a common period inside the window is ambiguous: its side lobe is 1 there.
+  const auto naive = calib::evaluate_pattern_set({0.04, 0.035, 0.03}, o);
+  CHECK(naive.side_lobe == Approx(1).margin(1e-6));
+  CHECK(naive.side_lobe_at_px == Approx(200).margin(0.3));
+  CHECK(a.best.side_lobe < 0.6);
+  // With a tolerance the winner trades a little side lobe for a higher RMS frequency.
+  o.tie_tolerance = 0.05;
+  const calib::PatternSearchResult t = calib::search_patterns(o, 1, 0);
+  CHECK(t.best.side_lobe <= lowest + 0.05 + 1e-6);
+  CHECK(t.best.rms_cycles_per_px >= a.best.rms_cycles_per_px);
+}
+
+TEST_CASE("pattern frames from frequencies: tilts give the frequencies back and the file loads") {
+  const RigDefinition rig = load_rig(kProto);
+  const std::vector<double> f = {calib::cycles_per_px(rig.projector, rig.projector.max_tilt_mrad * 1e-3, rig.left.fx), 0.0205, 0.0105};
+  const auto steps = calib::pattern_steps(f, 3, rig.projector, rig.left.fx);
+  REQUIRE(steps.size() == 9);
+  CHECK(steps[0].tilt_rad == Approx(rig.projector.max_tilt_mrad * 1e-3));
+  for (std::size_t i = 0; i < steps.size(); ++i) {
+    CHECK(calib::cycles_per_px(rig.projector, steps[i].tilt_rad, rig.left.fx) == Approx(f[i / 3]).epsilon(1e-4));
+    CHECK(steps[i].phase_rad == Approx(2 * M_PI * double(i % 3) / 3));
+  }
+  const fs::path p = fs::path(SLTWIN_TEST_TMP) / "patterns_rt.json";
+  fs::create_directories(p.parent_path());
+  calib::write_patterns(p.string(), steps, "t", "round trip");
+  const auto back = calib::load_patterns(p.string(), rig.projector.max_tilt_mrad);
+  REQUIRE(back.size() == steps.size());
+  for (std::size_t i = 0; i < steps.size(); ++i) {
+    CHECK(back[i].tilt_rad == Approx(steps[i].tilt_rad).margin(1e-9));
+    CHECK(back[i].phase_rad == Approx(steps[i].phase_rad).margin(1e-8));
+  }
 }

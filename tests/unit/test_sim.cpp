@@ -5,6 +5,7 @@
 #include <random>
 
 #include "sltwin/calib/camera.h"
+#include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/ray_scene.h"
@@ -202,4 +203,33 @@ TEST_CASE("MEMS jitter and drift: frames follow the true mirror state, truth rec
   INFO("worst |signal/A - model|: true state " << worst_true << ", commanded " << worst_cmd);
   CHECK(worst_true < 5e-3);  // one sample at the pixel centre: the same point as the model
   CHECK(worst_cmd > 0.05);
+}
+
+TEST_CASE("rig.camera_overrides replace camera-definition keys; bad ones name the scene and key") {
+  const char* obj = "objects:\n  - {name: p, type: plane, size: [0.5, 0.5], pose: {position: [0, 0, 0.6]}, material: white_plastic}\n";
+  const scenes::Scene base = scene_from_text("ovr_base", obj);
+  const scenes::Scene s = scene_from_text(
+      "ovr", std::string("  camera_overrides: {geometry: {baseline_m: 0.08}, filter: {fwhm_nm: 2.5}, lens: {f_number: 8}}\n") + obj);
+  CHECK(s.rig.baseline_m == Approx(0.08));
+  CHECK(s.rig.right_from_left().translation().norm() == Approx(0.08).epsilon(1e-9));
+  CHECK(s.rig.filter.fwhm_nm == Approx(2.5));
+  CHECK(s.rig.f_number == Approx(8));
+  // Untouched keys keep the file's values, the pattern file included.
+  CHECK(s.rig.convergence_m == base.rig.convergence_m);
+  CHECK(s.rig.projector.patterns.size() == base.rig.projector.patterns.size());
+  CHECK(s.rig.left.fx == base.rig.left.fx);
+  auto fails_with = [&](const std::string& ovr, const std::string& field) {
+    try {
+      scene_from_text("ovr_bad", "  camera_overrides: " + ovr + "\n" + obj);
+      FAIL("accepted " << ovr);
+    } catch (const InputError& e) {
+      INFO(e.what());
+      CHECK(e.file().find("ovr_bad.yaml") != std::string::npos);
+      CHECK(e.field() == field);
+    }
+  };
+  fails_with("{geometry: {baseline_mm: 80}}", "rig.camera_overrides.geometry.baseline_mm");
+  fails_with("{geometry: {baseline_m: -1}}", "rig.camera_overrides.geometry.baseline_m");
+  fails_with("{name: {a: 1}}", "rig.camera_overrides.name");
+  fails_with("[1, 2]", "rig.camera_overrides");
 }

@@ -11,6 +11,10 @@
 #include "sltwin/calib/projector.h"
 #include "sltwin/core/transform.h"
 
+namespace YAML {
+class Node;
+}
+
 namespace sltwin {
 class YamlReader;
 }
@@ -108,6 +112,12 @@ struct RigDefinition {
 };
 
 RigDefinition load_rig(const std::string& path);
+// The same with `overrides` (a map shaped like the camera definition, e.g.
+// {geometry: {baseline_m: 0.08}, filter: {fwhm_nm: 2}}) merged over the file's keys first; the
+// merged definition is validated as a whole, so an unknown or bad override is an error naming
+// `origin_file` and `origin_field`.<dotted key>.
+RigDefinition load_rig(const std::string& path, const YAML::Node& overrides, const std::string& origin_file,
+                       const std::string& origin_field);
 
 // Apply the keys present in a YAML section; used by the rig file and by scene overrides.
 void read_sensor(const YamlReader& s, SensorParams& out);
