@@ -17,6 +17,8 @@
 #include "calibrate.h"
 #include "localize.h"
 #ifdef SLTWIN_HAVE_SIM
+#include "dataset.h"
+#include "fidelity.h"
 #include "study.h"
 #endif
 #include "track.h"
@@ -303,14 +305,27 @@ int main(int argc, char** argv) {
   std::string demo_out = "results/demo", demo_scene;
   ReconArgs da;
   app::StudyArgs sa;
-  auto* study_cmd = app.add_subcommand("study", "run a study (precision, motion, materials, trajectory, mockup): data.csv, summary.json, plots, report.html");
-  study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials | trajectory | mockup")->required();
+  auto* study_cmd = app.add_subcommand(
+      "study", "run a study (precision, motion, materials, trajectory, mockup, patterns, sweep): data.csv, summary.json, plots, report.html");
+  study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials | trajectory | mockup | patterns | sweep")->required();
   study_cmd->add_option("CONFIG", sa.config, "study config YAML (scenes/studies/NAME.yaml holds the defaults)")->required();
   study_cmd->add_option("--out", sa.out, "output directory (finished points in it are reused)")->required();
   study_cmd->add_flag("--quick", sa.quick, "the small CI size (about a minute)");
   study_cmd->add_flag("--full", sa.full, "the full size where a study has one (trajectory: every capture, not one per 20 mm)");
   study_cmd->add_flag("--plots,!--no-plots", sa.plots, "draw the plots with /usr/bin/python3 and matplotlib (default on)");
   study_cmd->add_option("--threads", sa.threads, "worker threads (0 = all)");
+  app::DatasetArgs dsa;
+  auto* dataset_cmd = app.add_subcommand("dataset", "render randomized scenes into Stack directories with truth and a manifest.jsonl");
+  dataset_cmd->add_option("CONFIG", dsa.config, "dataset config YAML (scenes/datasets/default.yaml)")->required();
+  dataset_cmd->add_option("--out", dsa.out, "output directory (finished samples in it are kept)")->required();
+  dataset_cmd->add_option("--count", dsa.count, "number of samples")->required();
+  dataset_cmd->add_flag("--quick", dsa.quick, "apply the config's quick: section (the CI size)");
+  dataset_cmd->add_option("--threads", dsa.threads, "worker threads (0 = all)");
+  app::FidelityArgs fa;
+  auto* fidelity_cmd = app.add_subcommand("fidelity", "the twin against the paper: one row per paper figure from study outputs");
+  fidelity_cmd->add_option("STUDY_DIR", fa.studies, "study output directories (with summary.json)")->required();
+  fidelity_cmd->add_option("--out", fa.out, "output directory (report.html, report.md, fidelity.csv, fidelity.json)")->required();
+  fidelity_cmd->add_option("--camera", fa.camera, "camera definition whose calibration is listed (default: calib/prototype.yaml)");
   auto* demo = app.add_subcommand("demo", "render the default scene, reconstruct, evaluate, report");
   demo->add_option("--out", demo_out, "output directory")->capture_default_str();
   demo->add_option("--scene", demo_scene, "scene (default: scenes/satellite_mockup.yaml)");
@@ -354,6 +369,17 @@ int main(int argc, char** argv) {
       for (const auto& [k, v] : sum.items())
         if (v.is_number()) std::printf("%-44s %s\n", k.c_str(), v.dump().c_str());
       std::fprintf(stderr, "wrote %s (data.csv, summary.json, report.html, report.md)\n", sa.out.c_str());
+      return 0;
+    }
+    if (fidelity_cmd->parsed()) {
+      const nlohmann::json f = app::run_fidelity(fa);
+      std::fprintf(stderr, "wrote %s (report.html, report.md, fidelity.csv, fidelity.json): %zu rows from %zu studies\n", fa.out.c_str(),
+                   f["rows"].size(), f["studies"].size());
+      return 0;
+    }
+    if (dataset_cmd->parsed()) {
+      const nlohmann::json sum = app::run_dataset(dsa);
+      std::printf("%s\n", sum.dump().c_str());
       return 0;
     }
     if (demo->parsed()) {

@@ -251,6 +251,41 @@ PlaneFit fit_plane(const recon::ReconResult& r, double roi) {
   return f;
 }
 
+std::string html_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    switch (c) {
+      case '&': o += "&amp;"; break;
+      case '<': o += "&lt;"; break;
+      case '>': o += "&gt;"; break;
+      case '"': o += "&quot;"; break;
+      default: o += c;
+    }
+  }
+  return o;
+}
+
+std::string csv_cell(const json& v) {
+  if (v.is_null()) return "";
+  if (v.is_string()) {
+    const std::string s = v.get<std::string>();
+    if (s.find_first_of(",\"\n") == std::string::npos) return s;
+    std::string q = "\"";
+    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+  }
+  if (v.is_boolean()) return v.get<bool>() ? "1" : "0";
+  if (v.is_number_integer()) return std::to_string(v.get<long long>());
+  if (v.is_number()) {
+    const double d = v.get<double>();
+    if (!std::isfinite(d)) return "nan";
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.9g", d);
+    return buf;
+  }
+  return v.dump();
+}
+
 namespace {
 
 // ---------------------------------------------------------------------------------------
@@ -298,26 +333,6 @@ json cached_rows(const fs::path& file, const std::string& hash) {
 // ---------------------------------------------------------------------------------------
 // Outputs
 
-std::string csv_cell(const json& v) {
-  if (v.is_null()) return "";
-  if (v.is_string()) {
-    const std::string s = v.get<std::string>();
-    if (s.find_first_of(",\"\n") == std::string::npos) return s;
-    std::string q = "\"";
-    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return q + "\"";
-  }
-  if (v.is_boolean()) return v.get<bool>() ? "1" : "0";
-  if (v.is_number_integer()) return std::to_string(v.get<long long>());
-  if (v.is_number()) {
-    const double d = v.get<double>();
-    if (!std::isfinite(d)) return "nan";
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.9g", d);
-    return buf;
-  }
-  return v.dump();
-}
 
 std::string to_csv(const std::vector<json>& rows) {
   std::vector<std::string> cols;
@@ -390,19 +405,6 @@ std::string base64(const std::string& in) {
   return out;
 }
 
-std::string html_escape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    switch (c) {
-      case '&': o += "&amp;"; break;
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '"': o += "&quot;"; break;
-      default: o += c;
-    }
-  }
-  return o;
-}
 
 std::string read_file(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -415,7 +417,12 @@ std::string read_file(const fs::path& p) {
 std::string summary_value(const json& v) {
   if (v.is_number()) return format_number(v.get<double>(), 5);
   if (v.is_string()) return v.get<std::string>();
-  if (v.is_structured()) return "(" + std::to_string(v.size()) + " entries: summary.json)";
+  if (v.is_structured()) {
+    std::string t = "(";
+    t += std::to_string(v.size());
+    t += " entries: summary.json)";
+    return t;
+  }
   return v.dump();
 }
 
@@ -522,6 +529,25 @@ void write_reports(const fs::path& out, const Study& study, const StudySummary& 
 }
 
 }  // namespace
+
+void draw_plots(const fs::path& out, const std::vector<Plot>& plots) {
+  json pj = json::array();
+  for (const Plot& p : plots) pj.push_back(plot_json(p));
+  write_json(out / "plots.json", pj);
+  const std::string script = std::string(SLTWIN_DATA_DIR) + "/scripts/plot_study.py";
+  auto quote = [](const std::string& v) {  // single-quoted for sh, with ' as '\''
+    std::string q = "'";
+    for (char c : v) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    return q + "'";
+  };
+  const std::string cmd = "/usr/bin/python3 " + quote(script) + " " + quote((out / "plots.json").string()) + " " + quote(out.string());
+  if (std::system(cmd.c_str()) != 0)
+    throw std::runtime_error("plotting failed (" + cmd +
+                             "): it needs /usr/bin/python3 with python3-matplotlib (scripts/setup-deps); "
+                             "--no-plots writes the data and summary without plots");
+}
+
+std::string png_data_uri(const fs::path& png) { return "data:image/png;base64," + base64(read_file(png)); }
 
 std::unique_ptr<Study> make_study(const std::string& name) {
   if (name == "precision") return make_precision_study();
@@ -637,24 +663,15 @@ json run_study(const StudyArgs& a) {
   json summary = sum.values;
   summary["study"] = study->name();
   summary["quick"] = a.quick;
+  summary["full"] = a.full;
   summary["keys"] = sum.doc;
+  // The paper-against-twin rows, for `sltwin fidelity`.
+  json paper = json::array();
+  for (const PaperRow& r : sum.paper)
+    paper.push_back({{"figure", r.figure}, {"paper", r.paper}, {"twin", r.twin}, {"ratio", std::isfinite(r.ratio) ? json(r.ratio) : json(nullptr)}});
+  summary["paper"] = paper;
   write_json(out / "summary.json", summary);
-  if (a.plots) {
-    json pj = json::array();
-    for (const Plot& p : sum.plots) pj.push_back(plot_json(p));
-    write_json(out / "plots.json", pj);
-    const std::string script = std::string(SLTWIN_DATA_DIR) + "/scripts/plot_study.py";
-    auto quote = [](const std::string& v) {  // single-quoted for sh, with ' as '\''
-      std::string q = "'";
-      for (char c : v) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-      return q + "'";
-    };
-    const std::string cmd = "/usr/bin/python3 " + quote(script) + " " + quote((out / "plots.json").string()) + " " + quote(out.string());
-    if (std::system(cmd.c_str()) != 0)
-      throw std::runtime_error("plotting failed (" + cmd +
-                               "): it needs /usr/bin/python3 with python3-matplotlib (scripts/setup-deps); "
-                               "--no-plots writes the data and summary without plots");
-  }
+  if (a.plots) draw_plots(out, sum.plots);
   write_reports(out, *study, sum, resolved, rows.size(), a.plots);
   return summary;
 }

@@ -31,6 +31,7 @@ class BaseScene {
   BaseScene(std::string path, YAML::Node root, std::string origin)
       : path_(std::move(path)), root_(std::move(root)), origin_(std::move(origin)) {}
   const std::string& path() const { return path_; }
+  const std::string& origin() const { return origin_; }  // the study config
   // Sets a dotted key (`objects.0.pose.position`, `sun.scale`; integers index sequences).
   // Throws InputError naming `origin` and the key when the path runs through a scalar.
   void set(const std::string& dotted, const YAML::Node& value, const std::string& origin);
@@ -158,6 +159,14 @@ struct Roi {
   int x0, x1, y0, y1;
 };
 Roi central_roi(int w, int h, double fraction);
+// Draws the plots as PNG files in `out` (plots.json, then scripts/plot_study.py with matplotlib);
+// throws naming the command when it fails.
+void draw_plots(const std::filesystem::path& out, const std::vector<Plot>& plots);
+// A PNG file as a data: URI, for self-contained HTML.
+std::string png_data_uri(const std::filesystem::path& png);
+// Text for HTML (&, <, >, " escaped) and one CSV cell (quoted when it needs to be).
+std::string html_escape(const std::string& s);
+std::string csv_cell(const nlohmann::json& v);
 // A number with `prec` significant digits ("n/a" when not finite), for reports.
 std::string format_number(double v, int prec = 3);
 // A point's render (no progress bar) and the reconstruction options for its scene (the

@@ -125,12 +125,14 @@ class PatternsStudy final : public Study {
     o.max_cycles_per_px = calib::cycles_per_px(rig.projector, rig.projector.max_tilt_mrad * 1e-3, fx);
     // The disparity window of the working range (rectified, about the raw focal length).
     o.window_px = fx * rig.baseline_m * (1 / rig.z_min_m - 1 / rig.z_max_m) + margin_px_;
+    calib::PatternSearchResult res;
     try {
-      o.check();
+      res = calib::search_patterns(o, top_);
     } catch (const std::invalid_argument& e) {
-      throw InputError(base.path(), "projector", std::string("the search cannot run with this projector: ") + e.what());
+      const std::string m = e.what();
+      throw InputError(base.origin(), m.substr(0, m.find(':')),
+                       "the search cannot run with the projector and working range of " + base.path() + ": " + m);
     }
-    const calib::PatternSearchResult res = calib::search_patterns(o, top_);
     // The camera definition's own set and a naive one (equal steps down from the highest).
     std::vector<double> proto;
     for (const calib::PatternStep& s : rig.projector.patterns) {

@@ -51,6 +51,9 @@ if(SLTWIN_WITH_SIM)
   add_test(NAME test_live COMMAND test_live)
   set_tests_properties(test_live PROPERTIES LABELS integration TIMEOUT 600)
   # The studies at their --quick size (and the reports they leave for the browser check).
+  sltwin_test(test_dataset LABEL integration SOURCES integration/test_dataset.cpp LIBS sltwin::core)
+  target_compile_definitions(test_dataset PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
+  add_dependencies(test_dataset sltwin)
   sltwin_test(test_studies LABEL integration SOURCES integration/test_studies.cpp LIBS sltwin::core)
   target_compile_definitions(test_studies PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_studies sltwin)
@@ -61,7 +64,8 @@ if(SLTWIN_WITH_SIM)
     COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/browser_check.sh
       ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/precision ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/motion
       ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/materials ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/trajectory
-      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/mockup)
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/mockup ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/patterns
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/sweep ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/fidelity)
   set_tests_properties(study_reports_in_browser PROPERTIES LABELS integration FIXTURES_REQUIRED study_reports)
 endif()
 

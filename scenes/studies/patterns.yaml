@@ -6,7 +6,7 @@ phases: 3                         # equally spaced phases per frequency (paper: 
 min_cycles_per_px: 0.005          # lowest candidate frequency
 grid_cycles_per_px: 0.0005        # candidate spacing (C(70, 4) = 916 895 sets for the prototype)
 step_px: 0.25                     # sampling of the code's ZNCC
-tie_tolerance: 0.005              # within this of the lowest side lobe, the highest RMS frequency wins
+tie_tolerance: 0.02               # within this of the lowest side lobe, the highest RMS frequency wins
 window_margin_px: 10              # added to the working range's disparity span
 top: 10                           # best sets listed in the report
 compare: true                     # run the precision study with each set

@@ -192,6 +192,79 @@ TEST_CASE("study mockup: the ring, the pyramid marker and the cube are in the 3D
     check_reference(s, "mockup_quick_summary.json", k, 0.05);
 }
 
+TEST_CASE("study patterns --quick: the search's set beats a naive one, its pattern file drives a scene") {
+  fs::create_directories(kTmp);
+  const fs::path out = kTmp / "patterns";
+  fs::remove_all(out);
+  const sltwin::test::Run r = study("patterns " + kStudies + "patterns.yaml --quick --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json s = summary(out);
+  // The search is exhaustive: no set it lists, nor the camera definition's own set (which
+  // includes the highest frequency too), has a lower side lobe than the one it picks, beyond
+  // the tie tolerance it trades for RMS frequency.
+  const double tol = 0.02;  // tie_tolerance of scenes/studies/patterns.yaml
+  CHECK(s["side_lobe_optimized"].get<double>() <= s["side_lobe_prototype"].get<double>() + tol);
+  CHECK(s["sets_searched"].get<long>() == 52360);  // C(35, 4) on the quick grid of 0.001 cycles/px
+  // The naive equal-step set repeats inside the window (beat period 1 / step < window).
+  CHECK(s["side_lobe_naive"].get<double>() > 0.95);
+  CHECK(s["optimized_beats_naive"] == true);
+  CHECK(s["coverage_dark_mean_optimized"].get<double>() > s["coverage_dark_mean_naive"].get<double>() + 0.1);
+  CHECK(s["coverage_dark_mean_optimized"].get<double>() > 0.9);
+  for (const char* png : {"zncc.png", "precision_by_set.png", "coverage_by_set.png"}) CHECK(is_png(out / png));
+  // The pattern file: 5 x 3 frames, the projector's highest tilt first, and a scene uses it.
+  const json pat = json::parse(slurp(out / "patterns.json"));
+  REQUIRE(pat["frames"].size() == 15);
+  CHECK(pat["frames"][0]["tilt_mrad"].get<double>() == Approx(6.0));
+  CHECK(pat["frames"][1]["phase_deg"].get<double>() == Approx(120));
+  const fs::path scene = kTmp / "patterns_scene.yaml";
+  std::ofstream(scene) << "seed: 3\nrig: {camera: " << SLTWIN_DATA_DIR << "/calib/prototype.yaml}\n"
+                       << "projector: {patterns: " << (out / "patterns.json").string() << "}\n"
+                       << "render: {supersampling: 1}\nobjects:\n  - {name: p, type: plane, size: [0.6, 0.6], "
+                          "pose: {position: [0, 0, 0.7]}, material: white_plastic}\n";
+  const sltwin::test::Run rr = sltwin::test::run_sltwin(kTmp, "render " + scene.string() + " --out " + (kTmp / "patterns_stack").string());
+  INFO(rr.err);
+  REQUIRE(rr.code == 0);
+  // The stack's frames are commanded with the file's tilts and phases.
+  const json st = json::parse(slurp(kTmp / "patterns_stack" / "stack.json"));
+  REQUIRE(st["frames"].size() == 15);
+  for (std::size_t i = 0; i < 15; ++i) {
+    INFO("frame " << i << ": " << st["frames"][i].dump());
+    CHECK(st["frames"][i]["projector"]["tilt_rad"].get<double>() == Approx(pat["frames"][i]["tilt_mrad"].get<double>() * 1e-3).margin(1e-9));
+    CHECK(st["frames"][i]["projector"]["phase_rad"].get<double>() == Approx(pat["frames"][i]["phase_deg"].get<double>() * M_PI / 180).margin(1e-9));
+  }
+  check_reference(s, "patterns_quick_summary.json", "coverage_dark_mean_optimized", 0.02);
+  check_reference(s, "patterns_quick_summary.json", "sigma_um_dark_at_0p6m_optimized", 0.05);
+}
+
+TEST_CASE("study sweep --quick: precision over the baseline follows sigma ~ 1 / b") {
+  fs::create_directories(kTmp);
+  const fs::path out = kTmp / "sweep";
+  fs::remove_all(out);
+  const sltwin::test::Run r = study("sweep " + kStudies + "sweep.yaml --quick --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json s = summary(out);
+  REQUIRE(s["settings_count"] == 2);
+  const json& a = s["settings"][0];
+  const json& b = s["settings"][1];
+  const double ba = a["rig.camera_overrides.geometry.baseline_m"].get<double>(), bb = b["rig.camera_overrides.geometry.baseline_m"].get<double>();
+  CHECK(ba == Approx(0.08));
+  CHECK(bb == Approx(0.12));
+  // sigma_z = z^2 sigma_d / (f b): the ratio of the two sigmas is the inverse ratio of the
+  // baselines, within the noise of two-repeat estimates.
+  const double ratio = a["sigma_um_dark_at_0p6m"].get<double>() / b["sigma_um_dark_at_0p6m"].get<double>();
+  INFO("sigma ratio " << ratio << ", baseline ratio " << bb / ba);
+  CHECK(ratio == Approx(bb / ba).epsilon(0.2));
+  CHECK(s["sigma_um_dark_at_0p6m_argmin"] == "s_baseline-m-0.12");
+  // data.csv carries the swept key as a column; one plot per key and metric.
+  const std::string csv = slurp(out / "data.csv");
+  CHECK(csv.find("rig.camera_overrides.geometry.baseline_m") != std::string::npos);
+  CHECK(is_png(out / "sweep_baseline-m_sigma_um_dark_at_0p6m.png"));
+  CHECK(is_png(out / "sweep_baseline-m_plane_rms_um_dark_at_0p6m.png"));
+  CHECK(slurp(out / "report.md").find("| 0.12 |") != std::string::npos);
+}
+
 TEST_CASE("study: bad input exits 2, names the file and field, and writes nothing") {
   fs::create_directories(kTmp);
   const fs::path out = kTmp / "bad_out";
@@ -220,6 +293,20 @@ TEST_CASE("study: bad input exits 2, names the file and field, and writes nothin
   bad("rest.yaml", "rest_captures: 1\n", "rest_captures", "trajectory");
   bad("start.yaml", "start_position_m: [0, 0]\n", "start_position_m", "trajectory");
   bad("spacing.yaml", "capture_spacing_mm: 900\n", "capture_spacing_mm", "trajectory");
+  bad("freqs.yaml", "frequencies: 1\n", "frequencies", "patterns");
+  bad("naive.yaml", "naive_cycles_per_px: [0.04, 0.02]\n", "naive_cycles_per_px", "patterns");
+  bad("grid.yaml", "compare: false\nquick: {grid_cycles_per_px: 0.00001}\n", "grid_cycles_per_px", "patterns");
+  bad("sweep_nostudy.yaml", "keys: [{key: sensor.read_noise_e, values: [5]}]\nmetrics: [sigma_um_dark_at_0p6m]\n", "study", "sweep");
+  bad("sweep_metric.yaml", "study: precision\nkeys: [{key: sensor.read_noise_e, values: [5]}]\nmetrics: [sigma_mm]\n", "sigma_mm", "sweep");
+  bad("sweep_key.yaml", "study: precision\nkeys: [{key: sensor.read_noise_x, values: [5]}]\nmetrics: [sigma_um_dark_at_0p6m]\n",
+      "read_noise_x", "sweep");
+  bad("sweep_camera.yaml",
+      "study: precision\nkeys: [{key: rig.camera_overrides.geometry.baseline_m, values: [-0.1]}]\nmetrics: [sigma_um_dark_at_0p6m]\n",
+      "baseline_m", "sweep");
+  bad("sweep_range.yaml", "study: precision\nkeys: [{key: sensor.read_noise_e, range: {from: 1, to: 5, steps: 1}}]\nmetrics: [sigma_um_dark_at_0p6m]\n",
+      "steps", "sweep");
+  bad("sweep_inner.yaml", "study: precision\nsettings: {repeatz: 2}\nkeys: [{key: sensor.read_noise_e, values: [5]}]\nmetrics: [sigma_um_dark_at_0p6m]\n",
+      "repeatz", "sweep");
   fs::remove_all(out);
   const sltwin::test::Run full = study("precision " + kStudies + "precision.yaml --full --out " + out.string());
   CHECK(full.code == 2);
@@ -228,4 +315,44 @@ TEST_CASE("study: bad input exits 2, names the file and field, and writes nothin
   const sltwin::test::Run r = study("nosuch " + kStudies + "precision.yaml --out " + out.string());
   CHECK(r.code == 2);
   CHECK(r.err.find("nosuch") != std::string::npos);
+}
+
+TEST_CASE("fidelity: one row per paper figure from the studies above, bad input refused") {
+  // Runs after the study cases of this file (declaration order), on their outputs.
+  const fs::path out = kTmp / "fidelity";
+  fs::remove_all(out);
+  std::string dirs;
+  int expected = 0;
+  for (const char* n : {"precision", "motion", "materials", "trajectory", "mockup", "patterns"}) {
+    if (!fs::exists(kTmp / n / "summary.json")) continue;
+    dirs += ' ';
+    dirs += (kTmp / n).string();
+    expected += int(summary(kTmp / n)["paper"].size());
+  }
+  REQUIRE(expected > 10);
+  const sltwin::test::Run r = sltwin::test::run_sltwin(kTmp, "fidelity" + dirs + " --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json f = json::parse(slurp(out / "fidelity.json"));
+  CHECK(int(f["rows"].size()) == expected);
+  CHECK(f["twin_calibration"]["pixel_pitch_um"].is_number());
+  // Each row as the study wrote it: the precision study's 0.6 m figure with its ratio to the bound.
+  const json p = summary(kTmp / "precision");
+  bool found = false;
+  for (const json& row : f["rows"])
+    if (row["study"] == "precision" && row["figure"] == p["paper"][0]["figure"]) {
+      found = true;
+      CHECK(row["ratio"].get<double>() == Approx(p["sigma_um_dark_at_0p6m"].get<double>() / 100).epsilon(1e-9));
+    }
+  CHECK(found);
+  CHECK(count(slurp(out / "fidelity.csv"), "\n") == std::size_t(expected + 1));
+  CHECK(is_png(out / "ratios.png"));
+  CHECK(slurp(out / "report.html").find("data:image/png;base64,") != std::string::npos);
+  // A directory without a summary: exit 2, named, nothing written.
+  const fs::path bad_out = kTmp / "fidelity_bad";
+  fs::remove_all(bad_out);
+  const sltwin::test::Run b = sltwin::test::run_sltwin(kTmp, "fidelity " + (kTmp / "nowhere").string() + " --out " + bad_out.string());
+  CHECK(b.code == 2);
+  CHECK(b.err.find("nowhere") != std::string::npos);
+  CHECK(!fs::exists(bad_out));
 }

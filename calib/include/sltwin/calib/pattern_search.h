@@ -29,7 +29,7 @@ struct PatternSearchOptions {
   // Among sets whose side lobe is within this of the lowest, the one with the highest RMS
   // frequency wins (precision of the disparity goes as 1 / RMS frequency): a code that is
   // unique and sharp.
-  double tie_tolerance = 0.005;
+  double tie_tolerance = 0.02;
   std::int64_t max_sets = 50'000'000;  // refuse larger searches
   void check() const;                  // throws std::invalid_argument naming the field
 };
