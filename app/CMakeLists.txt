@@ -1,7 +1,7 @@
 set(SLTWIN_APP_SOURCES main.cpp bench.cpp bench_icp.cpp calibrate.cpp localize.cpp track.cpp live.cpp)
 if(SLTWIN_WITH_SIM)
   list(APPEND SLTWIN_APP_SOURCES study.cpp study_precision.cpp study_motion.cpp study_materials.cpp study_trajectory.cpp study_mockup.cpp study_sweep.cpp
-    study_patterns.cpp dataset.cpp fidelity.cpp)
+    study_patterns.cpp dataset.cpp fidelity.cpp executor.cpp)
 endif()
 add_executable(sltwin ${SLTWIN_APP_SOURCES})
 # The commit the build comes from: part of every study point's cache key.

@@ -9,7 +9,9 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
+#include "executor.h"
 #include "study_core.h"
 #include "sltwin/calib/rig.h"
 #include "sltwin/core/error.h"
@@ -291,14 +293,21 @@ json read_record(const fs::path& file, const std::string& hash) {
   return nullptr;
 }
 
-}  // namespace
+struct PreparedDataset {
+  Config c;
+  std::vector<Sample> samples;     // all of them, or only the one asked for
+  std::vector<std::string> hashes;
+  long count = 0;
+};
 
-json run_dataset(const DatasetArgs& a) {
-  if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
+PreparedDataset prepare(const DatasetArgs& a, long only = -1) {
+  if (a.config.empty()) throw_input("<args>", "CONFIG", "a dataset config is required");
   if (a.count < 1 || a.count > kMaxCount)
     throw_input("<args>", "--count", "must be in [1, " + std::to_string(kMaxCount) + "] samples");
   const YamlReader cfg = YamlReader::load_file(a.config);
-  Config c;
+  PreparedDataset p;
+  p.count = a.count;
+  Config& c = p.c;
   c.file = a.config;
   c.camera = std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml";
   c.materials = {"white_plastic", "brushed_aluminium", "mli", "black_paint"};
@@ -313,61 +322,205 @@ json run_dataset(const DatasetArgs& a) {
   if (c.models.empty()) cfg.fail("models", "needs at least one model (a glTF file or a built-in shape)");
   const calib::RigDefinition rig = calib::load_rig(c.camera);
   const double half_field_tan = 0.5 * rig.left.width / rig.left.fx;
-
   // Every sample's scene is generated and loaded before anything is written: a bad model,
   // material or render key fails here (exit 2) with the sample named.
-  std::vector<Sample> samples;
-  std::vector<std::string> hashes;
   for (long k = 0; k < a.count; ++k) {
-    samples.push_back(make_sample(c, k, half_field_tan));
-    const scenes::Scene scene =
-        scenes::load_scene_text(samples.back().scene_text, c.file, c.file + " [dataset sample " + samples.back().id + "]");
-    hashes.push_back(sample_hash(samples.back(), scenes::resolved_yaml(scene)));
+    if (only >= 0 && k != only) continue;
+    p.samples.push_back(make_sample(c, k, half_field_tan));
+    const scenes::Scene scene = scenes::load_scene_text(p.samples.back().scene_text, c.file, c.file + " [dataset sample " + p.samples.back().id + "]");
+    p.hashes.push_back(sample_hash(p.samples.back(), scenes::resolved_yaml(scene)));
   }
+  return p;
+}
 
-  const fs::path out(a.out), dir = out / "samples";
-  fs::create_directories(dir);
+void write_plan(const PreparedDataset& p, const DatasetArgs& a, const fs::path& out) {
+  fs::create_directories(out / "samples");
   write_json(out / "dataset.json", {{"version", SLTWIN_PROJECT_VERSION}, {"config", fs::absolute(a.config).string()},
-                                    {"seed", c.seed}, {"count", a.count}, {"quick", a.quick}, {"camera", c.camera},
-                                    {"models", c.model_names}, {"materials", c.materials}});
-  std::vector<json> lines(std::size_t(a.count));
-  long reused = 0;
-  for (long k = 0; k < a.count; ++k) {
-    lines[std::size_t(k)] = read_record(dir / (samples[std::size_t(k)].id + ".json"), hashes[std::size_t(k)]);
-    if (!lines[std::size_t(k)].is_null() && !fs::exists(dir / samples[std::size_t(k)].id / "stack.json")) lines[std::size_t(k)] = nullptr;
-    reused += !lines[std::size_t(k)].is_null();
+                                    {"seed", p.c.seed}, {"count", a.count}, {"quick", a.quick}, {"camera", p.c.camera},
+                                    {"models", p.c.model_names}, {"materials", p.c.materials}});
+  json pts = json::array();
+  for (std::size_t k = 0; k < p.samples.size(); ++k) pts.push_back({{"index", k}, {"id", p.samples[k].id}, {"hash", p.hashes[k]}});
+  write_json(out / "plan.json", {{"kind", "dataset"}, {"config", fs::absolute(a.config).string()}, {"count", a.count}, {"quick", a.quick},
+                                 {"version", SLTWIN_PROJECT_VERSION}, {"build", SLTWIN_BUILD_ID}, {"points", pts}});
+}
+
+// Renders sample i of p (index k of the dataset) and writes it; a failure is recorded, then rethrown.
+json render_sample(const PreparedDataset& p, std::size_t i, const fs::path& out, int threads) {
+  const Sample& s = p.samples[i];
+  const fs::path dir = out / "samples";
+  try {
+    if (failing_on_purpose(s.id)) throw std::runtime_error("sample " + s.id + " fails on purpose ($SLTWIN_FAIL_POINTS)");
+    const scenes::Scene scene = scenes::load_scene_text(s.scene_text, p.c.file, p.c.file + " [dataset sample " + s.id + "]");
+    const sim::RenderResult r = render_point(scene, threads);
+    // A stale or half-finished sample from an earlier run goes first; the stack is written
+    // to a temporary name and renamed, then its record: a record means a whole sample.
+    fs::remove(dir / (s.id + ".json"));
+    fs::remove_all(dir / s.id);
+    sim::write_stack(dir / s.id, scene, r);
+    json line = s.record;
+    line["exposure_ms"] = r.meta.exposure_s * 1e3;
+    line["frames"] = r.left.size();
+    line["hash"] = p.hashes[i];
+    write_json(dir / (s.id + ".json"), {{"hash", p.hashes[i]}, {"status", "done"}, {"manifest", line}});
+    return line;
+  } catch (const std::exception& e) {
+    write_failed(dir / (s.id + ".json"), s.id, p.hashes[i], e.what());
+    throw;
+  }
+}
+
+json done_record(const fs::path& out, const Sample& s, const std::string& hash) {
+  json l = read_record(out / "samples" / (s.id + ".json"), hash);
+  if (!l.is_null() && !fs::exists(out / "samples" / s.id / "stack.json")) l = nullptr;
+  return l;
+}
+
+json merge(const PreparedDataset& p, const fs::path& out) {
+  std::ostringstream manifest;
+  std::vector<std::string> missing;
+  for (std::size_t i = 0; i < p.samples.size(); ++i) {
+    const json l = done_record(out, p.samples[i], p.hashes[i]);
+    if (l.is_null()) missing.push_back(p.samples[i].id);
+    else manifest << l.dump() << "\n";
+  }
+  if (!missing.empty()) {
+    std::string list;
+    for (std::size_t i = 0; i < missing.size() && i < 20; ++i) list += " " + missing[i];
+    throw InputError(out.string(), "samples", std::to_string(missing.size()) + " of " + std::to_string(p.samples.size()) +
+                                                  " samples are not done:" + list + (missing.size() > 20 ? " ..." : ""));
+  }
+  write_text_atomic(out / "manifest.jsonl", manifest.str());
+  return {{"count", p.samples.size()}, {"manifest", (out / "manifest.jsonl").string()}};
+}
+
+DatasetArgs planned_args(const DatasetArgs& a, const json& plan, const fs::path& dir) {
+  if (plan.value("kind", "") != "dataset") throw_input((dir / "plan.json").string(), "kind", "not a dataset plan");
+  DatasetArgs b = a;
+  b.config = plan.value("config", "");
+  b.count = plan.value("count", 0L);
+  b.quick = plan.value("quick", false);
+  return b;
+}
+
+void check_same_plan(const PreparedDataset& p, const json& plan, const fs::path& dir, long only = -1) {
+  for (std::size_t i = 0; i < p.samples.size(); ++i) {
+    const long k = only >= 0 ? only : long(i);
+    const json& q = plan["points"][std::size_t(k)];
+    if (q["id"] != p.samples[i].id || q["hash"] != p.hashes[i])
+      throw_input((dir / "plan.json").string(), "points[" + std::to_string(k) + "]",
+                  "sample " + p.samples[i].id + " is not the one planned: the config, a file it names or the build changed since; plan again");
+  }
+}
+
+json submit(const fs::path& dir, const std::vector<long>& todo, const DatasetArgs& a) {
+  const json jobs = submit_slurm({"dataset"}, dir, todo, a.exec.slurm);
+  std::fprintf(stderr, "dataset: submitted array job %s (%zu tasks: %s) and merge job %s (after it succeeds); "
+               "progress: sltwin dataset --status %s\n",
+               jobs["array_job"].get<std::string>().c_str(), todo.size(), jobs["array"].get<std::string>().c_str(),
+               jobs["merge_job"].get<std::string>().c_str(), dir.string().c_str());
+  return jobs;
+}
+
+std::vector<long> not_done(const fs::path& dir, const json& plan) {
+  const PlanStatus st = plan_status(dir, plan, "samples");
+  std::vector<long> v = st.failed;
+  v.insert(v.end(), st.pending.begin(), st.pending.end());
+  for (long k : st.done)  // a record whose stack went missing
+    if (!fs::exists(dir / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json")) v.push_back(k);
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
+}  // namespace
+
+json run_dataset(const DatasetArgs& a) {
+  a.exec.check();
+  switch (a.mode) {
+    case WorkMode::plan: {
+      if (a.dir.empty()) throw_input("<args>", "--plan", "a plan directory is required");
+      const PreparedDataset p = prepare(a);
+      write_plan(p, a, a.dir);
+      std::fprintf(stderr, "dataset: %zu samples planned in %s\n", p.samples.size(), a.dir.c_str());
+      return {{"points", p.samples.size()}};
+    }
+    case WorkMode::run_point: {
+      const json plan = read_plan(a.dir);
+      const DatasetArgs b = planned_args(a, plan, a.dir);
+      if (a.point < 0 || a.point >= long(plan["points"].size()))
+        throw_input("<args>", "--run-point", "sample " + std::to_string(a.point) + " is not in the plan (0 to " +
+                                                 std::to_string(long(plan["points"].size()) - 1) + ")");
+      const PreparedDataset p = prepare(b, a.point);
+      check_same_plan(p, plan, a.dir, a.point);
+      if (!done_record(a.dir, p.samples[0], p.hashes[0]).is_null()) {
+        std::fprintf(stderr, "dataset: sample %s is already done\n", p.samples[0].id.c_str());
+        return {{"point", a.point}, {"computed", false}};
+      }
+      render_sample(p, 0, a.dir, a.threads);
+      std::fprintf(stderr, "dataset: sample %s rendered\n", p.samples[0].id.c_str());
+      return {{"point", a.point}, {"computed", true}};
+    }
+    case WorkMode::merge: {
+      const json plan = read_plan(a.dir);
+      const PreparedDataset p = prepare(planned_args(a, plan, a.dir));
+      check_same_plan(p, plan, a.dir);
+      return merge(p, a.dir);
+    }
+    case WorkMode::status: {
+      const json plan = read_plan(a.dir);
+      planned_args(a, plan, a.dir);
+      const json st = plan_status(a.dir, plan, "samples").to_json(plan);
+      std::fprintf(stderr, "dataset: %zu samples: %zu done, %zu failed, %zu pending\n", st["points"].get<std::size_t>(),
+                   st["done"].get<std::size_t>(), st["failed"].get<std::size_t>(), st["pending"].get<std::size_t>());
+      for (const json& f : st["failed_points"])
+        std::fprintf(stderr, "  failed: %s: %s\n", f["id"].get<std::string>().c_str(), f["error"].get<std::string>().c_str());
+      return st;
+    }
+    case WorkMode::resubmit: {
+      const json plan = read_plan(a.dir);
+      const DatasetArgs b = planned_args(a, plan, a.dir);
+      const std::vector<long> todo = not_done(a.dir, plan);
+      if (todo.empty()) {
+        std::fprintf(stderr, "dataset: every sample is done; nothing to resubmit\n");
+        return {{"resubmitted", 0}};
+      }
+      if (a.exec.kind == "slurm") return submit(a.dir, todo, b);
+      const std::vector<long> failed = run_local_pool({"dataset"}, a.dir, todo, a.exec.jobs, a.threads);
+      if (!failed.empty()) throw std::runtime_error(std::to_string(failed.size()) + " samples failed again (sltwin dataset --status " + a.dir + ")");
+      return merge(prepare(b), a.dir);
+    }
+    case WorkMode::run:
+      break;
+  }
+  if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
+  const PreparedDataset p = prepare(a);
+  const fs::path out(a.out);
+  write_plan(p, a, out);
+  std::vector<long> todo;
+  for (std::size_t i = 0; i < p.samples.size(); ++i)
+    if (done_record(out, p.samples[i], p.hashes[i]).is_null()) todo.push_back(long(i));
+  const long reused = long(p.samples.size() - todo.size());
+  if (a.exec.kind == "slurm") {
+    if (todo.empty()) return merge(p, out);
+    return submit(out, todo, a);
   }
   const auto t0 = std::chrono::steady_clock::now();
-  long rendered = 0;
-  if (reused < a.count) {
-    Progress bar("dataset", a.count - reused);
-    for (long k = 0; k < a.count; ++k) {
-      if (!lines[std::size_t(k)].is_null()) continue;
-      const Sample& s = samples[std::size_t(k)];
-      const scenes::Scene scene = scenes::load_scene_text(s.scene_text, c.file, c.file + " [dataset sample " + s.id + "]");
-      const sim::RenderResult r = render_point(scene, a.threads);
-      // A stale or half-finished sample from an earlier run goes first; the stack is written
-      // to a temporary name and renamed, then its record: a record means a whole sample.
-      fs::remove(dir / (s.id + ".json"));
-      fs::remove_all(dir / s.id);
-      sim::write_stack(dir / s.id, scene, r);
-      json line = s.record;
-      line["exposure_ms"] = r.meta.exposure_s * 1e3;
-      line["frames"] = r.left.size();
-      line["hash"] = hashes[std::size_t(k)];
-      write_json(dir / (s.id + ".json"), {{"hash", hashes[std::size_t(k)]}, {"status", "done"}, {"manifest", line}});
-      lines[std::size_t(k)] = line;
-      ++rendered;
+  if (!todo.empty() && a.exec.jobs > 1) {
+    const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+    const std::vector<long> failed = run_local_pool({"dataset"}, out, todo, a.exec.jobs, per);
+    if (!failed.empty())
+      throw std::runtime_error(std::to_string(failed.size()) + " samples failed (sltwin dataset --status " + a.out + " lists them; rerun to retry)");
+  } else if (!todo.empty()) {
+    Progress bar("dataset", long(todo.size()));
+    for (long k : todo) {
+      render_sample(p, std::size_t(k), out, a.threads);
       bar.add();
     }
   }
-  std::ostringstream manifest;
-  for (const json& l : lines) manifest << l.dump() << "\n";
-  write_text_atomic(out / "manifest.jsonl", manifest.str());
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::fprintf(stderr, "dataset: %ld samples rendered (%.1f s), %ld reused, manifest %s\n", rendered, secs, reused,
+  json res = merge(p, out);
+  std::fprintf(stderr, "dataset: %zu samples rendered (%.1f s), %ld reused, manifest %s\n", todo.size(), secs, reused,
                (out / "manifest.jsonl").string().c_str());
-  return {{"count", a.count}, {"rendered", rendered}, {"reused", reused}, {"seconds", secs}};
+  return {{"count", a.count}, {"rendered", todo.size()}, {"reused", reused}, {"seconds", secs}};
 }
 
 }  // namespace sltwin::app

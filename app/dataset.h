@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "executor.h"
+
 namespace sltwin::app {
 
 struct DatasetArgs {
@@ -14,6 +16,10 @@ struct DatasetArgs {
   long count = 0;
   bool quick = false;  // the config's quick: section on top (CI size)
   int threads = 0;
+  WorkMode mode = WorkMode::run;
+  std::string dir;  // the plan directory of plan, run_point, merge, status and resubmit
+  long point = -1;  // run_point's K
+  ExecutorOptions exec;
 };
 
 // Returns the summary ({"count", "rendered", "reused", "seconds"}). Bad input throws InputError

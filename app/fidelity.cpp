@@ -34,14 +34,7 @@ json run_fidelity(const FidelityArgs& a) {
   for (const std::string& d : a.studies) {
     const fs::path file = fs::path(d) / "summary.json";
     if (!fs::exists(file)) throw_input(file.string(), "", "no summary.json: run the study first (sltwin study NAME CONFIG --out " + d + ")");
-    json s;
-    try {
-      s = read_json(file);
-    } catch (const InputError&) {
-      throw;
-    } catch (const std::exception& e) {
-      throw_input(file.string(), "", std::string("unreadable: ") + e.what());
-    }
+    const json s = read_json(file);  // malformed JSON: InputError naming the file
     if (!s.is_object() || !s.contains("study") || !s["study"].is_string()) throw_input(file.string(), "study", "not a study summary");
     if (!s.contains("paper") || !s["paper"].is_array())
       throw_input(file.string(), "paper", "no paper rows: the summary comes from an older sltwin; rerun the study");

@@ -139,6 +139,38 @@ std::string fmt(double v, int prec = 4) {
 
 }  // namespace
 
+// The plan/point/merge options shared by `study` and `dataset` (docs/cluster.md).
+struct WorkFlags {
+  std::string plan, merge, status, resubmit;
+  std::vector<std::string> run_point;
+  void add(CLI::App* c, const std::string& what, const std::string& outputs) {
+    c->add_option("--plan", plan, "write the plan (DIR/plan.json) and stop");
+    c->add_option("--run-point", run_point, "DIR K: compute " + what + " K of the plan in DIR (a finished one is left alone)")->expected(2);
+    c->add_option("--merge", merge, "write " + outputs + " from the plan's finished " + what + "s");
+    c->add_option("--status", status, "done, failed and pending counts of the plan in DIR, from its " + what + " files");
+    c->add_option("--resubmit-failed", resubmit, "run the failed and missing " + what + "s of the plan in DIR again");
+  }
+  app::WorkMode mode(std::string* dir, long* point) const {
+    const int n = !plan.empty() + !run_point.empty() + !merge.empty() + !status.empty() + !resubmit.empty();
+    if (n > 1) throw InputError("<args>", "--plan", "--plan, --run-point, --merge, --status and --resubmit-failed exclude each other");
+    if (!run_point.empty()) {
+      *dir = run_point[0];
+      char* end = nullptr;
+      *point = std::strtol(run_point[1].c_str(), &end, 10);
+      if (run_point[1].empty() || *end) throw InputError("<args>", "--run-point", "K must be an index, not '" + run_point[1] + "'");
+      return app::WorkMode::run_point;
+    }
+    const std::pair<const std::string*, app::WorkMode> modes[] = {
+        {&plan, app::WorkMode::plan}, {&merge, app::WorkMode::merge}, {&status, app::WorkMode::status}, {&resubmit, app::WorkMode::resubmit}};
+    for (const auto& [d, m] : modes)
+      if (!d->empty()) {
+        *dir = *d;
+        return m;
+      }
+    return app::WorkMode::run;
+  }
+};
+
 int main(int argc, char** argv) {
   // Keep freed buffers in the heap instead of returning them to the kernel: the pipeline
   // reallocates the same sizes for every stack, and first-touch page faults of fresh memory
@@ -308,19 +340,35 @@ int main(int argc, char** argv) {
   auto* study_cmd = app.add_subcommand(
       "study", "run a study (precision, motion, materials, trajectory, mockup, patterns, sweep): data.csv, summary.json, plots, report.html");
   study_cmd->add_option("NAME", sa.name, "study name: precision | motion | materials | trajectory | mockup | patterns | sweep")->required();
-  study_cmd->add_option("CONFIG", sa.config, "study config YAML (scenes/studies/NAME.yaml holds the defaults)")->required();
-  study_cmd->add_option("--out", sa.out, "output directory (finished points in it are reused)")->required();
+  study_cmd->add_option("CONFIG", sa.config, "study config YAML (scenes/studies/NAME.yaml holds the defaults)");
+  study_cmd->add_option("--out", sa.out, "output directory (finished points in it are reused)");
   study_cmd->add_flag("--quick", sa.quick, "the small CI size (about a minute)");
   study_cmd->add_flag("--full", sa.full, "the full size where a study has one (trajectory: every capture, not one per 20 mm)");
   study_cmd->add_flag("--plots,!--no-plots", sa.plots, "draw the plots with /usr/bin/python3 and matplotlib (default on)");
   study_cmd->add_option("--threads", sa.threads, "worker threads (0 = all)");
+  WorkFlags study_work;
+  study_work.add(study_cmd, "point", "summary.json, the plots and the reports");
+  study_cmd->add_flag("--allow-partial", sa.allow_partial, "--merge with points missing or failed");
+  auto add_executor = [](CLI::App* c, app::ExecutorOptions& e) {
+    c->add_option("--executor", e.kind, "local (a process pool here) | slurm (an sbatch array and a merge job)")->capture_default_str();
+    c->add_option("--jobs", e.jobs, "local: worker processes (1: in this process)")->capture_default_str();
+    c->add_option("--partition", e.slurm.partition, "slurm: partition");
+    c->add_option("--time", e.slurm.time, "slurm: time limit per task (sbatch --time)");
+    c->add_option("--mem", e.slurm.mem, "slurm: memory per task (sbatch --mem)");
+    c->add_option("--cpus-per-task", e.slurm.cpus_per_task, "slurm: CPUs per task (and its --threads)")->capture_default_str();
+    c->add_option("--max-parallel", e.slurm.max_parallel, "slurm: at most this many tasks at once (the %P of --array; 0: no limit)");
+  };
+  add_executor(study_cmd, sa.exec);
   app::DatasetArgs dsa;
   auto* dataset_cmd = app.add_subcommand("dataset", "render randomized scenes into Stack directories with truth and a manifest.jsonl");
-  dataset_cmd->add_option("CONFIG", dsa.config, "dataset config YAML (scenes/datasets/default.yaml)")->required();
-  dataset_cmd->add_option("--out", dsa.out, "output directory (finished samples in it are kept)")->required();
-  dataset_cmd->add_option("--count", dsa.count, "number of samples")->required();
+  dataset_cmd->add_option("CONFIG", dsa.config, "dataset config YAML (scenes/datasets/default.yaml)");
+  dataset_cmd->add_option("--out", dsa.out, "output directory (finished samples in it are kept)");
+  dataset_cmd->add_option("--count", dsa.count, "number of samples");
   dataset_cmd->add_flag("--quick", dsa.quick, "apply the config's quick: section (the CI size)");
   dataset_cmd->add_option("--threads", dsa.threads, "worker threads (0 = all)");
+  WorkFlags dataset_work;
+  dataset_work.add(dataset_cmd, "sample", "manifest.jsonl");
+  add_executor(dataset_cmd, dsa.exec);
   app::FidelityArgs fa;
   auto* fidelity_cmd = app.add_subcommand("fidelity", "the twin against the paper: one row per paper figure from study outputs");
   fidelity_cmd->add_option("STUDY_DIR", fa.studies, "study output directories (with summary.json)")->required();
@@ -365,10 +413,26 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (study_cmd->parsed()) {
+      sa.mode = study_work.mode(&sa.dir, &sa.point);
+      if (sa.mode != app::StudyMode::run && sa.mode != app::StudyMode::plan && !sa.config.empty())
+        throw InputError("<args>", "CONFIG", "the plan in " + sa.dir + " names its config; give none");
+      if (sa.mode == app::StudyMode::status) {
+        std::printf("%s\n", app::run_study(sa).dump(2).c_str());
+        return 0;
+      }
+      if (sa.mode == app::StudyMode::run && sa.exec.kind == "slurm") {
+        std::printf("%s\n", app::run_study(sa).dump().c_str());
+        return 0;
+      }
+      if (sa.mode == app::StudyMode::plan || sa.mode == app::StudyMode::run_point ||
+          (sa.mode == app::StudyMode::resubmit && sa.exec.kind == "slurm")) {
+        std::printf("%s\n", app::run_study(sa).dump().c_str());
+        return 0;
+      }
       const nlohmann::json sum = app::run_study(sa);
       for (const auto& [k, v] : sum.items())
         if (v.is_number()) std::printf("%-44s %s\n", k.c_str(), v.dump().c_str());
-      std::fprintf(stderr, "wrote %s (data.csv, summary.json, report.html, report.md)\n", sa.out.c_str());
+      std::fprintf(stderr, "wrote %s (data.csv, summary.json, report.html, report.md)\n", (sa.out.empty() ? sa.dir : sa.out).c_str());
       return 0;
     }
     if (fidelity_cmd->parsed()) {
@@ -378,6 +442,10 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (dataset_cmd->parsed()) {
+      dsa.mode = dataset_work.mode(&dsa.dir, &dsa.point);
+      const bool planned = dsa.mode != app::WorkMode::run && dsa.mode != app::WorkMode::plan;
+      if (planned && (!dsa.config.empty() || dsa.count != 0))
+        throw InputError("<args>", "CONFIG", "the plan in " + dsa.dir + " names its config and count; give neither");
       const nlohmann::json sum = app::run_dataset(dsa);
       std::printf("%s\n", sum.dump().c_str());
       return 0;

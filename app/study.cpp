@@ -11,7 +11,9 @@
 #include <optional>
 #include <set>
 #include <sstream>
+#include <thread>
 
+#include "executor.h"
 #include "study_core.h"
 #include "sltwin/calib/camera.h"
 #include "sltwin/core/error.h"
@@ -562,18 +564,31 @@ std::unique_ptr<Study> make_study(const std::string& name) {
 
 std::vector<std::string> study_names() { return {"precision", "motion", "materials", "trajectory", "mockup", "patterns", "sweep"}; }
 
-json run_study(const StudyArgs& a) {
-  std::unique_ptr<Study> study = make_study(a.name);
-  if (!study) {
+namespace {
+
+// A configured study with its points and their hashes (the plan), before anything is written.
+struct Prepared {
+  std::unique_ptr<Study> study;
+  BaseScene base;
+  std::vector<StudyPoint> points;
+  std::vector<std::string> hashes;  // "" for the points not hashed (prepare's `only`)
+  json resolved;                    // config_resolved.json
+};
+
+// only >= 0: hash that point alone (a worker computing one point of a large plan).
+Prepared prepare(const StudyArgs& a, long only = -1) {
+  Prepared p;
+  p.study = make_study(a.name);
+  if (!p.study) {
     std::string names;
     for (const auto& n : study_names()) names += (names.empty() ? "" : ", ") + n;
     throw_input("<args>", "NAME", "unknown study '" + a.name + "' (" + names + ")");
   }
-  if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
+  if (a.config.empty()) throw_input("<args>", "CONFIG", "a study config is required");
   const YamlReader cfg = YamlReader::load_file(a.config);
   // The study's keys first: a sweep's default scene is that of the study it runs.
-  study->configure(cfg, a.quick, a.full);
-  std::string scene_path = scenes::scenes_dir() + "/" + study->default_scene();
+  p.study->configure(cfg, a.quick, a.full);
+  std::string scene_path = scenes::scenes_dir() + "/" + p.study->default_scene();
   if (cfg.has("scene")) {
     scene_path = resolve_relative(a.config, cfg.get<std::string>("scene")).string();
     if (!fs::exists(scene_path)) cfg.fail("scene", "scene file '" + scene_path + "' does not exist");
@@ -585,7 +600,7 @@ json run_study(const StudyArgs& a) {
     throw_input(scene_path, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
   }
   if (!root.IsMap()) throw_input(scene_path, "", "a scene is a YAML map");
-  BaseScene base(scene_path, root, a.config);
+  p.base = BaseScene(scene_path, root, a.config);
   std::uint64_t seed = 1;
   cfg.opt("seed", seed);
   json overrides = json::object();
@@ -594,7 +609,7 @@ json run_study(const StudyArgs& a) {
     for (const auto& kv : ov->node()) {
       const std::string k = kv.first.as<std::string>();
       ov->has(k);  // marks it read
-      base.set(k, kv.second, a.config + " (overrides)");
+      p.base.set(k, kv.second, a.config + " (overrides)");
       YAML::Emitter e;
       e << YAML::Flow << kv.second;
       overrides[k] = e.c_str();
@@ -602,66 +617,100 @@ json run_study(const StudyArgs& a) {
   }
   cfg.finish();
 
-  const std::vector<StudyPoint> points = study->plan(base, seed);
+  p.points = p.study->plan(p.base, seed);
   {
     std::set<std::string> ids;
-    for (const StudyPoint& p : points)
-      if (!ids.insert(p.id).second)
-        throw_input(a.config, "points", "two points share the id '" + p.id +
+    for (const StudyPoint& q : p.points)
+      if (!ids.insert(q.id).second)
+        throw_input(a.config, "points", "two points share the id '" + q.id +
                                             "': repeated values, or values closer than the id's precision");
   }
   // Each point's scene must load before anything runs (a bad override fails fast, exit 2); its
   // resolved form keys the point.
-  std::vector<std::string> resolved_scenes;
-  for (const StudyPoint& p : points)
-    resolved_scenes.push_back(p.scene_text.empty() ? "" : scenes::resolved_yaml(base.load(p.scene_text, p.id)));
-
-  const fs::path out(a.out);
-  fs::create_directories(out / "points");
-  json resolved = {{"study", study->name()},     {"version", SLTWIN_PROJECT_VERSION}, {"seed", seed},
-                   {"quick", a.quick}, {"full", a.full}, {"config", fs::absolute(a.config).string()},
-                   {"scene", scene_path},        {"overrides", overrides},
-                   {"parameters", study->resolved()}, {"points", points.size()}};
-  write_json(out / "config_resolved.json", resolved);
-
-  // Finished points first, so that the progress bar and its ETA count only the work left.
-  std::vector<std::string> hashes;
-  std::vector<json> results;
-  int computed = 0, reused = 0;
-  for (std::size_t k = 0; k < points.size(); ++k) {
-    hashes.push_back(point_hash(*study, points[k], resolved_scenes[k]));
-    results.push_back(cached_rows(out / "points" / (points[k].id + ".json"), hashes.back()));
-    reused += !results.back().is_null();
-  }
-  double compute_s = 0;
-  if (reused < int(points.size())) {
-    Progress bar("study " + study->name(), long(points.size()) - reused);
-    for (std::size_t k = 0; k < points.size(); ++k) {
-      if (!results[k].is_null()) continue;
-      const StudyPoint& p = points[k];
-      const auto t0 = std::chrono::steady_clock::now();
-      // Through JSON text, as a reused point comes back (NaN becomes null): a resumed run and
-      // an uninterrupted one then write the same data.csv.
-      results[k] = json::parse(study->compute(p, base, a.threads).dump());
-      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      compute_s += s;
-      write_json(out / "points" / (p.id + ".json"),
-                 {{"id", p.id}, {"hash", hashes[k]}, {"status", "done"}, {"params", p.params}, {"seconds", s}, {"rows", results[k]}});
-      if (!p.scene_text.empty()) write_text_atomic(out / "points" / (p.id + ".scene.yaml"), p.scene_text);
-      ++computed;
-      bar.add();
+  for (std::size_t k = 0; k < p.points.size(); ++k) {
+    const StudyPoint& q = p.points[k];
+    if (only >= 0 && long(k) != only) {
+      p.hashes.emplace_back();
+      continue;
     }
+    const std::string resolved = q.scene_text.empty() ? "" : scenes::resolved_yaml(p.base.load(q.scene_text, q.id));
+    p.hashes.push_back(point_hash(*p.study, q, resolved));
+  }
+  p.resolved = {{"study", p.study->name()}, {"version", SLTWIN_PROJECT_VERSION}, {"seed", seed},
+                {"quick", a.quick}, {"full", a.full}, {"config", fs::absolute(a.config).string()},
+                {"scene", scene_path}, {"overrides", overrides},
+                {"parameters", p.study->resolved()}, {"points", p.points.size()}};
+  return p;
+}
+
+void write_plan(const Prepared& p, const StudyArgs& a, const fs::path& out) {
+  fs::create_directories(out / "points");
+  write_json(out / "config_resolved.json", p.resolved);
+  json pts = json::array();
+  for (std::size_t k = 0; k < p.points.size(); ++k) pts.push_back({{"index", k}, {"id", p.points[k].id}, {"hash", p.hashes[k]}});
+  write_json(out / "plan.json", {{"kind", "study"}, {"study", p.study->name()}, {"config", fs::absolute(a.config).string()},
+                                 {"quick", a.quick}, {"full", a.full}, {"version", SLTWIN_PROJECT_VERSION}, {"build", SLTWIN_BUILD_ID},
+                                 {"points", pts}});
+}
+
+// Computes point k and writes its result file, "done" or (rethrowing) "failed".
+json compute_point(const Prepared& p, std::size_t k, const fs::path& out, int threads, double* seconds) {
+  const StudyPoint& q = p.points[k];
+  const fs::path file = out / "points" / (q.id + ".json");
+  try {
+    if (failing_on_purpose(q.id)) throw std::runtime_error("point " + q.id + " fails on purpose ($SLTWIN_FAIL_POINTS)");
+    const auto t0 = std::chrono::steady_clock::now();
+    // Through JSON text, as a reused point comes back (NaN becomes null): a resumed run and
+    // an uninterrupted one then write the same data.csv.
+    json rows = json::parse(p.study->compute(q, p.base, threads).dump());
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (seconds) *seconds = s;
+    write_json(file, {{"id", q.id}, {"hash", p.hashes[k]}, {"status", "done"}, {"params", q.params}, {"seconds", s}, {"rows", rows}});
+    if (!q.scene_text.empty()) write_text_atomic(out / "points" / (q.id + ".scene.yaml"), q.scene_text);
+    return rows;
+  } catch (const std::exception& e) {
+    write_failed(file, q.id, p.hashes[k], e.what());
+    throw;
+  }
+}
+
+// The outputs from the finished points: refuses, listing them, when points are missing or
+// failed, unless allow_partial.
+json merge(const Prepared& p, const StudyArgs& a, const fs::path& out, bool allow_partial) {
+  std::vector<json> results;
+  std::vector<std::string> missing;
+  for (std::size_t k = 0; k < p.points.size(); ++k) {
+    const fs::path file = out / "points" / (p.points[k].id + ".json");
+    results.push_back(cached_rows(file, p.hashes[k]));
+    if (results.back().is_null()) {
+      std::string why = "pending";
+      try {
+        std::ifstream in(file);
+        if (in) {
+          const json j = json::parse(in);
+          if (j.value("hash", "") == p.hashes[k] && j.value("status", "") == "failed") why = "failed: " + j.value("error", "");
+        }
+      } catch (const std::exception&) {
+      }
+      missing.push_back(p.points[k].id + " (" + why + ")");
+    }
+  }
+  if (!missing.empty() && !allow_partial) {
+    std::string list;
+    for (std::size_t i = 0; i < missing.size() && i < 20; ++i) list += "\n  " + missing[i];
+    if (missing.size() > 20) list += "\n  ... and " + std::to_string(missing.size() - 20) + " more";
+    throw InputError(out.string(), "points", std::to_string(missing.size()) + " of " + std::to_string(p.points.size()) +
+                                                 " points are not done (--allow-partial merges the others):" + list);
   }
   std::vector<json> rows;
   for (const json& r : results)
-    for (const json& row : r) rows.push_back(row);
-  std::fprintf(stderr, "study %s: %d points computed (%.1f s), %d reused from %s\n", study->name().c_str(), computed,
-               compute_s, reused, (out / "points").string().c_str());
+    if (!r.is_null())
+      for (const json& row : r) rows.push_back(row);
   write_text_atomic(out / "data.csv", to_csv(rows));
-  StudySummary sum = study->summarize(rows);
-  study->write_outputs(out, rows);
+  StudySummary sum = p.study->summarize(rows);
+  p.study->write_outputs(out, rows);
   json summary = sum.values;
-  summary["study"] = study->name();
+  summary["study"] = p.study->name();
   summary["quick"] = a.quick;
   summary["full"] = a.full;
   summary["keys"] = sum.doc;
@@ -670,10 +719,155 @@ json run_study(const StudyArgs& a) {
   for (const PaperRow& r : sum.paper)
     paper.push_back({{"figure", r.figure}, {"paper", r.paper}, {"twin", r.twin}, {"ratio", std::isfinite(r.ratio) ? json(r.ratio) : json(nullptr)}});
   summary["paper"] = paper;
+  if (!missing.empty()) summary["partial_missing_points"] = missing.size();
   write_json(out / "summary.json", summary);
   if (a.plots) draw_plots(out, sum.plots);
-  write_reports(out, *study, sum, resolved, rows.size(), a.plots);
+  write_reports(out, *p.study, sum, p.resolved, rows.size(), a.plots);
   return summary;
+}
+
+// The study's arguments as planned in DIR (its name must match).
+StudyArgs planned_args(const StudyArgs& a, const json& plan, const fs::path& dir) {
+  const std::string f = (dir / "plan.json").string();
+  if (plan.value("kind", "") != "study" || !plan.contains("study") || !plan["study"].is_string())
+    throw_input(f, "kind", "not a study plan");
+  if (plan["study"].get<std::string>() != a.name)
+    throw_input(f, "study", "the plan is of the " + plan["study"].get<std::string>() + " study, not " + a.name);
+  StudyArgs b = a;
+  b.config = plan.value("config", "");
+  b.quick = plan.value("quick", false);
+  b.full = plan.value("full", false);
+  return b;
+}
+
+void check_same_plan(const Prepared& p, const json& plan, const fs::path& dir, long only = -1) {
+  const std::string f = (dir / "plan.json").string();
+  if (plan["points"].size() != p.points.size())
+    throw_input(f, "points", "the config now gives " + std::to_string(p.points.size()) + " points, the plan " +
+                                 std::to_string(plan["points"].size()) + ": the config or the build changed since; plan again");
+  for (std::size_t k = 0; k < p.points.size(); ++k) {
+    if (only >= 0 && long(k) != only) continue;
+    if (plan["points"][k]["id"] != p.points[k].id || plan["points"][k]["hash"] != p.hashes[k])
+      throw_input(f, "points[" + std::to_string(k) + "]", "point " + p.points[k].id +
+                                                             " is not the one planned: the config, a file it names or the build changed since; plan again");
+  }
+}
+
+std::vector<long> not_done(const fs::path& dir, const json& plan) {
+  const PlanStatus st = plan_status(dir, plan, "points");
+  std::vector<long> v = st.failed;
+  v.insert(v.end(), st.pending.begin(), st.pending.end());
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
+json submit(const StudyArgs& a, const fs::path& dir, const std::vector<long>& indices) {
+  const json jobs = submit_slurm({"study", a.name}, dir, indices, a.exec.slurm);
+  std::fprintf(stderr, "study %s: submitted array job %s (%zu tasks: %s) and merge job %s (after it succeeds); "
+               "progress: sltwin study %s --status %s\n",
+               a.name.c_str(), jobs["array_job"].get<std::string>().c_str(), indices.size(), jobs["array"].get<std::string>().c_str(),
+               jobs["merge_job"].get<std::string>().c_str(), a.name.c_str(), dir.string().c_str());
+  return jobs;
+}
+
+}  // namespace
+
+json run_study(const StudyArgs& a) {
+  a.exec.check();
+  switch (a.mode) {
+    case StudyMode::plan: {
+      if (a.dir.empty()) throw_input("<args>", "--plan", "a plan directory is required");
+      const Prepared p = prepare(a);
+      write_plan(p, a, a.dir);
+      std::fprintf(stderr, "study %s: %zu points planned in %s\n", a.name.c_str(), p.points.size(), a.dir.c_str());
+      return {{"points", p.points.size()}};
+    }
+    case StudyMode::run_point: {
+      const json plan = read_plan(a.dir);
+      const StudyArgs b = planned_args(a, plan, a.dir);
+      if (a.point < 0 || a.point >= long(plan["points"].size()))
+        throw_input("<args>", "--run-point", "point " + std::to_string(a.point) + " is not in the plan (0 to " +
+                                                 std::to_string(long(plan["points"].size()) - 1) + ")");
+      const Prepared p = prepare(b, a.point);
+      check_same_plan(p, plan, a.dir, a.point);
+      const std::size_t k = std::size_t(a.point);
+      if (!cached_rows(fs::path(a.dir) / "points" / (p.points[k].id + ".json"), p.hashes[k]).is_null()) {
+        std::fprintf(stderr, "study %s: point %ld (%s) is already done\n", a.name.c_str(), a.point, p.points[k].id.c_str());
+        return {{"point", a.point}, {"computed", false}};
+      }
+      double s = 0;
+      compute_point(p, k, a.dir, a.threads, &s);
+      std::fprintf(stderr, "study %s: point %ld (%s) computed (%.1f s)\n", a.name.c_str(), a.point, p.points[k].id.c_str(), s);
+      return {{"point", a.point}, {"computed", true}, {"seconds", s}};
+    }
+    case StudyMode::merge: {
+      const json plan = read_plan(a.dir);
+      const StudyArgs b = planned_args(a, plan, a.dir);
+      const Prepared p = prepare(b);
+      check_same_plan(p, plan, a.dir);
+      return merge(p, b, a.dir, a.allow_partial);
+    }
+    case StudyMode::status: {
+      const json plan = read_plan(a.dir);
+      planned_args(a, plan, a.dir);
+      const json st = plan_status(a.dir, plan, "points").to_json(plan);
+      std::fprintf(stderr, "study %s: %zu points: %zu done, %zu failed, %zu pending\n", a.name.c_str(), st["points"].get<std::size_t>(),
+                   st["done"].get<std::size_t>(), st["failed"].get<std::size_t>(), st["pending"].get<std::size_t>());
+      for (const json& f : st["failed_points"])
+        std::fprintf(stderr, "  failed: %s: %s\n", f["id"].get<std::string>().c_str(), f["error"].get<std::string>().c_str());
+      return st;
+    }
+    case StudyMode::resubmit: {
+      const json plan = read_plan(a.dir);
+      const StudyArgs b = planned_args(a, plan, a.dir);
+      const std::vector<long> todo = not_done(a.dir, plan);
+      if (todo.empty()) {
+        std::fprintf(stderr, "study %s: every point is done; nothing to resubmit\n", a.name.c_str());
+        return {{"resubmitted", 0}};
+      }
+      if (a.exec.kind == "slurm") return submit(b, a.dir, todo);
+      const std::vector<long> failed = run_local_pool({"study", a.name}, a.dir, todo, a.exec.jobs, a.threads);
+      if (!failed.empty()) throw std::runtime_error(std::to_string(failed.size()) + " points failed again (sltwin study " + a.name + " --status " + a.dir + ")");
+      const Prepared p = prepare(b);
+      return merge(p, b, a.dir, false);
+    }
+    case StudyMode::run:
+      break;
+  }
+  if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
+  const Prepared p = prepare(a);
+  const fs::path out(a.out);
+  write_plan(p, a, out);
+  // Finished points first, so that the progress bar and its ETA count only the work left.
+  std::vector<long> todo;
+  for (std::size_t k = 0; k < p.points.size(); ++k)
+    if (cached_rows(out / "points" / (p.points[k].id + ".json"), p.hashes[k]).is_null()) todo.push_back(long(k));
+  const int reused = int(p.points.size() - todo.size());
+  if (a.exec.kind == "slurm") {
+    if (todo.empty()) return merge(p, a, out, false);
+    return submit(a, out, todo);
+  }
+  double compute_s = 0;
+  if (!todo.empty() && a.exec.jobs > 1) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+    const std::vector<long> failed = run_local_pool({"study", a.name}, out, todo, a.exec.jobs, per);
+    compute_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!failed.empty())
+      throw std::runtime_error(std::to_string(failed.size()) + " of " + std::to_string(todo.size()) + " points failed (sltwin study " + a.name +
+                               " --status " + a.out + " lists them; rerun to retry them)");
+  } else if (!todo.empty()) {
+    Progress bar("study " + p.study->name(), long(todo.size()));
+    for (long k : todo) {
+      double s = 0;
+      compute_point(p, std::size_t(k), out, a.threads, &s);
+      compute_s += s;
+      bar.add();
+    }
+  }
+  std::fprintf(stderr, "study %s: %zu points computed (%.1f s), %d reused from %s\n", p.study->name().c_str(), todo.size(), compute_s,
+               reused, (out / "points").string().c_str());
+  return merge(p, a, out, false);
 }
 
 }  // namespace sltwin::app

@@ -4,7 +4,11 @@
 #include <string>
 #include <vector>
 
+#include "executor.h"
+
 namespace sltwin::app {
+
+using StudyMode = WorkMode;
 
 struct StudyArgs {
   std::string name, config, out;
@@ -12,6 +16,11 @@ struct StudyArgs {
   bool full = false;   // the full size, where a study has one (trajectory: every capture)
   bool plots = true;   // false: data.csv and summary.json only (no matplotlib)
   int threads = 0;
+  StudyMode mode = StudyMode::run;
+  std::string dir;         // the plan directory of plan, run_point, merge, status and resubmit
+  long point = -1;         // run_point's K
+  bool allow_partial = false;
+  ExecutorOptions exec;
 };
 
 std::vector<std::string> study_names();

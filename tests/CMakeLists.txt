@@ -67,6 +67,11 @@ if(SLTWIN_WITH_SIM)
       ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/mockup ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/patterns
       ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/sweep ${CMAKE_CURRENT_BINARY_DIR}/tmp/studies/fidelity)
   set_tests_properties(study_reports_in_browser PROPERTIES LABELS integration FIXTURES_REQUIRED study_reports)
+  # Studies and datasets through a loopback Slurm cluster (needs root; skipped otherwise).
+  add_test(NAME slurm_executor
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm_check.sh $<TARGET_FILE:sltwin> ${PROJECT_SOURCE_DIR}
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/slurm)
+  set_tests_properties(slurm_executor PROPERTIES LABELS integration SKIP_RETURN_CODE 77 TIMEOUT 1500)
 endif()
 
 # The per-ISA kernel objects must export only their suffixed entry points: a weak (inline or

@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -113,6 +114,62 @@ TEST_CASE("study motion --quick: deviation grows with velocity") {
   CHECK(is_png(out / "deviation.png"));
   check_reference(s, "motion_quick_summary.json", "deviation_um_at_0", 0.05);
   check_reference(s, "motion_quick_summary.json", "deviation_um_at_8cm_s", 0.10);
+}
+
+TEST_CASE("study plan, points and merge: the same bytes as one run, a process pool too; partial merges refused") {
+  // The motion study of the case above (2 points) is the single-process reference.
+  const fs::path ref = kTmp / "motion";
+  REQUIRE(fs::exists(ref / "summary.json"));
+  const std::string cfg = kStudies + "motion.yaml";
+  // Two worker processes.
+  const fs::path pool = kTmp / "motion_pool";
+  fs::remove_all(pool);
+  const sltwin::test::Run rp = study("motion " + cfg + " --quick --jobs 2 --out " + pool.string());
+  INFO(rp.err);
+  REQUIRE(rp.code == 0);
+  for (const char* f : {"summary.json", "data.csv", "report.md", "plan.json"}) CHECK(slurp(ref / f) == slurp(pool / f));
+  // By hand: plan, status, point 1 alone, a refused merge, a partial one, point 0, the merge.
+  const fs::path dir = kTmp / "motion_plan";
+  fs::remove_all(dir);
+  REQUIRE(study("motion " + cfg + " --quick --plan " + dir.string()).code == 0);
+  CHECK(!fs::exists(dir / "summary.json"));
+  const json plan = json::parse(slurp(dir / "plan.json"));
+  REQUIRE(plan["points"].size() == 2);
+  REQUIRE(study("motion --run-point " + dir.string() + " 1").code == 0);
+  const sltwin::test::Run again = study("motion --run-point " + dir.string() + " 1");
+  CHECK(again.code == 0);
+  CHECK(again.err.find("already done") != std::string::npos);
+  const sltwin::test::Run refused = study("motion --merge " + dir.string());
+  CHECK(refused.code == 2);
+  CHECK(refused.err.find(plan["points"][0]["id"].get<std::string>()) != std::string::npos);
+  CHECK(!fs::exists(dir / "summary.json"));
+  REQUIRE(study("motion --merge " + dir.string() + " --allow-partial").code == 0);
+  CHECK(summary(dir)["partial_missing_points"] == 1);
+  CHECK(study("motion --run-point " + dir.string() + " 2").code == 2);      // not in the plan
+  CHECK(study("precision --run-point " + dir.string() + " 0").code == 2);   // another study's plan
+  CHECK(study("motion " + cfg + " --run-point " + dir.string() + " 0").code == 2);  // the plan names its config
+  REQUIRE(study("motion --run-point " + dir.string() + " 0").code == 0);
+  REQUIRE(study("motion --merge " + dir.string()).code == 0);
+  for (const char* f : {"summary.json", "data.csv", "report.md", "report.html"}) CHECK(slurp(ref / f) == slurp(dir / f));
+  // A failing point: recorded as failed, reported by --status, retried by a rerun.
+  const fs::path fdir = kTmp / "motion_fail";
+  fs::remove_all(fdir);
+  const std::string victim = plan["points"][0]["id"].get<std::string>();
+  const sltwin::test::Run failed =
+      sltwin::test::run_sltwin(kTmp, "study motion " + cfg + " --quick --out " + fdir.string(), false);  // no injection: reference
+  REQUIRE(failed.code == 0);
+  fs::remove(fdir / "points" / (victim + ".json"));
+  fs::remove(fdir / "summary.json");
+  ::setenv("SLTWIN_FAIL_POINTS", victim.c_str(), 1);
+  const sltwin::test::Run f2 = study("motion " + cfg + " --quick --out " + fdir.string());
+  ::unsetenv("SLTWIN_FAIL_POINTS");
+  CHECK(f2.code != 0);
+  CHECK(f2.err.find("on purpose") != std::string::npos);
+  CHECK(!fs::exists(fdir / "summary.json"));
+  const sltwin::test::Run st = sltwin::test::run_sltwin(kTmp, "study motion --status " + fdir.string(), false);
+  CHECK(st.err.find("1 done, 1 failed, 0 pending") != std::string::npos);
+  REQUIRE(study("motion " + cfg + " --quick --out " + fdir.string()).code == 0);
+  CHECK(slurp(ref / "summary.json") == slurp(fdir / "summary.json"));
 }
 
 TEST_CASE("study materials --quick: a Lambertian plastic tolerant at all angles, a mirror non-compliant") {

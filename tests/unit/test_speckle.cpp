@@ -195,7 +195,9 @@ TEST_CASE("rendered speckle: contrast 1/sqrt(M) after pixel integration, indepen
   m /= double(v.size());
   for (double x : v) s2 += (x - m) * (x - m);
   const double contrast = std::sqrt(s2 / double(v.size())) / m;
-  const double expect = sim::speckle_contrast_integrated(5.5e-6, kLambda, 5.6);  // 0.68
+  // From the rendered scene's own sensor and lens (0.68 for 5.5 um pixels at f/5.6).
+  const scenes::Scene scene = plane_scene("plane_on_3", 3, "render: {supersampling: 3, speckle: true}\n");
+  const double expect = sim::speckle_contrast_integrated(scene.rig.sensor.pitch_um * 1e-6, kLambda, scene.rig.f_number);
   INFO("contrast " << contrast << " expected " << expect);
   CHECK(std::abs(contrast / expect - 1) < 0.15);
   CHECK(m == Approx(1.0).margin(0.05));  // speckle redistributes, it does not add or remove light

@@ -1,0 +1,246 @@
+#include "executor.h"
+
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
+
+extern char** environ;
+
+namespace sltwin::app {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+std::string sh_quote(const std::string& v) {
+  std::string q = "'";
+  for (char c : v) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// Runs a shell command, returns its stdout and exit status.
+std::pair<std::string, int> capture(const std::string& cmd) {
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  if (!p) throw std::runtime_error("cannot run: " + cmd);
+  std::string out;
+  std::array<char, 4096> buf;
+  for (std::size_t n; (n = fread(buf.data(), 1, buf.size(), p)) > 0;) out.append(buf.data(), n);
+  const int st = pclose(p);
+  return {out, WIFEXITED(st) ? WEXITSTATUS(st) : -1};
+}
+
+std::string index_list(const std::vector<long>& indices) {
+  // Runs of consecutive indices as a-b, the rest comma-separated: 0-31 or 3,7,9-11.
+  std::string s;
+  for (std::size_t i = 0; i < indices.size();) {
+    std::size_t j = i;
+    while (j + 1 < indices.size() && indices[j + 1] == indices[j] + 1) ++j;
+    if (!s.empty()) s += ',';
+    s += std::to_string(indices[i]);
+    if (j > i) {
+      s += '-';
+      s += std::to_string(indices[j]);
+    }
+    i = j + 1;
+  }
+  return s;
+}
+}  // namespace
+
+void SlurmOptions::check() const {
+  if (cpus_per_task < 1 || cpus_per_task > 1024) throw_input("<args>", "--cpus-per-task", "must be in [1, 1024]");
+  if (max_parallel < 0) throw_input("<args>", "--max-parallel", "must be >= 0 (0: no limit)");
+  auto plain = [](const std::string& s, const char* opt) {
+    for (char c : s)
+      if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == ':' || c == '_' || c == '.'))
+        throw_input("<args>", opt, "'" + s + "' has characters sbatch does not take here");
+  };
+  plain(partition, "--partition");
+  plain(time, "--time");
+  plain(mem, "--mem");
+}
+
+void ExecutorOptions::check() const {
+  if (kind != "local" && kind != "slurm") throw_input("<args>", "--executor", "'" + kind + "' is not local or slurm");
+  if (jobs < 1 || jobs > 256) throw_input("<args>", "--jobs", "must be in [1, 256]");
+  if (kind == "slurm") slurm.check();
+}
+
+json read_plan(const fs::path& dir) {
+  const fs::path f = dir / "plan.json";
+  if (!fs::exists(f)) throw_input(f.string(), "", "no plan here (make one with --plan DIR)");
+  const json p = read_json(f);  // malformed JSON: InputError naming the file
+  if (!p.is_object() || !p.contains("points") || !p["points"].is_array()) throw_input(f.string(), "points", "not a plan");
+  for (std::size_t i = 0; i < p["points"].size(); ++i) {
+    const json& q = p["points"][i];
+    if (!q.is_object() || !q.contains("id") || !q["id"].is_string() || !q.contains("hash") || !q["hash"].is_string() ||
+        q.value("index", -1L) != long(i))
+      throw_input(f.string(), "points[" + std::to_string(i) + "]", "expected {index: " + std::to_string(i) + ", id, hash}");
+  }
+  return p;
+}
+
+PlanStatus plan_status(const fs::path& dir, const json& plan, const std::string& results) {
+  PlanStatus s;
+  for (const json& q : plan["points"]) {
+    const long k = q["index"].get<long>();
+    const fs::path f = dir / results / (q["id"].get<std::string>() + ".json");
+    std::ifstream in(f);
+    if (!in) {
+      s.pending.push_back(k);
+      continue;
+    }
+    try {
+      const json j = json::parse(in);
+      if (j.value("hash", "") != q["hash"].get<std::string>()) {
+        s.pending.push_back(k);
+      } else if (j.value("status", "") == "done") {
+        s.done.push_back(k);
+      } else if (j.value("status", "") == "failed") {
+        s.failed.push_back(k);
+        s.failed_errors.push_back(j.value("error", "(no message)"));
+      } else {
+        s.pending.push_back(k);
+      }
+    } catch (const std::exception&) {
+      s.pending.push_back(k);
+    }
+  }
+  return s;
+}
+
+json PlanStatus::to_json(const json& plan) const {
+  json failed_list = json::array();
+  for (std::size_t i = 0; i < failed.size(); ++i)
+    failed_list.push_back({{"index", failed[i]}, {"id", plan["points"][std::size_t(failed[i])]["id"]}, {"error", failed_errors[i]}});
+  json pending_ids = json::array();
+  for (long k : pending) pending_ids.push_back(plan["points"][std::size_t(k)]["id"]);
+  return {{"points", plan["points"].size()}, {"done", done.size()}, {"failed", failed.size()}, {"pending", pending.size()},
+          {"failed_points", failed_list}, {"pending_points", pending_ids}};
+}
+
+void write_failed(const fs::path& file, const std::string& id, const std::string& hash, const std::string& error) {
+  write_json(file, {{"id", id}, {"hash", hash}, {"status", "failed"}, {"error", error}});
+}
+
+bool failing_on_purpose(const std::string& id) {
+  const char* v = std::getenv("SLTWIN_FAIL_POINTS");
+  if (!v) return false;
+  std::stringstream ss(v);
+  for (std::string t; std::getline(ss, t, ',');)
+    if (t == id) return true;
+  return false;
+}
+
+std::string self_exe() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find this executable (/proc/self/exe): " + ec.message());
+  return p.string();
+}
+
+std::vector<long> run_local_pool(const std::vector<std::string>& command, const fs::path& dir, const std::vector<long>& indices, int jobs,
+                                 int threads) {
+  const std::string exe = self_exe();
+  std::map<pid_t, long> running;
+  std::vector<long> failed;
+  std::size_t next = 0;
+  auto reap = [&] {
+    int st = 0;
+    const pid_t pid = waitpid(-1, &st, 0);
+    if (pid <= 0) return;
+    const auto it = running.find(pid);
+    if (it == running.end()) return;
+    if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) failed.push_back(it->second);
+    running.erase(it);
+  };
+  while (next < indices.size() || !running.empty()) {
+    while (next < indices.size() && int(running.size()) < jobs) {
+      std::vector<std::string> args = {exe, "-q"};
+      args.insert(args.end(), command.begin(), command.end());
+      for (const std::string& a : {std::string("--run-point"), dir.string(), std::to_string(indices[next]), std::string("--threads"),
+                                   std::to_string(threads)})
+        args.push_back(a);
+      std::vector<char*> argv;
+      for (std::string& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      pid_t pid = 0;
+      if (posix_spawn(&pid, exe.c_str(), nullptr, nullptr, argv.data(), environ) != 0)
+        throw std::runtime_error("cannot start a worker process (" + exe + ")");
+      running[pid] = indices[next++];
+    }
+    if (!running.empty()) reap();
+  }
+  std::sort(failed.begin(), failed.end());
+  return failed;
+}
+
+json submit_slurm(const std::vector<std::string>& command, const fs::path& dir, const std::vector<long>& indices, const SlurmOptions& o) {
+  if (indices.empty()) throw std::invalid_argument("submit_slurm: no points");
+  const fs::path sdir = dir / "slurm";
+  fs::create_directories(sdir);
+  const std::string exe = self_exe();
+  std::string cmd = sh_quote(exe) + " -q";
+  for (const std::string& c : command) {
+    cmd += ' ';
+    cmd += sh_quote(c);
+  }
+  const std::string absdir = fs::absolute(dir).lexically_normal().string();
+  write_text_atomic(sdir / "array.sh", "#!/bin/sh\n# One point per array task (written by sltwin).\nexec " + cmd + " --run-point " + sh_quote(absdir) +
+                                          " \"$SLURM_ARRAY_TASK_ID\" --threads " + std::to_string(o.cpus_per_task) + "\n");
+  write_text_atomic(sdir / "merge.sh", "#!/bin/sh\n# The merge, once every array task succeeded (written by sltwin).\nexec " + cmd + " --merge " +
+                                          sh_quote(absdir) + "\n");
+  std::string common;
+  if (!o.partition.empty()) common += " --partition=" + o.partition;
+  if (!o.time.empty()) common += " --time=" + o.time;
+  if (!o.mem.empty()) common += " --mem=" + o.mem;
+  std::string name = "sltwin-" + command[0];
+  if (command.size() > 1 && command[0] == "study") {
+    name += '-';
+    name += command[1];
+  }
+  std::string array = index_list(indices);
+  if (o.max_parallel > 0) {
+    array += '%';
+    array += std::to_string(o.max_parallel);
+  }
+  auto sbatch = [&](const std::string& args) {
+    const auto [out, rc] = capture("sbatch --parsable" + args);
+    if (rc != 0) throw std::runtime_error("sbatch failed (exit " + std::to_string(rc) + "): " + out);
+    std::string id = out.substr(0, out.find_first_of(";\n"));
+    if (id.empty() || id.find_first_not_of("0123456789") != std::string::npos) throw std::runtime_error("sbatch gave no job id: " + out);
+    return id;
+  };
+  // A merge job of an earlier submission waits on tasks that failed: it would never run.
+  json jobs = json::array();
+  if (fs::exists(sdir / "jobs.json")) {
+    try {
+      jobs = read_json(sdir / "jobs.json");
+    } catch (const std::exception&) {
+      jobs = json::array();
+    }
+    for (const json& j : jobs)
+      if (j.contains("merge_job")) capture("scancel " + j["merge_job"].get<std::string>());
+  }
+  const std::string array_id = sbatch(common + " --job-name=" + name + " --array=" + array + " --cpus-per-task=" +
+                                      std::to_string(o.cpus_per_task) + " --output=" + sh_quote((sdir / "%A_%a.out").string()) + " " +
+                                      sh_quote((sdir / "array.sh").string()));
+  const std::string merge_id = sbatch(common + " --job-name=" + name + "-merge --dependency=afterok:" + array_id +
+                                      " --output=" + sh_quote((sdir / "merge_%j.out").string()) + " " + sh_quote((sdir / "merge.sh").string()));
+  const json rec = {{"array_job", array_id}, {"merge_job", merge_id}, {"tasks", indices.size()}, {"array", array}};
+  jobs.push_back(rec);
+  write_json(sdir / "jobs.json", jobs);
+  return rec;
+}
+
+}  // namespace sltwin::app
