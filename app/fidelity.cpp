@@ -45,7 +45,10 @@ json run_fidelity(const FidelityArgs& a) {
       if (c.contains("seed") && c["seed"].is_number_unsigned()) seed = c["seed"].get<std::uint64_t>();
     }
     const std::string name = s["study"].get<std::string>();
-    studies.push_back({{"study", name}, {"dir", fs::absolute(d).lexically_normal().string()}, {"size", size_of(s)}, {"seed", seed}});
+    std::string where = fs::absolute(d).lexically_normal().string();
+    const std::string root = fs::absolute(SLTWIN_DATA_DIR).lexically_normal().string() + "/";
+    if (where.rfind(root, 0) == 0) where = where.substr(root.size());  // inside the project: relative to it
+    studies.push_back({{"study", name}, {"dir", where}, {"size", size_of(s)}, {"seed", seed}});
     for (std::size_t i = 0; i < s["paper"].size(); ++i) {
       const json& r = s["paper"][i];
       for (const char* k : {"figure", "paper", "twin"})
@@ -58,8 +61,14 @@ json run_fidelity(const FidelityArgs& a) {
   const std::string cam = a.camera.empty() ? std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml" : a.camera;
   const calib::RigDefinition rig = calib::load_rig(cam);
   const scenes::RenderSettings rs;
+  // Inside the project, the camera definition is named relative to it (the report is committed).
+  std::string cam_name = fs::absolute(cam).lexically_normal().string();
+  const std::string root = fs::absolute(SLTWIN_DATA_DIR).lexically_normal().string() + "/";
+  if (cam_name.rfind(root, 0) == 0) cam_name = cam_name.substr(root.size());
+  std::string patterns = rig.projector.patterns_file;
+  if (patterns.rfind(root, 0) == 0) patterns = patterns.substr(root.size());
   const json calib = {
-      {"camera", fs::absolute(cam).lexically_normal().string()},
+      {"camera", cam_name},
       {"baseline_m", rig.baseline_m},
       {"convergence_m", rig.convergence_m},
       {"pixel_pitch_um", rig.sensor.pitch_um},
@@ -69,7 +78,7 @@ json run_fidelity(const FidelityArgs& a) {
       {"dark_current_e_per_s", rig.sensor.dark_current_e_per_s},
       {"projector_efficiency", rig.projector.efficiency},
       {"lens_transmission", rig.transmission},
-      {"patterns", rig.projector.patterns_file},
+      {"patterns", patterns},
       {"speckle_cell_um", rs.speckle_cell_um},
       {"speckle_height_range_um", rs.speckle_height_range_um}};
   const json out_json = {{"version", SLTWIN_PROJECT_VERSION}, {"studies", studies}, {"rows", rows}, {"twin_calibration", calib}};

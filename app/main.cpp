@@ -139,6 +139,7 @@ std::string fmt(double v, int prec = 4) {
 
 }  // namespace
 
+#ifdef SLTWIN_HAVE_SIM
 // The plan/point/merge options shared by `study` and `dataset` (docs/cluster.md).
 struct WorkFlags {
   std::string plan, merge, status, resubmit;
@@ -170,6 +171,7 @@ struct WorkFlags {
     return app::WorkMode::run;
   }
 };
+#endif
 
 int main(int argc, char** argv) {
   // Keep freed buffers in the heap instead of returning them to the kernel: the pipeline

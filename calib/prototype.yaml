@@ -40,7 +40,7 @@ sensor:
   # "< 100 um" (Fig. 3) and "0.1 mm" (Table III). `study sweep` over sensor.pitch_um with the
   # precision study (5 repeats at 0.6 m): 5.5 um -> 115 um, 6.0 -> 102.5, 6.5 -> 91.8,
   # 7.0 -> 83.6, 7.4 -> 78.6 um. 6.5 um meets the bound with 8 % to spare; the other paper
-  # figures are predicted with it, untuned (results/fidelity/). docs/fidelity.md.
+  # figures are predicted with it, untuned (results/fidelity/, docs/fidelity.md).
   pitch_um: 6.5
   qe: 0.30                        # at 810 nm (dagger)
   full_well_e: 13500              # (dagger)
