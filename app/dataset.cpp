@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -300,7 +301,11 @@ struct PreparedDataset {
   long count = 0;
 };
 
-PreparedDataset prepare(const DatasetArgs& a, long only = -1) {
+PreparedDataset prepare(const DatasetArgs& args, long only = -1) {
+  // The config by its absolute path: paths derived from it are part of each sample's hash, so a
+  // worker reloading the plan's (absolute) config must see the same ones.
+  DatasetArgs a = args;
+  if (!a.config.empty()) a.config = fs::absolute(a.config).lexically_normal().string();
   if (a.config.empty()) throw_input("<args>", "CONFIG", "a dataset config is required");
   if (a.count < 1 || a.count > kMaxCount)
     throw_input("<args>", "--count", "must be in [1, " + std::to_string(kMaxCount) + "] samples");
@@ -414,10 +419,15 @@ void check_same_plan(const PreparedDataset& p, const json& plan, const fs::path&
 
 json submit(const fs::path& dir, const std::vector<long>& todo, const DatasetArgs& a) {
   const json jobs = submit_slurm({"dataset"}, dir, todo, a.exec.slurm);
-  std::fprintf(stderr, "dataset: submitted array job %s (%zu tasks: %s) and merge job %s (after it succeeds); "
+  std::string ids;
+  for (const json& id : jobs["array_jobs"]) {
+    if (!ids.empty()) ids += ", ";
+    ids += id.get<std::string>();
+  }
+  std::fprintf(stderr, "dataset: submitted array job %s (%zu tasks: samples %s) and merge job %s (after it succeeds); "
                "progress: sltwin dataset --status %s\n",
-               jobs["array_job"].get<std::string>().c_str(), todo.size(), jobs["array"].get<std::string>().c_str(),
-               jobs["merge_job"].get<std::string>().c_str(), dir.string().c_str());
+               ids.c_str(), todo.size(), jobs["points"].get<std::string>().c_str(), jobs["merge_job"].get<std::string>().c_str(),
+               dir.string().c_str());
   return jobs;
 }
 
@@ -468,7 +478,15 @@ json run_dataset(const DatasetArgs& a) {
     case WorkMode::status: {
       const json plan = read_plan(a.dir);
       planned_args(a, plan, a.dir);
-      const json st = plan_status(a.dir, plan, "samples").to_json(plan);
+      PlanStatus ps = plan_status(a.dir, plan, "samples");
+      // A record whose stack went missing is not done (the merge refuses it, a resubmit renders it).
+      std::vector<long> done;
+      for (long k : ps.done)
+        (fs::exists(fs::path(a.dir) / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json") ? done : ps.pending)
+            .push_back(k);
+      ps.done = done;
+      std::sort(ps.pending.begin(), ps.pending.end());
+      const json st = ps.to_json(plan);
       std::fprintf(stderr, "dataset: %zu samples: %zu done, %zu failed, %zu pending\n", st["points"].get<std::size_t>(),
                    st["done"].get<std::size_t>(), st["failed"].get<std::size_t>(), st["pending"].get<std::size_t>());
       for (const json& f : st["failed_points"])
@@ -484,7 +502,8 @@ json run_dataset(const DatasetArgs& a) {
         return {{"resubmitted", 0}};
       }
       if (a.exec.kind == "slurm") return submit(a.dir, todo, b);
-      const std::vector<long> failed = run_local_pool({"dataset"}, a.dir, todo, a.exec.jobs, a.threads);
+      const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+      const std::vector<long> failed = run_local_pool({"dataset"}, a.dir, todo, a.exec.jobs, per);
       if (!failed.empty()) throw std::runtime_error(std::to_string(failed.size()) + " samples failed again (sltwin dataset --status " + a.dir + ")");
       return merge(prepare(b), a.dir);
     }

@@ -4,7 +4,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -28,15 +30,30 @@ std::string sh_quote(const std::string& v) {
   return q + "'";
 }
 
-// Runs a shell command, returns its stdout and exit status.
-std::pair<std::string, int> capture(const std::string& cmd) {
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) throw std::runtime_error("cannot run: " + cmd);
-  std::string out;
+// Runs a shell command: its stdout, its stderr and its exit status.
+struct Captured {
+  std::string out, err;
+  int rc = -1;
+};
+Captured capture(const std::string& cmd) {
+  char errf[] = "/tmp/sltwin-cmd-XXXXXX";
+  const int fd = mkstemp(errf);
+  if (fd < 0) throw std::runtime_error("cannot make a temporary file for: " + cmd);
+  close(fd);
+  Captured c;
+  FILE* p = popen((cmd + " 2>" + sh_quote(errf)).c_str(), "r");
+  if (!p) {
+    std::remove(errf);
+    throw std::runtime_error("cannot run: " + cmd);
+  }
   std::array<char, 4096> buf;
-  for (std::size_t n; (n = fread(buf.data(), 1, buf.size(), p)) > 0;) out.append(buf.data(), n);
+  for (std::size_t n; (n = fread(buf.data(), 1, buf.size(), p)) > 0;) c.out.append(buf.data(), n);
   const int st = pclose(p);
-  return {out, WIFEXITED(st) ? WEXITSTATUS(st) : -1};
+  c.rc = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  std::ifstream in(errf);
+  c.err.assign(std::istreambuf_iterator<char>(in), {});
+  std::remove(errf);
+  return c;
 }
 
 std::string index_list(const std::vector<long>& indices) {
@@ -175,8 +192,10 @@ std::vector<long> run_local_pool(const std::vector<std::string>& command, const 
       for (std::string& a : args) argv.push_back(a.data());
       argv.push_back(nullptr);
       pid_t pid = 0;
-      if (posix_spawn(&pid, exe.c_str(), nullptr, nullptr, argv.data(), environ) != 0)
+      if (posix_spawn(&pid, exe.c_str(), nullptr, nullptr, argv.data(), environ) != 0) {
+        while (!running.empty()) reap();  // the workers already started finish first
         throw std::runtime_error("cannot start a worker process (" + exe + ")");
+      }
       running[pid] = indices[next++];
     }
     if (!running.empty()) reap();
@@ -196,8 +215,13 @@ json submit_slurm(const std::vector<std::string>& command, const fs::path& dir, 
     cmd += sh_quote(c);
   }
   const std::string absdir = fs::absolute(dir).lexically_normal().string();
-  write_text_atomic(sdir / "array.sh", "#!/bin/sh\n# One point per array task (written by sltwin).\nexec " + cmd + " --run-point " + sh_quote(absdir) +
-                                          " \"$SLURM_ARRAY_TASK_ID\" --threads " + std::to_string(o.cpus_per_task) + "\n");
+  // A task's point is line SLURM_ARRAY_TASK_ID + 1 of the task list given as $1, so the
+  // array ids stay below Slurm's MaxArraySize (1001 by default) whatever the plan's size.
+  write_text_atomic(sdir / "array.sh", "#!/bin/sh\n# One point per array task (written by sltwin); $1: the task list.\n"
+                                       "K=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" \"$1\")\n"
+                                       "[ -n \"$K\" ] || { echo \"no point for task $SLURM_ARRAY_TASK_ID in $1\" >&2; exit 1; }\n"
+                                       "exec " + cmd + " --run-point " + sh_quote(absdir) + " \"$K\" --threads " +
+                                       std::to_string(o.cpus_per_task) + "\n");
   write_text_atomic(sdir / "merge.sh", "#!/bin/sh\n# The merge, once every array task succeeded (written by sltwin).\nexec " + cmd + " --merge " +
                                           sh_quote(absdir) + "\n");
   std::string common;
@@ -209,19 +233,18 @@ json submit_slurm(const std::vector<std::string>& command, const fs::path& dir, 
     name += '-';
     name += command[1];
   }
-  std::string array = index_list(indices);
-  if (o.max_parallel > 0) {
-    array += '%';
-    array += std::to_string(o.max_parallel);
-  }
   auto sbatch = [&](const std::string& args) {
-    const auto [out, rc] = capture("sbatch --parsable" + args);
-    if (rc != 0) throw std::runtime_error("sbatch failed (exit " + std::to_string(rc) + "): " + out);
-    std::string id = out.substr(0, out.find_first_of(";\n"));
-    if (id.empty() || id.find_first_not_of("0123456789") != std::string::npos) throw std::runtime_error("sbatch gave no job id: " + out);
+    const Captured c = capture("sbatch --parsable" + args);
+    if (c.rc != 0) throw std::runtime_error("sbatch failed (exit " + std::to_string(c.rc) + "): " + c.err + c.out);
+    // The id is stdout's last line ("123" or "123;cluster"); warnings go to stderr.
+    std::string last;
+    std::istringstream lines(c.out);
+    for (std::string l; std::getline(lines, l);)
+      if (!l.empty()) last = l;
+    const std::string id = last.substr(0, last.find(';'));
+    if (id.empty() || id.find_first_not_of("0123456789") != std::string::npos) throw std::runtime_error("sbatch gave no job id: " + c.out + c.err);
     return id;
   };
-  // A merge job of an earlier submission waits on tasks that failed: it would never run.
   json jobs = json::array();
   if (fs::exists(sdir / "jobs.json")) {
     try {
@@ -229,15 +252,35 @@ json submit_slurm(const std::vector<std::string>& command, const fs::path& dir, 
     } catch (const std::exception&) {
       jobs = json::array();
     }
-    for (const json& j : jobs)
-      if (j.contains("merge_job")) capture("scancel " + j["merge_job"].get<std::string>());
   }
-  const std::string array_id = sbatch(common + " --job-name=" + name + " --array=" + array + " --cpus-per-task=" +
-                                      std::to_string(o.cpus_per_task) + " --output=" + sh_quote((sdir / "%A_%a.out").string()) + " " +
-                                      sh_quote((sdir / "array.sh").string()));
-  const std::string merge_id = sbatch(common + " --job-name=" + name + "-merge --dependency=afterok:" + array_id +
+  // Arrays of at most 1000 tasks, each with its task list.
+  constexpr std::size_t kChunk = 1000;
+  json array_ids = json::array();
+  std::string dependency = "afterok";
+  for (std::size_t at = 0, part = 0; at < indices.size(); at += kChunk, ++part) {
+    const std::size_t n = std::min(kChunk, indices.size() - at);
+    std::string list;
+    for (std::size_t i = 0; i < n; ++i) list += std::to_string(indices[at + i]) + "\n";
+    const fs::path tasks = sdir / ("tasks_" + std::to_string(jobs.size()) + "_" + std::to_string(part) + ".txt");
+    write_text_atomic(tasks, list);
+    std::string range = "0-" + std::to_string(n - 1);
+    if (o.max_parallel > 0) {
+      range += '%';
+      range += std::to_string(o.max_parallel);
+    }
+    const std::string id = sbatch(common + " --job-name=" + name + " --array=" + range + " --cpus-per-task=" + std::to_string(o.cpus_per_task) +
+                                  " --output=" + sh_quote((sdir / "%A_%a.out").string()) + " " + sh_quote((sdir / "array.sh").string()) + " " +
+                                  sh_quote(tasks.string()));
+    array_ids.push_back(id);
+    dependency += ":" + id;
+  }
+  const std::string merge_id = sbatch(common + " --job-name=" + name + "-merge --dependency=" + dependency +
                                       " --output=" + sh_quote((sdir / "merge_%j.out").string()) + " " + sh_quote((sdir / "merge.sh").string()));
-  const json rec = {{"array_job", array_id}, {"merge_job", merge_id}, {"tasks", indices.size()}, {"array", array}};
+  // Only now, with the new merge queued: an earlier merge job waits on tasks that failed and
+  // would never run.
+  for (const json& j : jobs)
+    if (j.contains("merge_job")) capture("scancel " + sh_quote(j["merge_job"].get<std::string>()));
+  const json rec = {{"array_jobs", array_ids}, {"merge_job", merge_id}, {"tasks", indices.size()}, {"points", index_list(indices)}};
   jobs.push_back(rec);
   write_json(sdir / "jobs.json", jobs);
   return rec;

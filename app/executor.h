@@ -54,10 +54,12 @@ std::string self_exe();
 std::vector<long> run_local_pool(const std::vector<std::string>& command, const std::filesystem::path& dir,
                                  const std::vector<long>& indices, int jobs, int threads);
 
-// Submits one `sbatch --array=LIST%P` job running `COMMAND... --run-point DIR $SLURM_ARRAY_TASK_ID`
-// and a merge job `COMMAND... --merge DIR` with --dependency=afterok on it (the earlier merge
-// job of DIR, if still queued, is cancelled). Scripts and logs go to DIR/slurm/; the job ids
-// are appended to DIR/slurm/jobs.json and returned ({"array_job", "merge_job", "tasks"}).
+// Submits `sbatch --array=0-(n-1)%P` jobs (at most 1000 tasks each, so the task ids stay below
+// Slurm's default MaxArraySize) whose task i runs `COMMAND... --run-point DIR K` for the i-th
+// index K of its task list, and a merge job `COMMAND... --merge DIR` with --dependency=afterok
+// on all of them; once it is queued, the earlier merge jobs of DIR are cancelled. Scripts, task
+// lists and logs go to DIR/slurm/; the ids are appended to DIR/slurm/jobs.json and returned
+// ({"array_jobs", "merge_job", "tasks", "points"}).
 nlohmann::json submit_slurm(const std::vector<std::string>& command, const std::filesystem::path& dir,
                             const std::vector<long>& indices, const SlurmOptions& o);
 

@@ -45,7 +45,9 @@ json run_fidelity(const FidelityArgs& a) {
       if (c.contains("seed") && c["seed"].is_number_unsigned()) seed = c["seed"].get<std::uint64_t>();
     }
     const std::string name = s["study"].get<std::string>();
-    std::string where = fs::absolute(d).lexically_normal().string();
+    fs::path dir_path = fs::absolute(d).lexically_normal();
+    if (!dir_path.has_filename()) dir_path = dir_path.parent_path();  // "results/precision/"
+    std::string where = dir_path.string();
     const std::string root = fs::absolute(SLTWIN_DATA_DIR).lexically_normal().string() + "/";
     if (where.rfind(root, 0) == 0) where = where.substr(root.size());  // inside the project: relative to it
     studies.push_back({{"study", name}, {"dir", where}, {"size", size_of(s)}, {"seed", seed}});

@@ -576,7 +576,11 @@ struct Prepared {
 };
 
 // only >= 0: hash that point alone (a worker computing one point of a large plan).
-Prepared prepare(const StudyArgs& a, long only = -1) {
+Prepared prepare(const StudyArgs& args, long only = -1) {
+  // The config by its absolute path: the scene paths derived from it are part of each point's
+  // hash, so a worker reloading the plan's (absolute) config must see the same ones.
+  StudyArgs a = args;
+  if (!a.config.empty()) a.config = fs::absolute(a.config).lexically_normal().string();
   Prepared p;
   p.study = make_study(a.name);
   if (!p.study) {
@@ -649,8 +653,8 @@ void write_plan(const Prepared& p, const StudyArgs& a, const fs::path& out) {
   json pts = json::array();
   for (std::size_t k = 0; k < p.points.size(); ++k) pts.push_back({{"index", k}, {"id", p.points[k].id}, {"hash", p.hashes[k]}});
   write_json(out / "plan.json", {{"kind", "study"}, {"study", p.study->name()}, {"config", fs::absolute(a.config).string()},
-                                 {"quick", a.quick}, {"full", a.full}, {"version", SLTWIN_PROJECT_VERSION}, {"build", SLTWIN_BUILD_ID},
-                                 {"points", pts}});
+                                 {"quick", a.quick}, {"full", a.full}, {"plots", a.plots}, {"version", SLTWIN_PROJECT_VERSION},
+                                 {"build", SLTWIN_BUILD_ID}, {"points", pts}});
 }
 
 // Computes point k and writes its result file, "done" or (rethrowing) "failed".
@@ -737,6 +741,7 @@ StudyArgs planned_args(const StudyArgs& a, const json& plan, const fs::path& dir
   b.config = plan.value("config", "");
   b.quick = plan.value("quick", false);
   b.full = plan.value("full", false);
+  b.plots = a.plots && plan.value("plots", true);  // a plan made with --no-plots merges without them
   return b;
 }
 
@@ -763,9 +768,14 @@ std::vector<long> not_done(const fs::path& dir, const json& plan) {
 
 json submit(const StudyArgs& a, const fs::path& dir, const std::vector<long>& indices) {
   const json jobs = submit_slurm({"study", a.name}, dir, indices, a.exec.slurm);
-  std::fprintf(stderr, "study %s: submitted array job %s (%zu tasks: %s) and merge job %s (after it succeeds); "
+  std::string ids;
+  for (const json& id : jobs["array_jobs"]) {
+    if (!ids.empty()) ids += ", ";
+    ids += id.get<std::string>();
+  }
+  std::fprintf(stderr, "study %s: submitted array job %s (%zu tasks: points %s) and merge job %s (after it succeeds); "
                "progress: sltwin study %s --status %s\n",
-               a.name.c_str(), jobs["array_job"].get<std::string>().c_str(), indices.size(), jobs["array"].get<std::string>().c_str(),
+               a.name.c_str(), ids.c_str(), indices.size(), jobs["points"].get<std::string>().c_str(),
                jobs["merge_job"].get<std::string>().c_str(), a.name.c_str(), dir.string().c_str());
   return jobs;
 }
@@ -826,7 +836,8 @@ json run_study(const StudyArgs& a) {
         return {{"resubmitted", 0}};
       }
       if (a.exec.kind == "slurm") return submit(b, a.dir, todo);
-      const std::vector<long> failed = run_local_pool({"study", a.name}, a.dir, todo, a.exec.jobs, a.threads);
+      const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+      const std::vector<long> failed = run_local_pool({"study", a.name}, a.dir, todo, a.exec.jobs, per);
       if (!failed.empty()) throw std::runtime_error(std::to_string(failed.size()) + " points failed again (sltwin study " + a.name + " --status " + a.dir + ")");
       const Prepared p = prepare(b);
       return merge(p, b, a.dir, false);

@@ -9,9 +9,12 @@ set -euo pipefail
 exe="$1"; src="$2"; work="$3"
 if [ "$(id -u)" != 0 ]; then echo "slurm_check: skipped: the loopback cluster needs root" >&2; exit 77; fi
 rm -rf "$work"; mkdir -p "$work"
-cluster="$work/cluster"
+# The cluster's state under /tmp: munged needs o+x on every directory above its socket, which
+# the build tree may not have.
+cluster=$(mktemp -d /tmp/sltwin-slurm-check.XXXXXX)
+chmod 755 "$cluster"
 fail() { echo "slurm_check: FAILED: $*" >&2; exit 1; }
-stop_cluster() { "$src/scripts/slurm-loopback" stop "$cluster" >/dev/null 2>&1 || true; }
+stop_cluster() { "$src/scripts/slurm-loopback" stop "$cluster" >/dev/null 2>&1 || true; rm -rf "$cluster"; }
 trap stop_cluster EXIT
 eval "$("$src/scripts/slurm-loopback" start "$cluster")"
 export SLURM_CONF
@@ -84,7 +87,10 @@ echo "slurm_check: dataset of 16, manifest identical" >&2
 
 # 4. Stop: nothing of the cluster left running.
 pids=""
-for d in slurmd slurmctld munged; do [ -f "$cluster/$d.pid" ] && pids="$pids $(cat "$cluster/$d.pid")"; done
+for d in slurmd slurmctld munged; do
+  [ -f "$cluster/$d.pid" ] || fail "no PID file for $d"
+  pids="$pids $(cat "$cluster/$d.pid")"
+done
 stop_cluster
 trap - EXIT
 for p in $pids; do kill -0 "$p" 2>/dev/null && fail "process $p is still running after the stop"; done

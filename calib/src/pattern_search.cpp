@@ -29,8 +29,8 @@ void lobes(const float* rho, int n, double step, PatternSet& s) {
   int j = 1;
   while (j < n && rho[j] > 0 && rho[j] <= rho[j - 1]) ++j;
   s.main_lobe_half_width_px = j * step;
-  if (j >= n) {  // falls through the whole window: no unique code at all
-    s.side_lobe = 1;
+  if (j >= n) {  // falls through the whole window: no unique code at all, the worst score
+    s.side_lobe = rho[0];  // the main lobe's height, in the caller's units (1, or K unnormalised)
     s.side_lobe_at_px = (n - 1) * step;
     return;
   }

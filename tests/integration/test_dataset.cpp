@@ -104,6 +104,20 @@ TEST_CASE("dataset: samples with truth, the same bytes for 1 and 2 threads, resu
   CHECK(slurp(a / "samples" / "000002" / "left" / "003.png") == frame);
   CHECK(slurp(a / "manifest.jsonl") == slurp(b / "manifest.jsonl"));
 
+  // Worker processes, with the config named by a relative path (the plan records it absolute;
+  // every worker must find the same samples): the same manifest.
+  const fs::path pool = kTmp / "pool";
+  fs::remove_all(pool);
+  const std::string rel = fs::relative(kConfig, fs::current_path()).string();
+  const sltwin::test::Run rp = dataset(rel + " --quick --count " + std::to_string(n) + " --jobs 2 --out " + pool.string());
+  INFO(rp.err);
+  REQUIRE(rp.code == 0);
+  CHECK(slurp(pool / "manifest.jsonl") == slurp(b / "manifest.jsonl"));
+  // --status from the sample files; a sample whose stack is gone is pending, not done.
+  fs::remove_all(pool / "samples" / "000001");
+  const sltwin::test::Run st = sltwin::test::run_sltwin(kTmp, "dataset --status " + pool.string(), false);
+  CHECK(st.err.find(std::to_string(n - 1) + " done, 0 failed, 1 pending") != std::string::npos);
+
   // Growing the count keeps the first samples: sample k depends on k alone.
   const sltwin::test::Run more = dataset(kConfig + " --quick --count " + std::to_string(n + 1) + " --out " + a.string());
   REQUIRE(more.code == 0);
