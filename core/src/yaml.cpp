@@ -1,6 +1,8 @@
 #include "sltwin/core/yaml.h"
 
+#include <cmath>
 #include <cstdint>
+#include <type_traits>
 #include <fstream>
 #include <sstream>
 
@@ -56,11 +58,20 @@ T YamlReader::get(const std::string& key) const {
   const YAML::Node n = node_[key];
   if (!n) fail(key, "required field is missing");
   used_->insert(key);
+  T v;
   try {
-    return n.as<T>();
+    v = n.as<T>();
   } catch (const YAML::Exception&) {
     fail(key, "has the wrong type");
   }
+  // No quantity of a scene, camera, material or config is NaN or infinite (.nan, .inf).
+  if constexpr (std::is_same_v<T, double>) {
+    if (!std::isfinite(v)) fail(key, "must be a finite number");
+  } else if constexpr (std::is_same_v<T, std::vector<double>>) {
+    for (double x : v)
+      if (!std::isfinite(x)) fail(key, "must hold finite numbers");
+  }
+  return v;
 }
 
 template double YamlReader::get<double>(const std::string&) const;

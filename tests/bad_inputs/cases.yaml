@@ -1,0 +1,214 @@
+# The bad-input corpus: tests/bad_inputs/README.md. {data} is the project root.
+# ---------------------------------------------------------------- scene YAML
+- name: scene_syntax
+  files: {scene.yaml: "seed: 1\nrig: {camera: [unclosed\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [malformed YAML]
+- name: scene_unknown_key
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\nobjectz: []\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [objectz]
+- name: scene_no_objects
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [objects]
+- name: scene_seed_type
+  files: {scene.yaml: "seed: many\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [seed]
+- name: scene_camera_missing
+  files: {scene.yaml: "seed: 1\nrig: {camera: nowhere.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [rig.camera, nowhere.yaml]
+- name: scene_object_type
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: torus, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [type, torus]
+- name: scene_negative_size
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [-1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [size]
+- name: scene_nan_position
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], pose: {position: [0, .nan, 1]}, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [position]
+- name: scene_inf_radius
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: s, type: sphere, radius: .inf, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [radius]
+- name: scene_unknown_material
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: unobtainium}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [unobtainium]
+- name: scene_duplicate_names
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}, {name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [name]
+- name: scene_supersampling
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nrender: {supersampling: 99}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [supersampling]
+- name: scene_interreflection_depth
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nrender: {interreflection_depth: 50}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [interreflection_depth]
+- name: scene_sun_zero_direction
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nsun: {direction_to_sun: [0, 0, 0]}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [direction_to_sun]
+- name: scene_sun_spectrum
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nsun: {direction_to_sun: [0, 0, -1], spectrum: AM2}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [spectrum]
+- name: scene_working_range
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nworking_range_m: [1.5, 0.45]\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [working_range_m]
+- name: scene_sensor_key
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nsensor: {read_noize_e: 3}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [read_noize_e]
+- name: scene_camera_override_bad
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml, camera_overrides: {geometry: {baseline_m: 0}}}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [rig.camera_overrides.geometry.baseline_m]
+- name: scene_mesh_missing
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: nowhere.gltf, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [file, nowhere.gltf]
+- name: scene_waypoints_time
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {waypoints: [{t: 1, position: [0, 0, 1]}, {t: 0, position: [0, 0, 2]}]}}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [waypoints]
+- name: scene_motion_key
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {velocity_km_h: [0, 0, 1]}}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [velocity_km_h]
+- name: scene_empty_file
+  files: {scene.yaml: ""}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [empty]
+# ---------------------------------------------------------------- material YAML
+- name: material_unknown_model
+  files: {materials/strange.yaml: "model: velvet\n", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: strange}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: strange.yaml
+  expect: [model]
+- name: material_albedo_range
+  files: {materials/bright.yaml: "model: lambertian\nalbedo: 1.7\n", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: bright}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: bright.yaml
+  expect: [albedo]
+- name: material_syntax
+  files: {materials/broken.yaml: "model: [lambertian\n", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: broken}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: broken.yaml
+  expect: [malformed YAML]
+# ---------------------------------------------------------------- pattern files
+- name: patterns_tilt_too_large
+  files: {p.json: "{\"frames\": [{\"tilt_mrad\": 9, \"phase_deg\": 0}, {\"tilt_mrad\": 6, \"phase_deg\": 120}, {\"tilt_mrad\": 6, \"phase_deg\": 240}]}", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nprojector: {patterns: p.json}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: p.json
+  expect: [tilt_mrad]
+- name: patterns_too_few
+  files: {p.json: "{\"frames\": [{\"tilt_mrad\": 6, \"phase_deg\": 0}]}", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nprojector: {patterns: p.json}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: p.json
+  expect: [frames]
+- name: patterns_not_json
+  files: {p.json: "frames: yes", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nprojector: {patterns: p.json}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: p.json
+  expect: [JSON]
+- name: patterns_unknown_key
+  files: {p.json: "{\"frames\": [{\"tilt_mrad\": 6, \"phase_deg\": 0, \"piston\": 1}, {\"tilt_mrad\": 6, \"phase_deg\": 120}, {\"tilt_mrad\": 6, \"phase_deg\": 240}]}", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nprojector: {patterns: p.json}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: p.json
+  expect: [piston]
+# ---------------------------------------------------------------- glTF
+- name: gltf_truncated
+  files: {m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"meshes\": [", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [glTF]
+- name: gltf_missing_buffer
+  files: {m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\"}], \"bufferViews\": [{\"buffer\": 0, \"byteLength\": 36}], \"buffers\": [{\"byteLength\": 36, \"uri\": \"gone.bin\"}]}", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [glTF]
+- name: gltf_no_triangles
+  files: {m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}, \"mode\": 0}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\"}], \"bufferViews\": [{\"buffer\": 0, \"byteLength\": 36}], \"buffers\": [{\"byteLength\": 36, \"uri\": \"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [triangle]
+- name: gltf_index_out_of_range
+  files: {m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}, \"indices\": 1}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\"}, {\"bufferView\": 1, \"componentType\": 5125, \"count\": 3, \"type\": \"SCALAR\"}], \"bufferViews\": [{\"buffer\": 0, \"byteLength\": 36}, {\"buffer\": 0, \"byteOffset\": 36, \"byteLength\": 12}], \"buffers\": [{\"byteLength\": 48, \"uri\": \"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAAAAAAAAEAAAD/////\"}]}", scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [index]
+# ---------------------------------------------------------------- calibration YAML
+- name: calib_not_yaml
+  files: {calib.yaml: "%YAML:1.0\n---\nK1: [broken\n"}
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+- name: calib_missing_K1
+  files: {calib.yaml: "%YAML:1.0\n---\nimage_size: [500, 500]\n"}
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [K1]
+# ---------------------------------------------------------------- Stack directories
+- name: stack_missing_frame
+  stack: true
+  remove: [stack/left/003.png]
+  command: reconstruct {dir}/stack --out {out}
+  names: "003.png"
+- name: stack_corrupt_png
+  stack: true
+  overwrite: {stack/right/002.png: "not a png"}
+  command: reconstruct {dir}/stack --out {out}
+  names: "002.png"
+- name: stack_no_stack_json
+  stack: true
+  remove: [stack/stack.json]
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+- name: stack_json_malformed
+  stack: true
+  overwrite: {stack/stack.json: "{\"format\": \"sltwin-stack\", "}
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+- name: stack_json_frame_count
+  stack: true
+  remove: [stack/left/014.png, stack/right/014.png]
+  command: reconstruct {dir}/stack --out {out}
+  names: "014.png"
+- name: stack_missing_dir
+  command: reconstruct {dir}/nowhere --out {out}
+  names: nowhere
+# ---------------------------------------------------------------- study, dataset and CLI
+- name: study_unknown_key
+  files: {c.yaml: "repeatz: 3\n"}
+  command: study precision {dir}/c.yaml --quick --out {out}
+  expect: [repeatz]
+- name: study_sweep_metric
+  files: {c.yaml: "study: precision\nkeys: [{key: sensor.read_noise_e, values: [5]}]\nmetrics: [sigma_mm]\n"}
+  command: study sweep {dir}/c.yaml --quick --out {out}
+  expect: [sigma_mm]
+- name: dataset_unknown_key
+  files: {c.yaml: "models: [{type: box, size: [0.1, 0.1, 0.1]}]\nobjectz: [1, 2]\n"}
+  command: dataset {dir}/c.yaml --count 2 --out {out}
+  expect: [objectz]
+- name: dataset_count_absurd
+  files: {c.yaml: "models: [{type: box, size: [0.1, 0.1, 0.1]}]\n"}
+  command: dataset {dir}/c.yaml --count 10000000 --out {out}
+  names: "--count"
+- name: cli_run_point_not_index
+  command: study precision --run-point {dir} x1
+  names: "--run-point"
+- name: cli_plan_missing
+  command: study precision --merge {dir}/noplan
+  names: plan.json
+- name: cli_unknown_option
+  files: {scene.yaml: "seed: 1\n"}
+  command: render {dir}/scene.yaml --out {out} --frobnicate 3
+  names: frobnicate
