@@ -419,11 +419,7 @@ void check_same_plan(const PreparedDataset& p, const json& plan, const fs::path&
 
 json submit(const fs::path& dir, const std::vector<long>& todo, const DatasetArgs& a) {
   const json jobs = submit_slurm({"dataset"}, dir, todo, a.exec.slurm);
-  std::string ids;
-  for (const json& id : jobs["array_jobs"]) {
-    if (!ids.empty()) ids += ", ";
-    ids += id.get<std::string>();
-  }
+  const std::string ids = array_job_ids(jobs);
   std::fprintf(stderr, "dataset: submitted array job %s (%zu tasks: samples %s) and merge job %s (after it succeeds); "
                "progress: sltwin dataset --status %s\n",
                ids.c_str(), todo.size(), jobs["points"].get<std::string>().c_str(), jobs["merge_job"].get<std::string>().c_str(),
@@ -431,15 +427,19 @@ json submit(const fs::path& dir, const std::vector<long>& todo, const DatasetArg
   return jobs;
 }
 
-std::vector<long> not_done(const fs::path& dir, const json& plan) {
-  const PlanStatus st = plan_status(dir, plan, "samples");
-  std::vector<long> v = st.failed;
-  v.insert(v.end(), st.pending.begin(), st.pending.end());
-  for (long k : st.done)  // a record whose stack went missing
-    if (!fs::exists(dir / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json")) v.push_back(k);
-  std::sort(v.begin(), v.end());
-  return v;
+// The plan's status; a record whose stack went missing is pending, not done (the merge refuses
+// it, a resubmit renders it).
+PlanStatus dataset_status(const fs::path& dir, const json& plan) {
+  PlanStatus ps = plan_status(dir, plan, "samples");
+  std::vector<long> done;
+  for (long k : ps.done)
+    (fs::exists(dir / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json") ? done : ps.pending).push_back(k);
+  ps.done = done;
+  std::sort(ps.pending.begin(), ps.pending.end());
+  return ps;
 }
+
+std::vector<long> not_done(const fs::path& dir, const json& plan) { return dataset_status(dir, plan).not_done(); }
 
 }  // namespace
 
@@ -478,15 +478,7 @@ json run_dataset(const DatasetArgs& a) {
     case WorkMode::status: {
       const json plan = read_plan(a.dir);
       planned_args(a, plan, a.dir);
-      PlanStatus ps = plan_status(a.dir, plan, "samples");
-      // A record whose stack went missing is not done (the merge refuses it, a resubmit renders it).
-      std::vector<long> done;
-      for (long k : ps.done)
-        (fs::exists(fs::path(a.dir) / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json") ? done : ps.pending)
-            .push_back(k);
-      ps.done = done;
-      std::sort(ps.pending.begin(), ps.pending.end());
-      const json st = ps.to_json(plan);
+      const json st = dataset_status(a.dir, plan).to_json(plan);
       std::fprintf(stderr, "dataset: %zu samples: %zu done, %zu failed, %zu pending\n", st["points"].get<std::size_t>(),
                    st["done"].get<std::size_t>(), st["failed"].get<std::size_t>(), st["pending"].get<std::size_t>());
       for (const json& f : st["failed_points"])
@@ -502,7 +494,7 @@ json run_dataset(const DatasetArgs& a) {
         return {{"resubmitted", 0}};
       }
       if (a.exec.kind == "slurm") return submit(a.dir, todo, b);
-      const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+      const int per = threads_per_worker(a.threads, a.exec.jobs);
       const std::vector<long> failed = run_local_pool({"dataset"}, a.dir, todo, a.exec.jobs, per);
       if (!failed.empty()) throw std::runtime_error(std::to_string(failed.size()) + " samples failed again (sltwin dataset --status " + a.dir + ")");
       return merge(prepare(b), a.dir);
@@ -524,7 +516,7 @@ json run_dataset(const DatasetArgs& a) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   if (!todo.empty() && a.exec.jobs > 1) {
-    const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+    const int per = threads_per_worker(a.threads, a.exec.jobs);
     const std::vector<long> failed = run_local_pool({"dataset"}, out, todo, a.exec.jobs, per);
     if (!failed.empty())
       throw std::runtime_error(std::to_string(failed.size()) + " samples failed (sltwin dataset --status " + a.out + " lists them; rerun to retry)");

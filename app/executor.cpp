@@ -12,6 +12,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <thread>
 
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
@@ -144,6 +145,26 @@ json PlanStatus::to_json(const json& plan) const {
   for (long k : pending) pending_ids.push_back(plan["points"][std::size_t(k)]["id"]);
   return {{"points", plan["points"].size()}, {"done", done.size()}, {"failed", failed.size()}, {"pending", pending.size()},
           {"failed_points", failed_list}, {"pending_points", pending_ids}};
+}
+
+std::vector<long> PlanStatus::not_done() const {
+  std::vector<long> v = failed;
+  v.insert(v.end(), pending.begin(), pending.end());
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
+int threads_per_worker(int threads, int jobs) {
+  return std::max(1, (threads > 0 ? threads : int(std::thread::hardware_concurrency())) / std::max(1, jobs));
+}
+
+std::string array_job_ids(const json& submission) {
+  std::string ids;
+  for (const json& id : submission["array_jobs"]) {
+    if (!ids.empty()) ids += ", ";
+    ids += id.get<std::string>();
+  }
+  return ids;
 }
 
 void write_failed(const fs::path& file, const std::string& id, const std::string& hash, const std::string& error) {

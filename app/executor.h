@@ -34,7 +34,13 @@ struct PlanStatus {
   std::vector<long> done, failed, pending;  // point indices
   std::vector<std::string> failed_errors;   // one per failed point
   nlohmann::json to_json(const nlohmann::json& plan) const;
+  std::vector<long> not_done() const;  // failed and pending, sorted
 };
+
+// Threads for each of `jobs` worker processes sharing `threads` (0: all hardware threads).
+int threads_per_worker(int threads, int jobs);
+// The array job ids of a submit_slurm() record, comma-separated.
+std::string array_job_ids(const nlohmann::json& submission);
 
 // Reads DIR/plan.json (InputError naming it when missing or malformed).
 nlohmann::json read_plan(const std::filesystem::path& dir);

@@ -758,21 +758,11 @@ void check_same_plan(const Prepared& p, const json& plan, const fs::path& dir, l
   }
 }
 
-std::vector<long> not_done(const fs::path& dir, const json& plan) {
-  const PlanStatus st = plan_status(dir, plan, "points");
-  std::vector<long> v = st.failed;
-  v.insert(v.end(), st.pending.begin(), st.pending.end());
-  std::sort(v.begin(), v.end());
-  return v;
-}
+std::vector<long> not_done(const fs::path& dir, const json& plan) { return plan_status(dir, plan, "points").not_done(); }
 
 json submit(const StudyArgs& a, const fs::path& dir, const std::vector<long>& indices) {
   const json jobs = submit_slurm({"study", a.name}, dir, indices, a.exec.slurm);
-  std::string ids;
-  for (const json& id : jobs["array_jobs"]) {
-    if (!ids.empty()) ids += ", ";
-    ids += id.get<std::string>();
-  }
+  const std::string ids = array_job_ids(jobs);
   std::fprintf(stderr, "study %s: submitted array job %s (%zu tasks: points %s) and merge job %s (after it succeeds); "
                "progress: sltwin study %s --status %s\n",
                a.name.c_str(), ids.c_str(), indices.size(), jobs["points"].get<std::string>().c_str(),
@@ -836,7 +826,7 @@ json run_study(const StudyArgs& a) {
         return {{"resubmitted", 0}};
       }
       if (a.exec.kind == "slurm") return submit(b, a.dir, todo);
-      const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+      const int per = threads_per_worker(a.threads, a.exec.jobs);
       const std::vector<long> failed = run_local_pool({"study", a.name}, a.dir, todo, a.exec.jobs, per);
       if (!failed.empty()) throw std::runtime_error(std::to_string(failed.size()) + " points failed again (sltwin study " + a.name + " --status " + a.dir + ")");
       const Prepared p = prepare(b);
@@ -861,7 +851,7 @@ json run_study(const StudyArgs& a) {
   double compute_s = 0;
   if (!todo.empty() && a.exec.jobs > 1) {
     const auto t0 = std::chrono::steady_clock::now();
-    const int per = std::max(1, (a.threads > 0 ? a.threads : int(std::thread::hardware_concurrency())) / a.exec.jobs);
+    const int per = threads_per_worker(a.threads, a.exec.jobs);
     const std::vector<long> failed = run_local_pool({"study", a.name}, out, todo, a.exec.jobs, per);
     compute_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!failed.empty())
