@@ -71,7 +71,7 @@ nlohmann::json bench_icp(int threads, int repeats) {
 
   // Starts exactly 2 mm and 1 deg off, in seeded random directions, the same for every method.
   Rng rng(99);
-  auto unit = [&] { return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized(); };
+  auto unit = [&] { return rng.normal3().normalized(); };
   std::vector<Pose> starts;
   for (int i = 0; i < repeats; ++i) {
     Pose d = Pose::Identity();

@@ -216,7 +216,8 @@ Sample make_sample(const Config& c, long k, double half_field_tan) {
     const std::string name = "object" + std::to_string(i);
     const double z = in(c.distance);
     const double lim = c.field_fraction * z * half_field_tan;
-    const Eigen::Vector3d pos(lim * (2 * rng.uniform() - 1), lim * (2 * rng.uniform() - 1), z);
+    const Eigen::Vector2d u = rng.uniform2();
+    const Eigen::Vector3d pos(lim * (2 * u.x() - 1), lim * (2 * u.y() - 1), z);
     const Eigen::Vector3d rot = random_rotation_deg(rng);
     const std::string mat = c.materials[pick(c.materials.size())];
     o["name"] = name;
@@ -240,7 +241,8 @@ Sample make_sample(const Config& c, long k, double half_field_tan) {
   if (rng.uniform() < c.bg_probability) {
     const double z = in(c.bg_distance);
     const double size = 2 * z * half_field_tan * 1.6 + 0.3;
-    const Eigen::Vector3d rot((2 * rng.uniform() - 1) * c.bg_tilt_deg, (2 * rng.uniform() - 1) * c.bg_tilt_deg, 0);
+    const Eigen::Vector2d u = rng.uniform2();
+    const Eigen::Vector3d rot((2 * u.x() - 1) * c.bg_tilt_deg, (2 * u.y() - 1) * c.bg_tilt_deg, 0);
     const std::string mat = c.bg_materials[pick(c.bg_materials.size())];
     YAML::Node o;
     o["name"] = "background";
@@ -255,7 +257,8 @@ Sample make_sample(const Config& c, long k, double half_field_tan) {
   json sun = nullptr;
   if (rng.uniform() < c.sun_probability) {
     // Behind the camera (toward -z), within 45 deg of the axis: the sun lights what it sees.
-    const Eigen::Vector3d d = Eigen::Vector3d(rng.uniform() * 2 - 1, rng.uniform() * 2 - 1, -1).normalized();
+    const Eigen::Vector2d u = rng.uniform2();
+    const Eigen::Vector3d d = Eigen::Vector3d(u.x() * 2 - 1, u.y() * 2 - 1, -1).normalized();
     const std::string spec = c.sun_spectra[pick(c.sun_spectra.size())];
     const double scale = in(c.sun_scale);
     scene["sun"]["direction_to_sun"] = vec_node(d, 6);

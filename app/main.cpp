@@ -100,6 +100,11 @@ ReconRun run_recon(const fs::path& stack_dir, const std::string& calib_file, con
   ReconRun r;
   r.calib = calib::read_calibration(cal);
   const Stack stack = read_stack(stack_dir);
+  if (r.calib.left.width != stack.meta.width || r.calib.left.height != stack.meta.height)
+    throw_input(cal.string(), "image_size",
+                "the calibration is for " + std::to_string(r.calib.left.width) + "x" +
+                    std::to_string(r.calib.left.height) + " px but the stack " + stack_dir.string() + " holds " +
+                    std::to_string(stack.meta.width) + "x" + std::to_string(stack.meta.height) + " px images");
   const auto t0 = std::chrono::steady_clock::now();
   r.result = recon::reconstruct(stack, r.calib, opt);
   r.seconds = seconds_since(t0);
@@ -505,7 +510,7 @@ int main(int argc, char** argv) {
       if (cube != scene.objects.end() && !scene.has_motion()) {
         const Pose truth = scene.world_from_left().inverse() * cube->world_from_object;
         Rng rng(hash_coords({scene.seed, 0x4c4f43ull}));  // "LOC"
-        auto unit = [&] { return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized(); };
+        auto unit = [&] { return rng.normal3().normalized(); };
         Pose d = Pose::Identity();
         d.linear() = Eigen::AngleAxisd(2 * M_PI / 180, unit()).toRotationMatrix();
         d.translation() = 3e-3 * unit();
@@ -578,7 +583,8 @@ int main(int argc, char** argv) {
            << fmt(t["right"]["fx_error_percent"].get<double>()) << " %, baseline "
            << fmt(t["baseline_error_percent"].get<double>()) << " %, relative rotation "
            << fmt(t["relative_rotation_error_mrad"].get<double>()) << " mrad (yaw "
-           << fmt(t["relative_yaw_error_mrad"].get<double>()) << ") |\n"
+           << fmt(t["relative_yaw_error_mrad"].get<double>()) << "), effective yaw (parallax, from the trueness planes) "
+           << fmt(t["effective_relative_yaw_error_mrad"].get<double>()) << " mrad |\n"
            << "| trueness with the estimate (% of distance, triangulated) | ";
         std::string sep;
         for (const auto& p : t["trueness"]) {
@@ -635,10 +641,14 @@ int main(int argc, char** argv) {
                    rms["right"].get<double>(), rms["stereo"].get<double>(), r.calibration.T.norm(), ca.out.c_str());
       if (r.report.contains("truth_comparison")) {
         const auto& t = r.report["truth_comparison"];
-        std::fprintf(stderr, "vs truth: fx %+.4f %% / %+.4f %%, baseline %+.4f %%, rotation %.3f mrad (yaw %+.3f)\n",
+        std::fprintf(stderr,
+                     "vs truth: fx %+.4f %% / %+.4f %%, baseline %+.4f %%, rotation %.3f mrad (yaw %+.3f); "
+                     "effective yaw %+.4f mrad, pitch %+.4f mrad, depth scale %+.4f %%\n",
                      t["left"]["fx_error_percent"].get<double>(), t["right"]["fx_error_percent"].get<double>(),
                      t["baseline_error_percent"].get<double>(), t["relative_rotation_error_mrad"].get<double>(),
-                     t["relative_yaw_error_mrad"].get<double>());
+                     t["relative_yaw_error_mrad"].get<double>(), t["effective_relative_yaw_error_mrad"].get<double>(),
+                     t["effective_relative_pitch_error_mrad"].get<double>(),
+                     t["depth_scale_error_percent"].get<double>());
         for (const auto& p : t["trueness"])
           std::fprintf(stderr, "  trueness at %.2f m: %+.4f %% of distance (spread %.4f %%)\n", p["z_m"].get<double>(),
                        p["bias_percent"].get<double>(), p["spread_percent"].get<double>());

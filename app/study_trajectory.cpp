@@ -205,7 +205,7 @@ class TrajectoryStudy final : public Study {
     // The fit starts from the truth moved by init_offset in seeded directions (the tracker's
     // prediction error; the tracker itself runs over a sequence in `sltwin track`).
     Rng rng(hash_coords({scene.seed, 0x545241ull}));  // "TRA"
-    auto unit = [&] { return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized(); };
+    auto unit = [&] { return rng.normal3().normalized(); };
     Pose d = Pose::Identity();
     d.linear() = Eigen::AngleAxisd(init_deg_ * M_PI / 180, unit()).toRotationMatrix();
     d.translation() = init_mm_ * 1e-3 * unit();

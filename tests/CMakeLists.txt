@@ -51,7 +51,7 @@ if(SLTWIN_WITH_SIM)
   add_test(NAME test_live COMMAND test_live)
   set_tests_properties(test_live PROPERTIES LABELS integration TIMEOUT 600)
   # The studies at their --quick size (and the reports they leave for the browser check).
-  sltwin_test(test_bad_inputs LABEL integration SOURCES integration/test_bad_inputs.cpp LIBS sltwin::core yaml-cpp)
+  sltwin_test(test_bad_inputs LABEL integration SOURCES integration/test_bad_inputs.cpp LIBS sltwin::core yaml-cpp opencv_imgcodecs)
   target_compile_definitions(test_bad_inputs PRIVATE SLTWIN_EXE="$<TARGET_FILE:sltwin>")
   add_dependencies(test_bad_inputs sltwin)
   sltwin_test(test_dataset LABEL integration SOURCES integration/test_dataset.cpp LIBS sltwin::core)
@@ -75,6 +75,16 @@ if(SLTWIN_WITH_SIM)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm_check.sh $<TARGET_FILE:sltwin> ${PROJECT_SOURCE_DIR}
       ${CMAKE_CURRENT_BINARY_DIR}/tmp/slurm)
   set_tests_properties(slurm_executor PROPERTIES LABELS integration SKIP_RETURN_CODE 77 TIMEOUT 1500)
+  # The determinism matrix (1 and 2 threads, a rerun, another seed) for render, reconstruct,
+  # localize and a study, and kill-safety (SIGINT and SIGKILL) of render, study and dataset.
+  add_test(NAME determinism_matrix
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/determinism_check.sh $<TARGET_FILE:sltwin> ${PROJECT_SOURCE_DIR}
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/determinism)
+  set_tests_properties(determinism_matrix PROPERTIES LABELS integration TIMEOUT 900)
+  add_test(NAME kill_safety
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kill_check.sh $<TARGET_FILE:sltwin> ${PROJECT_SOURCE_DIR}
+      ${CMAKE_CURRENT_BINARY_DIR}/tmp/kill)
+  set_tests_properties(kill_safety PROPERTIES LABELS integration TIMEOUT 900)
 endif()
 
 # The per-ISA kernel objects must export only their suffixed entry points: a weak (inline or

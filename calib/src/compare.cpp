@@ -54,6 +54,16 @@ Eigen::Vector3d midpoint(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1, c
   return 0.5 * (o1 + s * d1 + o2 + t * d2);
 }
 
+// (o1 + s d1) - (o2 + t d2) at the closest approach of the two rays.
+Eigen::Vector3d gap(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1, const Eigen::Vector3d& o2,
+                    const Eigen::Vector3d& d2) {
+  const Eigen::Vector3d w = o1 - o2;
+  const double a = d1.dot(d1), b = d1.dot(d2), c = d2.dot(d2), d = d1.dot(w), e = d2.dot(w);
+  const double den = a * c - b * b;
+  const double s = (b * e - c * d) / den, t = (a * e - b * d) / den;
+  return o1 + s * d1 - (o2 + t * d2);
+}
+
 }  // namespace
 
 CalibrationErrors compare_calibrations(const StereoCalibration& est, const StereoCalibration& tru,
@@ -68,6 +78,8 @@ CalibrationErrors compare_calibrations(const StereoCalibration& est, const Stere
   e.translation_direction_mrad = 1e3 * std::acos(std::clamp(est.T.normalized().dot(tru.T.normalized()), -1.0, 1.0));
   // Right camera centre and ray directions in the left frame: X_r = R X_l + T.
   const Eigen::Vector3d c_est = -est.R.transpose() * est.T;
+  double pitch_sum = 0;
+  int pitch_n = 0;
   for (double z : depths) {
     PlaneTrueness pt;
     pt.z_m = z;
@@ -84,6 +96,10 @@ CalibrationErrors compare_calibrations(const StereoCalibration& est, const Stere
         const Eigen::Vector3d dl = unproject(est.left, pl);
         const Eigen::Vector3d dr_ = est.R.transpose() * unproject(est.right, pr);
         rel.push_back((midpoint(Eigen::Vector3d::Zero(), dl, c_est, dr_).z() - z) / z);
+        // The rays' vertical miss at their closest approach over the depth: zero when the
+        // estimated epipolar geometry holds.
+        pitch_sum += gap(Eigen::Vector3d::Zero(), dl, c_est, dr_).y() / z;
+        ++pitch_n;
       }
     pt.points = int(rel.size());
     if (!rel.empty()) {
@@ -96,6 +112,23 @@ CalibrationErrors compare_calibrations(const StereoCalibration& est, const Stere
     }
     e.trueness.push_back(pt);
   }
+  // Depth bias against depth: bias(z) = scale - z * yaw / b (a parallax error yaw at every
+  // depth, a scale error from f and b). Least squares over the planes.
+  double sw = 0, sz = 0, sb = 0, szz = 0, szb = 0;
+  for (const PlaneTrueness& p : e.trueness)
+    if (p.points > 0) {
+      sw += 1;
+      sz += p.z_m;
+      sb += p.bias_percent / 100;
+      szz += p.z_m * p.z_m;
+      szb += p.z_m * p.bias_percent / 100;
+    }
+  if (sw >= 2 && sw * szz - sz * sz > 0) {
+    const double slope = (sw * szb - sz * sb) / (sw * szz - sz * sz);
+    e.depth_scale_percent = 100 * (sb - slope * sz) / sw;
+    e.effective_yaw_mrad = -1e3 * slope * tru.T.norm();
+  }
+  if (pitch_n > 0) e.effective_pitch_mrad = 1e3 * pitch_sum / pitch_n;
   return e;
 }
 
@@ -117,6 +150,13 @@ nlohmann::json to_json(const CalibrationErrors& e) {
           {"relative_rotation_vector_mrad", {e.rotation_vector_mrad.x(), e.rotation_vector_mrad.y(), e.rotation_vector_mrad.z()}},
           {"relative_yaw_error_mrad", e.rotation_vector_mrad.y()},
           {"translation_direction_error_mrad", e.translation_direction_mrad},
+          {"effective_relative_yaw_error_mrad", e.effective_yaw_mrad},
+          {"effective_relative_pitch_error_mrad", e.effective_pitch_mrad},
+          {"depth_scale_error_percent", e.depth_scale_percent},
+          {"effective_note", "the trueness planes fitted as bias(z) = scale - z * yaw / baseline: yaw is the parallax "
+                             "error that the relative rotation and the principal points cause together (what depth sees "
+                             "of them), scale the error from f and the baseline; pitch is the mean vertical miss of the "
+                             "two estimated rays over the depth (epipolar misalignment)"},
           {"trueness", t},
           {"note", "trueness: a 41 x 41 grid on each fronto-parallel plane (left frame) imaged by the true rig, "
                    "triangulated with the estimated calibration (ray midpoints); bias = mean (z_est - z) / z"}};

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/core/io.h"
 
 namespace sltwin::calib {
@@ -59,6 +60,7 @@ std::vector<PatternStep> load_patterns(const std::string& path, double max_tilt_
   const auto j = read_json(path);
   if (!j.contains("frames") || !j["frames"].is_array())
     throw_input(path, "frames", "required list is missing");
+  limits::check_frame_count(path, "frames", std::int64_t(j["frames"].size()));
   std::vector<PatternStep> out;
   for (std::size_t i = 0; i < j["frames"].size(); ++i) {
     const auto& f = j["frames"][i];

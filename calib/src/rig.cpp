@@ -1,4 +1,5 @@
 #include "sltwin/calib/rig.h"
+#include "sltwin/core/limits.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -155,6 +156,9 @@ void read_projector(const YamlReader& s, ProjectorParams& o) {
     pr.opt("name", unused);
     pr.opt("description", unused);
     o.patterns.clear();
+    if (pr.node()["frames"] && pr.node()["frames"].IsSequence())
+      if (const std::string p = limits::frame_count_problem(double(pr.node()["frames"].size())); !p.empty())
+        pr.fail("frames", p);
     for (const YamlReader& f : pr.seq("frames")) {
       const double tilt = f.get<double>("tilt_mrad"), phase = f.get<double>("phase_deg");
       f.finish();
@@ -246,9 +250,9 @@ RigDefinition load_rig_from(const YamlReader& r, const std::string& path) {
   rig.file = path;
   rig.name = r.get<std::string>("name");
   const Eigen::Vector2d size = r.vec2("image_size");
+  if (const std::string p = limits::image_size_problem(size.x(), size.y()); !p.empty()) r.fail("image_size", p);
   const int w = int(size.x()), h = int(size.y());
-  if (w < 16 || h < 16 || w != size.x() || h != size.y())
-    r.fail("image_size", "expected two integers >= 16");
+  if (w < 16 || h < 16) r.fail("image_size", "expected two integers >= 16");
   const YamlReader lens = r.child("lens");
   const double fov_deg = lens.get<double>("fov_deg");
   if (!(fov_deg > 1 && fov_deg < 120)) lens.fail("fov_deg", "must be in (1, 120)");

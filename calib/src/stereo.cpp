@@ -1,4 +1,5 @@
 #include "sltwin/calib/stereo.h"
+#include "sltwin/core/limits.h"
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
@@ -89,13 +90,24 @@ cv::Mat read_mat(const cv::FileStorage& fs, const std::string& file, const char*
 CameraIntrinsics read_camera(const cv::FileStorage& fs, const std::string& file, const char* K,
                              const char* D, cv::Size size) {
   const cv::Mat k = read_mat(fs, file, K, 3, 3);
+  // A pinhole camera matrix [fx 0 cx; 0 fy cy; 0 0 1]: anything else (a skew, which the
+  // camera model leaves out, or a singular third row) is refused rather than ignored.
+  if (k.at<double>(1, 0) != 0 || k.at<double>(2, 0) != 0 || k.at<double>(2, 1) != 0 || k.at<double>(2, 2) != 1)
+    throw_input(file, K, "is not a camera matrix [fx 0 cx; 0 fy cy; 0 0 1]");
+  if (k.at<double>(0, 1) != 0) throw_input(file, K, "has a skew (K[0][1] != 0), which the camera model does not have");
   cv::FileNode dn = fs[D];
   if (dn.empty()) throw_input(file, D, "required matrix is missing");
   cv::Mat d;
-  dn >> d;
+  try {
+    dn >> d;
+  } catch (const cv::Exception&) {
+    throw_input(file, D, "is not an OpenCV matrix");
+  }
   if (d.total() != 5 && d.total() != 4)
     throw_input(file, D, "expected 4 or 5 distortion coefficients (k1 k2 p1 p2 [k3])");
   d.convertTo(d, CV_64F);
+  for (std::size_t i = 0; i < d.total(); ++i)
+    if (!std::isfinite(d.ptr<double>()[i])) throw_input(file, D, "contains a non-finite value");
   CameraIntrinsics c;
   c.width = size.width;
   c.height = size.height;
@@ -107,6 +119,8 @@ CameraIntrinsics read_camera(const cv::FileStorage& fs, const std::string& file,
   for (std::size_t i = 0; i < d.total(); ++i) c.dist[i] = d.ptr<double>()[i];
   return c;
 }
+
+StereoCalibration parse_calibration(const cv::FileStorage& fs, const std::string& file);
 }  // namespace
 
 StereoCalibration read_calibration(const std::filesystem::path& path) {
@@ -119,36 +133,71 @@ StereoCalibration read_calibration(const std::filesystem::path& path) {
     throw_input(file, "", "not a readable OpenCV FileStorage file: " + e.msg);
   }
   if (!fs.isOpened()) throw_input(file, "", "not a readable OpenCV FileStorage file");
-  cv::Size size;
-  if (fs["image_size"].empty()) throw_input(file, "image_size", "required field is missing");
-  fs["image_size"] >> size;
-  if (size.width <= 0 || size.height <= 0) throw_input(file, "image_size", "must be positive");
+  try {
+    return parse_calibration(fs, file);
+  } catch (const cv::Exception& e) {
+    throw_input(file, "", "not a valid calibration: " + e.msg);
+  }
+}
+
+namespace {
+cv::Size read_size(const cv::FileStorage& fs, const std::string& file, const char* name) {
+  const cv::FileNode n = fs[name];
+  if (n.empty()) throw_input(file, name, "required field is missing");
+  if (!n.isSeq() || n.size() != 2 || !n[0].isInt() || !n[1].isInt())
+    throw_input(file, name, "expected [width, height] in whole pixels");
+  const std::string problem = limits::image_size_problem(double(int(n[0])), double(int(n[1])));
+  if (!problem.empty()) throw_input(file, name, problem);
+  return {int(n[0]), int(n[1])};
+}
+
+void check_rotation(const Eigen::Matrix3d& R, const std::string& file, const char* name) {
+  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0)
+    throw_input(file, name, "is not a rotation (R^T R must be the identity to 1e-6, det R = +1)");
+}
+
+StereoCalibration parse_calibration(const cv::FileStorage& fs, const std::string& file) {
+  const cv::Size size = read_size(fs, file, "image_size");
   StereoCalibration c;
   c.left = read_camera(fs, file, "K1", "D1", size);
   c.right = read_camera(fs, file, "K2", "D2", size);
   cv::cv2eigen(read_mat(fs, file, "R", 3, 3), c.R);
   cv::cv2eigen(read_mat(fs, file, "T", 3, 1), c.T);
-  if (std::abs(c.R.determinant() - 1.0) > 1e-6) throw_input(file, "R", "is not a rotation");
+  check_rotation(c.R, file, "R");
   if (!(c.T.norm() > 0)) throw_input(file, "T", "baseline is zero");
   if (!fs["R1"].empty()) {
     Rectification r;
-    cv::Size rs = size;
-    if (!fs["rectified_size"].empty()) fs["rectified_size"] >> rs;
+    const cv::Size rs = fs["rectified_size"].empty() ? size : read_size(fs, file, "rectified_size");
     r.width = rs.width;
     r.height = rs.height;
     cv::cv2eigen(read_mat(fs, file, "R1", 3, 3), r.R1);
     cv::cv2eigen(read_mat(fs, file, "R2", 3, 3), r.R2);
+    check_rotation(r.R1, file, "R1");
+    check_rotation(r.R2, file, "R2");
     cv::cv2eigen(read_mat(fs, file, "P1", 3, 4), r.P1);
     cv::cv2eigen(read_mat(fs, file, "P2", 3, 4), r.P2);
+    for (const auto& [P, name] : {std::pair{&r.P1, "P1"}, std::pair{&r.P2, "P2"}})
+      if (!((*P)(0, 0) > 0 && (*P)(1, 1) > 0) || (*P)(2, 2) != 1)
+        throw_input(file, name, "is not a rectified projection matrix (positive focal lengths, P[2][2] = 1)");
     cv::cv2eigen(read_mat(fs, file, "Q", 4, 4), r.Q);
-    if (!fs["rectify_alpha"].empty()) fs["rectify_alpha"] >> r.alpha;
+    if (!fs["rectify_alpha"].empty()) {
+      if (!fs["rectify_alpha"].isReal() && !fs["rectify_alpha"].isInt())
+        throw_input(file, "rectify_alpha", "must be a number");
+      fs["rectify_alpha"] >> r.alpha;
+      if (!std::isfinite(r.alpha)) throw_input(file, "rectify_alpha", "must be finite");
+    }
     int zd = 0;
-    if (!fs["rectify_zero_disparity"].empty()) fs["rectify_zero_disparity"] >> zd;
+    if (!fs["rectify_zero_disparity"].empty()) {
+      if (!fs["rectify_zero_disparity"].isInt()) throw_input(file, "rectify_zero_disparity", "must be 0 or 1");
+      fs["rectify_zero_disparity"] >> zd;
+    }
     r.zero_disparity = zd != 0;
     c.rect = r;
   }
   return c;
 }
+
+}  // namespace
 
 Rectification rectify(const StereoCalibration& c, const RectifyOptions& opt) {
   cv::Mat R, T;

@@ -81,19 +81,74 @@ void canonical_order(std::vector<Eigen::Vector2d>& p, const Board& b, const cv::
   if (half_turn) std::reverse(p.begin(), p.end());
 }
 
+// Bilinear sample of a CV_32F image (clamped at the border).
+double bilinear(const cv::Mat& m, double x, double y) {
+  x = std::clamp(x, 0.0, double(m.cols - 1) - 1e-9);
+  y = std::clamp(y, 0.0, double(m.rows - 1) - 1e-9);
+  const int x0 = int(x), y0 = int(y);
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = m.ptr<float>(y0);
+  const float* r1 = m.ptr<float>(std::min(y0 + 1, m.rows - 1));
+  const int x1 = std::min(x0 + 1, m.cols - 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x1]) + fy * ((1 - fx) * r1[x0] + fx * r1[x1]);
+}
+
+// A checkerboard corner is an X-junction of two straight edges, and every X-junction is point
+// symmetric about its centre: I(c + v) = I(c - v). Blur keeps that symmetry, so on the
+// Gaussian-smoothed image the corner is where the window's antisymmetric part vanishes:
+// Gauss-Newton on sum_v w(v) (J(c + v) - J(c - v))^2 over half a disc of offsets v. Unlike
+// cv::cornerSubPix, whose gradient-orthogonality estimate moves with the corner's position
+// within a pixel (a few hundredths of a pixel, enough to bias f by several 0.01 %), this has
+// no preferred sub-pixel phase. Returns nullopt when it does not converge within a pixel.
+std::optional<Eigen::Vector2d> symmetric_centre(const cv::Mat& smooth, Eigen::Vector2d c, int r) {
+  const Eigen::Vector2d start = c;
+  const double sigma_w = 0.5 * r;
+  for (int it = 0; it < 20; ++it) {
+    Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d g = Eigen::Vector2d::Zero();
+    for (int dy = 0; dy <= r; ++dy)
+      for (int dx = -r; dx <= r; ++dx) {
+        if (dy == 0 && dx <= 0) continue;
+        if (dx * dx + dy * dy > r * r) continue;
+        const double w = std::exp(-(dx * dx + dy * dy) / (2 * sigma_w * sigma_w));
+        const double px = c.x() + dx, py = c.y() + dy, mx = c.x() - dx, my = c.y() - dy;
+        const double res = bilinear(smooth, px, py) - bilinear(smooth, mx, my);
+        constexpr double h = 0.5;
+        const Eigen::Vector2d jac((bilinear(smooth, px + h, py) - bilinear(smooth, px - h, py) -
+                                   bilinear(smooth, mx + h, my) + bilinear(smooth, mx - h, my)) / (2 * h),
+                                  (bilinear(smooth, px, py + h) - bilinear(smooth, px, py - h) -
+                                   bilinear(smooth, mx, my + h) + bilinear(smooth, mx, my - h)) / (2 * h));
+        A += w * jac * jac.transpose();
+        g += w * jac * res;
+      }
+    if (!(A.determinant() > 1e-12 * A.squaredNorm())) return std::nullopt;
+    const Eigen::Vector2d step = -A.ldlt().solve(g);
+    c += step;
+    if (!c.allFinite() || (c - start).norm() > 1.0) return std::nullopt;
+    if (step.norm() < 1e-4) return c;
+  }
+  return std::nullopt;
+}
+
 // cv::cornerSubPix on the full-depth image, each corner with its own window: as large as
 // possible for noise, but clear of every other edge (half_width from the caller), as an edge
-// that does not pass through the corner biases the solution.
-Eigen::Vector2d refine_corner(const cv::Mat& image, const Eigen::Vector2d& p, double half_width) {
+// that does not pass through the corner biases the solution. Then the symmetric centre on the
+// smoothed image, in a window as clear of other edges; cornerSubPix's estimate stands where
+// that does not converge.
+Eigen::Vector2d refine_corner(const cv::Mat& image, const cv::Mat& smooth, const Eigen::Vector2d& p,
+                              double half_width) {
   const int w = std::clamp(int(half_width), 2, 8);
   std::vector<cv::Point2f> q{image_point(p)};
   cv::cornerSubPix(image, q, cv::Size(w, w), cv::Size(-1, -1),
                    cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 50, 1e-4));
-  return {q[0].x, q[0].y};
+  const Eigen::Vector2d sub(q[0].x, q[0].y);
+  // The smoothing (sigma 1 px) reaches about 2 px: keep the window that far inside.
+  const int r = std::clamp(int(half_width) - 1, 2, 7);
+  return symmetric_centre(smooth, sub, r).value_or(sub);
 }
 
 std::optional<Detection> detect_checkerboard(const cv::Mat& gray, const cv::Mat& image,
-                                             const Board& b) {
+                                             const cv::Mat& smooth, const Board& b) {
   std::vector<cv::Point2f> found;
   if (!cv::findChessboardCornersSB(gray, cv::Size(b.corners_x(), b.corners_y()), found,
                                    cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY))
@@ -114,7 +169,7 @@ std::optional<Detection> detect_checkerboard(const cv::Mat& gray, const cv::Mat&
            {std::pair{-1, 0}, std::pair{1, 0}, std::pair{0, -1}, std::pair{0, 1}})
         if (x + dx >= 0 && x + dx < nx && y + dy >= 0 && y + dy < ny)
           nearest = std::min(nearest, (d.points[(y + dy) * nx + x + dx] - p).norm());
-      refined[y * nx + x] = refine_corner(image, p, 0.5 * nearest - 1);
+      refined[y * nx + x] = refine_corner(image, smooth, p, 0.5 * nearest - 1);
     }
   d.points = std::move(refined);
   d.ids.resize(d.points.size());
@@ -150,7 +205,8 @@ void check_charuco_layout(const cv::aruco::CharucoBoard& cb, const Board& b) {
         "OpenCV's ChArUco board layout differs from the one board_albedo paints");
 }
 
-std::optional<Detection> detect_charuco(const cv::Mat& gray, const cv::Mat& image, const Board& b) {
+std::optional<Detection> detect_charuco(const cv::Mat& gray, const cv::Mat& image, const cv::Mat& smooth,
+                                       const Board& b) {
   const cv::Ptr<cv::aruco::Dictionary> dict =
       cv::aruco::getPredefinedDictionary(aruco_dictionary_id(b.dictionary));
   const cv::Ptr<cv::aruco::CharucoBoard> cb = cv::aruco::CharucoBoard::create(
@@ -175,7 +231,7 @@ std::optional<Detection> detect_charuco(const cv::Mat& gray, const cv::Mat& imag
     for (const auto& m : markers)
       for (const cv::Point2f& c : m)
         nearest = std::min(nearest, (Eigen::Vector2d(c.x, c.y) - p).norm());
-    d.points.push_back(refine_corner(image, p, nearest / std::sqrt(2.0) - 1));
+    d.points.push_back(refine_corner(image, smooth, p, nearest / std::sqrt(2.0) - 1));
   }
   return d;
 }
@@ -183,8 +239,10 @@ std::optional<Detection> detect_charuco(const cv::Mat& gray, const cv::Mat& imag
 // gray: 8 bits for the detectors; image: the full-depth data for the sub-pixel refinement.
 std::optional<Detection> detect(const cv::Mat& gray, const cv::Mat& image, const Board& b) {
   b.check();
-  return b.type == Board::checkerboard ? detect_checkerboard(gray, image, b)
-                                       : detect_charuco(gray, image, b);
+  cv::Mat smooth;
+  cv::GaussianBlur(image, smooth, cv::Size(0, 0), 1.0);
+  return b.type == Board::checkerboard ? detect_checkerboard(gray, image, smooth, b)
+                                       : detect_charuco(gray, image, smooth, b);
 }
 
 // ---------------------------------------------------------------- calibration
@@ -552,8 +610,8 @@ std::vector<Pose> calibration_poses(const StereoCalibration& cal, const Board& b
     int found = 0;
     for (int t = 0; t < kMaxTries && found < kCandidates; ++t) {
       const double z = z_lo + (z_hi - z_lo) * rng.uniform();
-      const Eigen::Vector2d px(rng.uniform() * (cal.left.width - 1),
-                               rng.uniform() * (cal.left.height - 1));
+      const Eigen::Vector2d u = rng.uniform2();
+      const Eigen::Vector2d px(u.x() * (cal.left.width - 1), u.y() * (cal.left.height - 1));
       const Eigen::Vector3d at = unproject(cal.left, px) * z;
       // Facing the left camera along the line of sight, then tilted and rolled.
       const Eigen::Vector3d zb = at.normalized();

@@ -1,6 +1,10 @@
 #include "sltwin/core/stack.h"
+#include "sltwin/core/limits.h"
 
+#include <cmath>
 #include <cstdio>
+#include <limits>
+#include <type_traits>
 
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
@@ -51,10 +55,26 @@ template <class T>
 T field(const nlohmann::json& j, const char* key, const std::string& file, const std::string& path) {
   const std::string name = path.empty() ? key : path + "." + key;
   if (!j.is_object() || !j.contains(key)) throw_input(file, name, "required field is missing");
-  try {
-    return j.at(key).get<T>();
-  } catch (const nlohmann::json::exception&) {
-    throw_input(file, name, "has the wrong type");
+  const nlohmann::json& v = j.at(key);
+  if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+    // Exact integers only: no silent truncation of 3.7 or of an out-of-range value.
+    if (!v.is_number_integer()) throw_input(file, name, "must be an integer");
+    const bool fits = v.is_number_unsigned()
+                          ? v.get<std::uint64_t>() <= std::uint64_t(std::numeric_limits<T>::max())
+                          : (v.get<std::int64_t>() >= std::int64_t(std::numeric_limits<T>::min()) &&
+                             (v.get<std::int64_t>() < 0 ||
+                              std::uint64_t(v.get<std::int64_t>()) <= std::uint64_t(std::numeric_limits<T>::max())));
+    if (!fits) throw_input(file, name, "is out of range");
+    return v.get<T>();
+  } else {
+    try {
+      T out = v.get<T>();
+      if constexpr (std::is_floating_point_v<T>)
+        if (!std::isfinite(out)) throw_input(file, name, "must be finite");
+      return out;
+    } catch (const nlohmann::json::exception&) {
+      throw_input(file, name, "has the wrong type");
+    }
   }
 }
 }  // namespace
@@ -68,18 +88,20 @@ StackMeta stack_meta_from_json(const nlohmann::json& j, const std::string& file)
     throw_input(file, "format_version", "unsupported version " + std::to_string(version));
   m.source = field<std::string>(j, "source", file, "");
   m.seed = field<std::uint64_t>(j, "seed", file, "");
-  const auto size = field<std::vector<int>>(j, "image_size", file, "");
-  if (size.size() != 2 || size[0] <= 0 || size[1] <= 0)
-    throw_input(file, "image_size", "expected [width, height] with positive values");
-  m.width = size[0];
-  m.height = size[1];
+  const auto size = field<std::vector<double>>(j, "image_size", file, "");
+  if (size.size() != 2) throw_input(file, "image_size", "expected [width, height]");
+  if (const std::string p = limits::image_size_problem(size[0], size[1]); !p.empty())
+    throw_input(file, "image_size", p);
+  m.width = int(size[0]);
+  m.height = int(size[1]);
   m.bit_depth = field<int>(j, "bit_depth", file, "");
   if (m.bit_depth < 8 || m.bit_depth > 16) throw_input(file, "bit_depth", "must be 8..16");
   m.exposure_s = field<double>(j, "exposure_s", file, "");
   m.frame_period_s = field<double>(j, "frame_period_s", file, "");
   m.wavelength_m = field<double>(j, "wavelength_m", file, "");
   const int count = field<int>(j, "frame_count", file, "");
-  const auto& frames = j.at("frames");
+  limits::check_stack_size(file, "frame_count", m.width, m.height, count);
+  const auto frames = field<nlohmann::json>(j, "frames", file, "");
   if (!frames.is_array()) throw_input(file, "frames", "expected a list");
   if (int(frames.size()) != count)
     throw_input(file, "frames", "has " + std::to_string(frames.size()) +

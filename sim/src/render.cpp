@@ -83,6 +83,10 @@ class StackRenderer {
                               const Eigen::Vector3d& n, double t, long& count) const;
   materials::SurfacePoint surface_point(const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                         const Eigen::Vector3d& nrm, double footprint_m) const;
+  // Mean print albedo of a board over a supersample's cell (side `cell` px, centred on px).
+  double board_albedo_over_cell(const PoseSet& ps, int mesh, const calib::CameraIntrinsics& K,
+                                const Eigen::Vector3d& origin, const Eigen::Matrix3d& R, const Eigen::Vector2d& px,
+                                double cell, const Eigen::Vector3d& X, const Eigen::Vector3d& nrm) const;
   // The coherent surface field of a projector-lit point reached over `path_m` from the camera.
   std::complex<float> surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                     const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
@@ -364,6 +368,29 @@ materials::SurfacePoint StackRenderer::surface_point(const PoseSet& ps, int mesh
   return sp;
 }
 
+double StackRenderer::board_albedo_over_cell(const PoseSet& ps, int mesh, const calib::CameraIntrinsics& K,
+                                             const Eigen::Vector3d& origin, const Eigen::Matrix3d& R,
+                                             const Eigen::Vector2d& px, double cell, const Eigen::Vector3d& X,
+                                             const Eigen::Vector3d& nrm) const {
+  // The cell's rays, linear in the pixel position about its centre (the lens distortion
+  // changes over many pixels, not within one), meet the board's plane through X.
+  constexpr int k = 4;
+  const Eigen::Vector3d d0 = calib::unproject(K, px);
+  const Eigen::Vector3d du = calib::unproject(K, Eigen::Vector2d(px.x() + cell, px.y())) - d0;
+  const Eigen::Vector3d dv = calib::unproject(K, Eigen::Vector2d(px.x(), px.y() + cell)) - d0;
+  const double plane = (X - origin).dot(nrm);
+  const calib::Board& board = *scene_.objects[mesh].board;
+  double sum = 0;
+  for (int j = 0; j < k; ++j)
+    for (int i = 0; i < k; ++i) {
+      const Eigen::Vector3d dw = R * (d0 + ((i + 0.5) / k - 0.5) * du + ((j + 0.5) / k - 0.5) * dv);
+      const double den = dw.dot(nrm);
+      const Eigen::Vector3d Xs = std::abs(den) > 1e-12 ? Eigen::Vector3d(origin + (plane / den) * dw) : X;
+      sum += calib::board_albedo(board, (ps.object_from_world[mesh] * Xs).head<2>());
+    }
+  return sum / (k * k);
+}
+
 std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                                  const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
                                                  const Eigen::Vector3d& wo, double path_m, double rate) const {
@@ -397,7 +424,8 @@ void StackRenderer::interreflect(const RayScene& rays, const PoseSet& ps, double
   materials::SurfacePoint sp = sp0;
   double thr = 1.0, path = path0;
   for (int d = 0; d < depth && chains(sp.bsdf); ++d) {
-    const materials::BsdfSample bs = materials::sample(sp.bsdf, sp.frame, wo, rng.uniform(), rng.uniform(), rng.uniform());
+    const Eigen::Vector3d u = rng.uniform3();
+    const materials::BsdfSample bs = materials::sample(sp.bsdf, sp.frame, wo, u.x(), u.y(), u.z());
     thr *= bs.weight;
     if (!(thr > 1e-4)) return;
     const Eigen::Vector3d wi = bs.wi;
@@ -515,6 +543,13 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
               sp_cache = surface_point(ps, h.mesh, X, nrm, double(h.t) / K.fx);
               sp_mesh = h.mesh;
               sp_normal = nrm;
+              // A board's print is integrated over the supersample's cell, as the pixel
+              // integrates it: point samples would stair-step its edges by a twentieth of
+              // a pixel and bias every corner the detector finds.
+              if (scene_.objects[h.mesh].board)
+                sp_cache.bsdf = materials::Lambertian{board_albedo_over_cell(
+                    ps, h.mesh, K, origin, R, Eigen::Vector2d(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n),
+                    1.0 / n, X, nrm)};
             }
             const materials::SurfacePoint& sp = sp_cache;
             const Eigen::Vector3d& sn = sp.frame.n;

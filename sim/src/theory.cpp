@@ -35,8 +35,8 @@ double code_disparity_variance_px2(const scenes::Scene& scene, const RenderResul
     for (int t = 0; t < N; ++t) A += r.signal[c][std::size_t(t)](x, y) * t_exp;
     A /= N;
     double info = 0;  // sum_i n_i B_i^2 f_i^2
-    for (const auto& [b, e] : runs) {
-      const int n = e - b;
+    for (const auto& run : runs) {
+      const int b = run.first, e = run.second, n = e - b;
       if (n < 3) continue;  // fewer than 3 steps do not fix amplitude and phase
       auto phase = [&](int xx, double& B) {
         double re = 0, im = 0;

@@ -212,3 +212,169 @@
   files: {scene.yaml: "seed: 1\n"}
   command: render {dir}/scene.yaml --out {out} --frobnicate 3
   names: frobnicate
+# ---------------------------------------------------------------- calibration YAML, Stack files, rig limits and trajectories (2)
+- name: calib_size_mismatch
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 640, 480 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [image_size]
+- name: calib_K_wrong_size
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 2\n   cols: 2\n   dt: d\n   data: [ 1899.0, 0, 0, 1899.0 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [K1, 3x3]
+- name: calib_K_singular
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 0 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [K1, camera matrix]
+- name: calib_K_skew
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 3.5, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [K1, skew]
+- name: calib_K_negative_focal
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ -1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [K1, positive]
+- name: calib_R_not_orthonormal
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1, 0.5, 0, 0, 1, 0, 0, 0, 1 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [R, rotation]
+- name: calib_R_reflection
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ -1, 0, 0, 0, 1, 0, 0, 0, 1 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [R, rotation]
+- name: calib_D_nan
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, .nan, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [D1, non-finite]
+- name: calib_D_count
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 3\n   dt: d\n   data: [ -0.08, 0.05, 0.0002 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [D1, distortion]
+- name: calib_T_zero
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ 0, 0, 0 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [T, baseline]
+- name: calib_image_size_absurd
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 100000, 100000 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [image_size, limit]
+- name: calib_image_size_text
+  files:
+    calib.yaml: "%YAML:1.0\n---\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.08, 0.05, 0.0002, -0.0001, 0 ]\nK2: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1901.2, 0, 248.4, 0, 1901.2, 250.4, 0, 0, 1 ]\nD2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.075, 0.04, -0.0001, 0.0002, 0 ]\nR: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0.9902159962126371, 0, 0.1395431146442365, 0, 1, 0, -0.1395431146442365, 0, 0.9902159962126371 ]\nT: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ -0.0993, 0, 0.0118 ]\nimage_size: wide\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [image_size]
+- name: stack_mixed_bit_depth
+  stack: true
+  image:
+    stack/left/005.png: [500, 500, 8]
+  command: reconstruct {dir}/stack --out {out}
+  names: 005.png
+  expect: [16-bit]
+- name: stack_mismatched_size
+  stack: true
+  image:
+    stack/right/004.png: [400, 500, 16]
+  command: reconstruct {dir}/stack --out {out}
+  names: 004.png
+  expect: [image_size]
+- name: stack_json_size_disagrees
+  stack: true
+  json:
+    stack/stack.json:
+      image_size: [400, 500]
+  command: reconstruct {dir}/stack --out {out}
+  names: 000.png
+  expect: [image_size]
+- name: stack_json_bit_depth_disagrees
+  stack: true
+  json:
+    stack/stack.json: {bit_depth: 8}
+  command: reconstruct {dir}/stack --out {out}
+  names: 000.png
+  expect: [bit_depth]
+- name: stack_json_frames_absurd
+  stack: true
+  json:
+    stack/stack.json: {frame_count: 1000000}
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+  expect: [frame_count, limit]
+- name: stack_json_size_absurd
+  stack: true
+  json:
+    stack/stack.json:
+      image_size: [100000, 100000]
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+  expect: [image_size, limit]
+- name: stack_json_count_fractional
+  stack: true
+  json:
+    stack/stack.json: {frame_count: 14.5}
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+  expect: [frame_count, integer]
+- name: stack_json_frames_missing
+  stack: true
+  json:
+    stack/stack.json: {frames: null}
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+  expect: [frames]
+- name: scene_image_size_absurd
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml, camera_overrides: {image_size: [100000, 100000]}}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [image_size, limit]
+- name: trajectory_single_waypoint
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {waypoints: [{t_s: 0, position: [0, 0, 1]}]}}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [waypoints, two]
+- name: trajectory_nan_velocity
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {velocity_m_s: [0, .nan, 0]}}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [velocity_m_s]
+- name: trajectory_waypoint_no_time
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {waypoints: [{position: [0, 0, 1]}, {t_s: 1, position: [0, 0, 2]}]}}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [t_s]
+- name: trajectory_waypoints_with_pose
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, pose: {position: [0, 0, 1]}, motion: {waypoints: [{t_s: 0, position: [0, 0, 1]}, {t_s: 1, position: [0, 0, 2]}]}}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [waypoints, pose]
+- name: trajectory_rig_spin
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml, motion: {angular_velocity_deg_s: [0, 0, 1e9]}}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [angular_velocity_deg_s]
+- name: trajectory_rotation_type
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {waypoints: [{t_s: 0, rotation_deg: fast}, {t_s: 1, position: [0, 0, 2]}]}}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [rotation_deg]

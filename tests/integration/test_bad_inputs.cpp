@@ -3,6 +3,9 @@
 #include <catch2/catch.hpp>
 #include <yaml-cpp/yaml.h>
 
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -20,6 +23,30 @@ const std::string kData = SLTWIN_DATA_DIR;
 std::string replace_all(std::string s, const std::string& from, const std::string& to) {
   for (std::size_t at = s.find(from); at != std::string::npos; at = s.find(from, at + to.size())) s.replace(at, from.size(), to);
   return s;
+}
+
+nlohmann::json yaml_to_json(const YAML::Node& n) {
+  if (n.IsNull()) return nullptr;
+  if (n.IsSequence()) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const YAML::Node& e : n) a.push_back(yaml_to_json(e));
+    return a;
+  }
+  if (n.IsMap()) {
+    nlohmann::json o = nlohmann::json::object();
+    for (const auto& kv : n) o[kv.first.as<std::string>()] = yaml_to_json(kv.second);
+    return o;
+  }
+  const std::string v = n.as<std::string>();
+  try {
+    std::size_t used = 0;
+    const long long i = std::stoll(v, &used);
+    if (used == v.size()) return i;
+    const double d = std::stod(v, &used);
+    if (used == v.size()) return d;
+  } catch (const std::exception&) {
+  }
+  return v;
 }
 
 // A small rendered Stack, made once, copied into the cases that corrupt one.
@@ -68,6 +95,20 @@ TEST_CASE("bad-input corpus: exit 2, the file and field named, nothing written")
       for (const YAML::Node& r : c["remove"]) fs::remove_all(dir / r.as<std::string>());
     if (c["overwrite"])  // written after the stack copy: corrupt its files
       for (const auto& kv : c["overwrite"]) std::ofstream(dir / kv.first.as<std::string>(), std::ios::binary) << subst(kv.second.as<std::string>());
+    if (c["image"])  // replaced by a generated PNG of [width, height, bits]: a frame that does not fit
+      for (const auto& kv : c["image"]) {
+        const auto v = kv.second.as<std::vector<int>>();
+        REQUIRE(v.size() == 3);
+        const cv::Mat m(v[1], v[0], v[2] == 8 ? CV_8UC1 : CV_16UC1, cv::Scalar(100));
+        REQUIRE(cv::imwrite((dir / kv.first.as<std::string>()).string(), m));
+      }
+    if (c["json"])  // a JSON merge patch (RFC 7386) applied to a file: null removes the key
+      for (const auto& kv : c["json"]) {
+        const fs::path f = dir / kv.first.as<std::string>();
+        nlohmann::json j = nlohmann::json::parse(std::ifstream(f));
+        j.merge_patch(yaml_to_json(kv.second));
+        std::ofstream(f, std::ios::trunc) << j.dump(2);
+      }
     const std::string must_name = c["names"] ? c["names"].as<std::string>() : first;
     const sltwin::test::Run r = sltwin::test::run_sltwin(dir, subst(c["command"].as<std::string>()), false);
     INFO("command: " << subst(c["command"].as<std::string>()) << "\nstderr: " << r.err);
@@ -78,5 +119,5 @@ TEST_CASE("bad-input corpus: exit 2, the file and field named, nothing written")
     ++run;
   }
   INFO(run << " cases");
-  CHECK(run >= 40);
+  CHECK(run >= 60);
 }

@@ -130,23 +130,28 @@ TEST_CASE("rendered calibration set: Zhang calibration recovers the rig, truenes
   const calib::CalibrationErrors e = calib::compare_calibrations(rep.calibration, truth);
   INFO("RMS " << rep.left.rms_px << " / " << rep.right.rms_px << " / " << rep.stereo_rms_px << " px; fx "
               << e.left.fx_percent << " / " << e.right.fx_percent << " %; baseline " << e.baseline_percent
-              << " %; rotation " << e.rotation_mrad << " mrad (yaw " << e.rotation_vector_mrad.y() << ")");
+              << " %; rotation " << e.rotation_mrad << " mrad (yaw " << e.rotation_vector_mrad.y()
+              << "); effective yaw " << e.effective_yaw_mrad << " mrad, pitch " << e.effective_pitch_mrad
+              << " mrad, depth scale " << e.depth_scale_percent << " %");
   CHECK(rep.views_used() == 24);
-  // Issue targets: stereo RMS and baseline are held. fx is held at 0.1 %, twice the 0.05 %
-  // target: with the lens PSF on, this set gives +0.021 / +0.066 % (0.002 / 0.044 % without it),
-  // which is the noise of 24 views (other seeds and view counts range -0.06 .. +0.07 %), so
-  // the target is met only by some realisations and is reported rather than held.
+  // The issue's targets. Seeds 1-4 of this set (24 views each) give fx +0.001 / -0.007,
+  // +0.033 / +0.022, +0.011 / +0.026 and +0.016 / +0.006 %, effective yaw -0.017, -0.015,
+  // +0.002 and -0.010 mrad.
   CHECK(rep.stereo_rms_px <= 0.1);
-  CHECK(std::abs(e.left.fx_percent) <= 0.1);
-  CHECK(std::abs(e.right.fx_percent) <= 0.1);
+  CHECK(std::abs(e.left.fx_percent) <= 0.05);
+  CHECK(std::abs(e.right.fx_percent) <= 0.05);
   CHECK(std::abs(e.baseline_percent) <= 0.05);
+  CHECK(std::abs(e.effective_yaw_mrad) <= 0.05);
+  CHECK(std::abs(e.effective_pitch_mrad) <= 0.05);
   for (const auto& p : e.trueness) {
     INFO("z " << p.z_m << " m: bias " << p.bias_percent << " %, spread " << p.spread_percent << " %");
     CHECK(p.points > 500);
     CHECK(std::abs(p.bias_percent) <= 0.2);
   }
-  // The relative rotation is not pinned to the 0.05 mrad target: in a 15 deg field a shift of
-  // the principal point trades against a rotation of the camera (sigma of cx about 13 px per
-  // camera here). What is held is the measured size, so a regression shows.
-  CHECK(e.rotation_mrad < 2.5);
+  // The relative rotation alone is not pinned to 0.05 mrad: in a 15 deg field a shift of a
+  // principal point images like a rotation of that camera (sigma of cx is several px per
+  // camera here), so the solve trades yaw against cx, and only their sum, the effective yaw
+  // held above, reaches depth. Seeds 1-4 give 0.075, 0.024, 1.16 and 0.23 mrad of yaw. What
+  // is held is the size, so a regression shows.
+  CHECK(e.rotation_mrad < 2.0);
 }

@@ -37,15 +37,17 @@ Cloud to_cloud(const recon::ReconResult& rec) {
   return c;
 }
 
-Eigen::Vector3d random_unit(Rng& rng) { return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized(); }
+Eigen::Vector3d random_unit(Rng& rng) { return rng.normal3().normalized(); }
 
 // A random pose of the cube at `z` in front of the left camera that shows it from near a
 // corner: the camera's direction in the cube frame is a random octant's diagonal tilted by up
 // to ~15 deg, with a random roll about the line of sight.
 Pose random_corner_pose(double z, Rng& rng) {
-  Eigen::Vector3d corner(rng.uniform() < 0.5 ? -1 : 1, rng.uniform() < 0.5 ? -1 : 1, rng.uniform() < 0.5 ? -1 : 1);
+  const Eigen::Vector3d c = rng.uniform3();
+  Eigen::Vector3d corner(c.x() < 0.5 ? -1 : 1, c.y() < 0.5 ? -1 : 1, c.z() < 0.5 ? -1 : 1);
   const Eigen::Vector3d view = (corner.normalized() + 0.25 * random_unit(rng)).normalized();
-  const Eigen::Vector3d t(0.01 * (rng.uniform() - 0.5), 0.01 * (rng.uniform() - 0.5), z);
+  const Eigen::Vector2d u = rng.uniform2();
+  const Eigen::Vector3d t(0.01 * (u.x() - 0.5), 0.01 * (u.y() - 0.5), z);
   const Eigen::Vector3d to_cam = -t.normalized();
   Pose p = Pose::Identity();
   p.linear() = (Eigen::AngleAxisd(2 * M_PI * rng.uniform(), to_cam) * Eigen::Quaterniond::FromTwoVectors(view, to_cam))

@@ -53,7 +53,7 @@ Detection project_board(const CameraIntrinsics& c, const Pose& cam_from_board,
   for (std::size_t k = 0; k < corners.size(); ++k) {
     const Eigen::Vector2d px = project<double>(c, Eigen::Vector3d(cam_from_board * corners[k]));
     d.ids.push_back(int(k));
-    d.points.push_back(px + sigma_px * Eigen::Vector2d(rng.normal(), rng.normal()));
+    d.points.push_back(px + sigma_px * rng.normal2());
   }
   return d;
 }
@@ -340,7 +340,7 @@ TEST_CASE("unusable views are rejected with their reasons") {
   views[2].right.reset();
   Rng rng(9);
   for (Eigen::Vector2d& p : views[5].left->points)
-    p += 3.0 * Eigen::Vector2d(rng.normal(), rng.normal());
+    p += 3.0 * rng.normal2();
   const CalibrationReport rep =
       calibrate_stereo(views, c.board, c.width, c.height, CalibrateOptions{});
   CHECK(rep.views_used() == int(views.size()) - 2);

@@ -79,7 +79,8 @@ Vector3d local_dir(double cos_theta, double phi) {
 }
 // Uniform on the upper hemisphere of the frame, cos theta >= zmin.
 Vector3d random_dir(const Frame& f, Rng& rng, double zmin = 1e-3) {
-  return f.to_world(local_dir(zmin + (1.0 - zmin) * rng.uniform(), 2 * kPi * rng.uniform()));
+  const Eigen::Vector2d u = rng.uniform2();
+  return f.to_world(local_dir(zmin + (1.0 - zmin) * u.x(), 2 * kPi * u.y()));
 }
 
 // Directional albedo, split into the delta lobes' reflectance and the integral of f cos over wi;
@@ -97,8 +98,8 @@ Albedo furnace(const Bsdf& b, const Frame& f, const Vector3d& wo, int n_sqrt, st
   double sum = 0;
   for (int i = 0; i < n_sqrt; ++i)
     for (int j = 0; j < n_sqrt; ++j) {
-      const BsdfSample s = sample(b, f, wo, (i + rng.uniform()) / n_sqrt,
-                                  (j + rng.uniform()) / n_sqrt, rng.uniform());
+      const Eigen::Vector3d u = rng.uniform3();
+      const BsdfSample s = sample(b, f, wo, (i + u.x()) / n_sqrt, (j + u.y()) / n_sqrt, u.z());
       if (s.delta || !(s.pdf > 0)) continue;
       sum += eval(b, f, s.wi, wo) * s.wi.dot(f.n) / pdf(b, f, s.wi, wo);
     }
@@ -198,7 +199,8 @@ Chi2 chi2_test(const Bsdf& b, const Frame& f, const Vector3d& wo, int n, std::ui
   std::vector<double> obs(kBins + 2, 0.0), expected(kBins + 2, 0.0);
   Rng rng(seed);
   for (int i = 0; i < n; ++i) {
-    const BsdfSample s = sample(b, f, wo, rng.uniform(), rng.uniform(), rng.uniform());
+    const Eigen::Vector3d u = rng.uniform3();
+    const BsdfSample s = sample(b, f, wo, u.x(), u.y(), u.z());
     if (s.delta) {
       obs[kBins] += 1;
     } else if (!(s.pdf > 0)) {
@@ -314,11 +316,11 @@ TEST_CASE("Fresnel reflectance matches the closed forms") {
 TEST_CASE("Shading frames are orthonormal and right-handed") {
   Rng rng(11);
   for (int i = 0; i < 1000; ++i) {
-    Vector3d n(rng.normal(), rng.normal(), rng.normal());
+    Vector3d n = rng.normal3();
     n.normalize();
     if (i == 0) n = Vector3d(0, 0, -1);
     if (i == 1) n = Vector3d(0, 0, 1);
-    const Vector3d hint(rng.normal(), rng.normal(), rng.normal());
+    const Vector3d hint = rng.normal3();
     for (const Frame& f : {make_frame(n), make_frame(n, hint)}) {
       CHECK(std::abs(f.t.norm() - 1) < 1e-12);
       CHECK(std::abs(f.b.norm() - 1) < 1e-12);
@@ -338,7 +340,8 @@ TEST_CASE("Shading frames are orthonormal and right-handed") {
 TEST_CASE("GGX is normalised and Smith masking matches the projected area") {
   // Walter et al. 2007: the integral of D(m) (m.n) dm is 1; Heitz 2014: the visible
   // projected area, the integral of G1(wo, m) max(0, wo.m) D(m) dm, is wo.n.
-  for (const auto& [ax, ay] : {std::pair{0.1, 0.1}, {0.2, 0.5}, {0.5, 0.05}, {0.8, 0.8}}) {
+  for (const auto& alpha : {std::pair{0.1, 0.1}, {0.2, 0.5}, {0.5, 0.05}, {0.8, 0.8}}) {
+    const double ax = alpha.first, ay = alpha.second;
     CAPTURE(ax, ay);
     const double area =
         integrate([&](double ct, double phi) { return ggx_d(local_dir(ct, phi), ax, ay) * ct; }, 0,
@@ -429,7 +432,7 @@ TEST_CASE("Every non-delta BRDF is reciprocal") {
     for (int i = 0; i < 2000; ++i) {
       const Vector3d wo = random_dir(f, rng);
       const Vector3d wi =
-          (2 * wo.dot(f.n) * f.n - wo + 0.02 * Vector3d(rng.normal(), rng.normal(), rng.normal()))
+          (2 * wo.dot(f.n) * f.n - wo + 0.02 * rng.normal3())
               .normalized();
       const double a = eval(c.bsdf, f, wi, wo), b = eval(c.bsdf, f, wo, wi);
       if (a > 0 || b > 0) max_rel = std::max(max_rel, std::abs(a - b) / std::max(a, b));
@@ -514,7 +517,8 @@ TEST_CASE("Sample weight is f cos / pdf") {
     int checked = 0;
     for (int i = 0; i < 20000; ++i) {
       const Vector3d wo = random_dir(f, rng);
-      const BsdfSample s = sample(c.bsdf, f, wo, rng.uniform(), rng.uniform(), rng.uniform());
+      const Eigen::Vector3d u = rng.uniform3();
+      const BsdfSample s = sample(c.bsdf, f, wo, u.x(), u.y(), u.z());
       INFO(c.name);
       if (s.delta) {
         DeltaLobe lobes[2];
@@ -554,7 +558,8 @@ TEST_CASE("Delta lobes: mirror direction and Fresnel energy") {
     const double rf = fresnel_dielectric(c, osr.glass_ior), rb = osr.back_reflectance;
     CHECK(std::abs(lobes[0].reflectance - (rf + (1 - rf) * (1 - rf) * rb / (1 - rf * rb))) < 1e-12);
     CHECK(lobes[0].reflectance <= 1.0);
-    const BsdfSample s = sample(osr, f, wo, rng.uniform(), rng.uniform(), rng.uniform());
+    const Eigen::Vector3d u = rng.uniform3();
+    const BsdfSample s = sample(osr, f, wo, u.x(), u.y(), u.z());
     CHECK(s.delta);
     CHECK(std::abs(s.weight - lobes[0].reflectance) < 1e-12);
     // MLI: the film's front Fresnel reflection.
@@ -612,7 +617,7 @@ TEST_CASE("MLI wrinkle field: deterministic, RMS slope and correlation length as
         double s2 = 0, t2 = 0;
         const int n = 20000;
         for (int i = 0; i < n; ++i) {
-          const Vector2d uv(200 * length * rng.uniform(), 200 * length * rng.uniform());
+          const Vector2d uv = 200 * length * rng.uniform2();
           const Vector3d np = wrinkle_normal(wf, seed, uv, f);
           s2 += slope(np).squaredNorm();
           t2 += std::pow(std::acos(std::clamp(np.dot(f.n), -1.0, 1.0)), 2);
@@ -634,7 +639,7 @@ TEST_CASE("MLI wrinkle field: deterministic, RMS slope and correlation length as
       for (std::uint64_t seed = 0; seed < 16; ++seed) {
         Rng rng(seed + 100);
         for (int i = 0; i < 1000; ++i) {
-          const Vector2d uv(200 * length * rng.uniform(), 200 * length * rng.uniform());
+          const Vector2d uv = 200 * length * rng.uniform2();
           const double a = 2 * kPi * rng.uniform();
           const Vector2d s0 = slope(wrinkle_normal(wf, seed, uv, f));
           norm += s0.squaredNorm();

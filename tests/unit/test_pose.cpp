@@ -24,13 +24,14 @@ namespace {
 constexpr double kNoise = 50e-6;  // 3D Gaussian point noise, m
 
 Eigen::Vector3d random_unit(Rng& rng) {
-  return Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized();
+  return rng.normal3().normalized();
 }
 
 // A random pose of an object at `distance` in front of the camera (scene origin, looking
 // along +z) such that the camera sees it from the model-frame direction `view_dir`.
 Pose pose_seen_from(const Eigen::Vector3d& view_dir, double distance, Rng& rng) {
-  const Eigen::Vector3d t(0.05 * (rng.uniform() - 0.5), 0.05 * (rng.uniform() - 0.5), distance);
+  const Eigen::Vector2d u = rng.uniform2();
+  const Eigen::Vector3d t(0.05 * (u.x() - 0.5), 0.05 * (u.y() - 0.5), distance);
   const Eigen::Vector3d to_cam = -t.normalized();
   Pose p = Pose::Identity();
   p.linear() = (Eigen::AngleAxisd(2 * M_PI * rng.uniform(), to_cam) *
@@ -108,8 +109,10 @@ TEST_CASE("prepare_scene crops, rejects low scores and voxel-subsamples in a fix
   const Pose truth = pose_seen_from(kCorner, 0.9, rng);
   std::vector<Eigen::Vector3d> pts = observe(cube(), truth, 11);
   const std::size_t n_object = pts.size();
-  for (int i = 0; i < 500; ++i)  // a wall 0.3 m behind the object: outside the crop sphere
-    pts.push_back(Eigen::Vector3d(rng.uniform() - 0.5, rng.uniform() - 0.5, 1.2));
+  for (int i = 0; i < 500; ++i) {  // a wall 0.3 m behind the object: outside the crop sphere
+    const Eigen::Vector2d u = rng.uniform2();
+    pts.push_back(Eigen::Vector3d(u.x() - 0.5, u.y() - 0.5, 1.2));
+  }
   std::vector<float> scores(pts.size(), 0.9f);
   for (std::size_t i = 0; i < n_object; i += 2) scores[i] = 0.1f;
 
@@ -348,7 +351,7 @@ TEST_CASE("the bucket-grid search finds the k-d tree's nearest point") {
   // random warm start.
   for (int i = 0; i < 20000; ++i) {
     const double r = i % 4 == 0 ? 0.2 : i % 4 == 1 ? 0.06 : 0.052;
-    const Eigen::Vector3d q = r * Eigen::Vector3d(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2;
+    const Eigen::Vector3d q = r * (rng.uniform3().array() - 0.5).matrix() * 2;
     const auto a = tree.nearest(q);
     const auto b = i % 2 ? grid.nearest(q) : grid.nearest_from(q, std::size_t(rng.uniform() * double(m.points.size())));
     ++queries;
@@ -374,7 +377,7 @@ TEST_CASE("the grid bounds every other model point's distance, so a small move k
   for (int i = 0; i < 4000; ++i) {
     // Near the surface, as ICP asks, with or without a warm start.
     const double r = 0.052;
-    const Eigen::Vector3d q = r * Eigen::Vector3d(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2;
+    const Eigen::Vector3d q = r * (rng.uniform3().array() - 0.5).matrix() * 2;
     const std::size_t start = i % 2 ? std::size_t(-1) : grid.nearest(q).first;
     const ModelIndex::Nearest n = grid.nearest_bounded(q, start);
     double second = std::numeric_limits<double>::infinity();
@@ -386,7 +389,7 @@ TEST_CASE("the grid bounds every other model point's distance, so a small move k
       ++useful;
       // Any move below half the gap keeps the nearest point.
       const double delta = 0.499 * (n.others - d);
-      const Eigen::Vector3d dir = Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()).normalized();
+      const Eigen::Vector3d dir = rng.normal3().normalized();
       ++moved;
       kept += grid.nearest_exact(q + delta * dir).first == n.index;
     }

@@ -128,7 +128,7 @@ std::vector<Eigen::Vector3d> synthetic_scan(const mesh::TriangleMesh& m, const P
   std::vector<Eigen::Vector3d> out;
   out.reserve(surface.points.size());
   for (const auto& p : surface.points)
-    out.push_back(scene_from_model * p + noise_m * Eigen::Vector3d(rng.normal(), rng.normal(), rng.normal()));
+    out.push_back(scene_from_model * p + noise_m * rng.normal3());
   return out;
 }
 

@@ -33,6 +33,14 @@ struct CalibrationErrors {
   // Rotation vector of R_est R_true^T in the left frame (mrad): x pitch, y yaw, z roll.
   Eigen::Vector3d rotation_vector_mrad = Eigen::Vector3d::Zero();
   double translation_direction_mrad = 0;  // angle between T_est and T_true
+  // The relative orientation as stereo depth sees it. In a 15 deg field a principal-point
+  // shift of d px images like a camera rotation of d/f, so yaw and cx trade in the solve and
+  // neither is pinned alone; depth sees their sum, a parallax error that is the same angle at
+  // every depth. The trueness planes are fitted as bias(z) = scale - z * yaw / b: yaw is that
+  // angle (mrad; 0.1 mrad costs 0.13 % at 1.3 m), scale the depth-independent part from f and
+  // b. Pitch: the mean vertical miss of the two estimated rays over the planes' points, over
+  // the depth (the epipolar misalignment, mrad). Yaw and scale need at least two planes.
+  double effective_yaw_mrad = 0, effective_pitch_mrad = 0, depth_scale_percent = 0;
   std::vector<PlaneTrueness> trueness;
 };
 

@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <initializer_list>
 
+#include <Eigen/Core>
+
 namespace sltwin {
 
 // SplitMix64 finaliser: a bijective 64-bit mix with good avalanche.
@@ -48,6 +50,25 @@ class Rng {
     double u2 = uniform();
     if (u1 < 1e-300) u1 = 1e-300;
     return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+  }
+  // Vectors of independent draws in one fixed order, the last component first, whatever the
+  // compiler: C++ leaves the order of the arguments in Vector3d(rng.normal(), ...) open, and
+  // the compiler this project's references were made with draws them from the right.
+  Eigen::Vector2d uniform2() {
+    const double y = uniform(), x = uniform();
+    return {x, y};
+  }
+  Eigen::Vector3d uniform3() {
+    const double z = uniform(), y = uniform(), x = uniform();
+    return {x, y, z};
+  }
+  Eigen::Vector2d normal2() {
+    const double y = normal(), x = normal();
+    return {x, y};
+  }
+  Eigen::Vector3d normal3() {
+    const double z = normal(), y = normal(), x = normal();
+    return {x, y, z};
   }
   // Poisson variate. Inversion by multiplication for small means; for mean >= 10 the
   // transformed rejection method PTRS of Hoermann (1993), "The transformed rejection
