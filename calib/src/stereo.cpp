@@ -65,10 +65,27 @@ void write_calibration(const std::filesystem::path& path, const StereoCalibratio
 }
 
 namespace {
+// An !!opencv-matrix node is checked before OpenCV reads it: OpenCV allocates rows x cols
+// first and reads the data after, so a node claiming 10^9 rows would take the memory.
+void check_matrix_node(const cv::FileNode& n, const std::string& file, const char* name) {
+  constexpr int kMax = 16;  // no matrix of a calibration is larger than 4 x 4
+  if (!n.isMap()) throw_input(file, name, "is not an OpenCV matrix (!!opencv-matrix with rows, cols, dt, data)");
+  const cv::FileNode rows = n["rows"], cols = n["cols"], dt = n["dt"], data = n["data"];
+  if (!rows.isInt() || !cols.isInt() || !dt.isString() || !data.isSeq())
+    throw_input(file, name, "is not an OpenCV matrix (!!opencv-matrix with rows, cols, dt, data)");
+  const int r = int(rows), c = int(cols);
+  if (r < 1 || c < 1 || r > kMax || c > kMax) throw_input(file, name, "has an impossible size");
+  if (std::string(dt) != "d" && std::string(dt) != "f") throw_input(file, name, "dt must be d or f");
+  if (int(data.size()) != r * c)
+    throw_input(file, name, "holds " + std::to_string(data.size()) + " values for " + std::to_string(r) + "x" +
+                                std::to_string(c));
+}
+
 cv::Mat read_mat(const cv::FileStorage& fs, const std::string& file, const char* name, int rows,
                  int cols) {
   cv::FileNode n = fs[name];
   if (n.empty()) throw_input(file, name, "required matrix is missing");
+  check_matrix_node(n, file, name);
   cv::Mat m;
   try {
     n >> m;
@@ -97,6 +114,7 @@ CameraIntrinsics read_camera(const cv::FileStorage& fs, const std::string& file,
   if (k.at<double>(0, 1) != 0) throw_input(file, K, "has a skew (K[0][1] != 0), which the camera model does not have");
   cv::FileNode dn = fs[D];
   if (dn.empty()) throw_input(file, D, "required matrix is missing");
+  check_matrix_node(dn, file, D);
   cv::Mat d;
   try {
     dn >> d;

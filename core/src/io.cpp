@@ -202,7 +202,7 @@ nlohmann::json read_json(const fs::path& path) {
   if (!in) throw_input(path.string(), "", "file is missing or unreadable");
   try {
     return nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // a syntax error, or a number out of range
     throw_input(path.string(), "", std::string("malformed JSON: ") + e.what());
   }
 }

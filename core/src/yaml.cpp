@@ -125,6 +125,7 @@ Eigen::Vector2d YamlReader::vec2(const std::string& key) const {
 
 void YamlReader::finish() const {
   for (auto it = node_.begin(); it != node_.end(); ++it) {
+    if (!it->first.IsScalar()) throw_input(file_, field("?"), "a key must be a plain name, not a list or map", it->first.Mark().line + 1);
     const std::string k = it->first.as<std::string>();
     if (!used_->count(k))
       throw_input(file_, field(k), "unknown key", it->first.Mark().line + 1);

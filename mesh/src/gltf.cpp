@@ -27,14 +27,21 @@ AccessorView view(const tinygltf::Model& m, int index, const std::string& file, 
   if (acc.bufferView < 0 || acc.bufferView >= int(m.bufferViews.size()))
     throw_input(file, what, "accessor has no buffer view (sparse accessors are not supported)");
   const auto& bv = m.bufferViews[acc.bufferView];
-  const auto& buf = m.buffers.at(bv.buffer);
-  const std::size_t comp = tinygltf::GetComponentSizeInBytes(acc.componentType);
-  const std::size_t ncomp = tinygltf::GetNumComponentsInType(acc.type);
-  const std::size_t stride = bv.byteStride ? bv.byteStride : comp * ncomp;
-  const std::size_t start = bv.byteOffset + acc.byteOffset;
-  if (acc.count > 0 && start + stride * (acc.count - 1) + comp * ncomp > buf.data.size())
+  if (bv.buffer < 0 || bv.buffer >= int(m.buffers.size())) throw_input(file, what, "buffer index out of range");
+  const auto& buf = m.buffers[bv.buffer];
+  const int comp_i = tinygltf::GetComponentSizeInBytes(acc.componentType);
+  const int ncomp_i = tinygltf::GetNumComponentsInType(acc.type);
+  if (comp_i <= 0 || ncomp_i <= 0) throw_input(file, what, "unknown component type or accessor type");
+  const std::size_t elem = std::size_t(comp_i) * std::size_t(ncomp_i);
+  const std::size_t stride = bv.byteStride ? bv.byteStride : elem;
+  if (stride < elem) throw_input(file, what, "byteStride is smaller than one element");
+  // In 128 bits: a huge count or offset must not wrap around and pass the check.
+  const unsigned __int128 start = (unsigned __int128)bv.byteOffset + acc.byteOffset;
+  if (acc.count > 0 && start + (unsigned __int128)stride * (acc.count - 1) + elem > buf.data.size())
     throw_input(file, what, "accessor runs past the end of its buffer");
-  return {&acc, buf.data.data() + start, stride};
+  if (acc.count > 0 && (unsigned __int128)bv.byteOffset + bv.byteLength > buf.data.size())
+    throw_input(file, what, "buffer view runs past the end of its buffer");
+  return {&acc, buf.data.data() + std::size_t(start), stride};
 }
 
 Eigen::Matrix4d node_matrix(const tinygltf::Node& n) {
@@ -67,13 +74,16 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
     float p[3];
     std::memcpy(p, pv.base + i * pv.stride, sizeof p);
     const Eigen::Vector3d q = L * Eigen::Vector3d(p[0], p[1], p[2]) + M.topRightCorner<3, 1>();
+    if (!q.allFinite() || !(q.cwiseAbs().maxCoeff() < 1e6))
+      throw_input(file, "POSITION", "a vertex is not finite or lies beyond 1000 km (after the node transforms)");
     out.positions.push_back(q.cast<float>());
   }
   const auto nit = prim.attributes.find("NORMAL");
   bool have_normals = false;
   if (nit != prim.attributes.end()) {
     const AccessorView nv = view(m, nit->second, file, "NORMAL");
-    if (nv.acc->count == pv.acc->count && nv.acc->componentType == TINYGLTF_COMPONENT_TYPE_FLOAT) {
+    if (nv.acc->count == pv.acc->count && nv.acc->componentType == TINYGLTF_COMPONENT_TYPE_FLOAT &&
+        nv.acc->type == TINYGLTF_TYPE_VEC3) {
       for (std::size_t i = 0; i < nv.acc->count; ++i) {
         float n[3];
         std::memcpy(n, nv.base + i * nv.stride, sizeof n);
@@ -86,6 +96,7 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
   std::vector<int> idx;
   if (prim.indices >= 0) {
     const AccessorView iv = view(m, prim.indices, file, "indices");
+    if (iv.acc->type != TINYGLTF_TYPE_SCALAR) throw_input(file, "indices", "indices must be SCALAR");
     for (std::size_t i = 0; i < iv.acc->count; ++i) {
       const unsigned char* p = iv.base + i * iv.stride;
       switch (iv.acc->componentType) {
@@ -138,8 +149,12 @@ TriangleMesh load_gltf(const std::string& path) {
                          : loader.LoadASCIIFromFile(&model, &err, &warn, path);
   if (!ok) throw_input(path, "", "cannot load glTF: " + err);
   TriangleMesh out;
+  std::vector<char> on_path(model.nodes.size(), 0);
   std::function<void(int, const Eigen::Matrix4d&)> visit = [&](int ni, const Eigen::Matrix4d& parent) {
     if (ni < 0 || ni >= int(model.nodes.size())) throw_input(path, "nodes", "node index out of range");
+    // A node among its own ancestors would recurse forever: glTF's node hierarchy is a forest.
+    if (on_path[ni]) throw_input(path, "nodes[" + std::to_string(ni) + "].children", "the node hierarchy has a cycle");
+    on_path[ni] = 1;
     const auto& node = model.nodes[ni];
     const Eigen::Matrix4d M = parent * node_matrix(node);
     if (node.mesh >= 0) {
@@ -147,10 +162,12 @@ TriangleMesh load_gltf(const std::string& path) {
       for (const auto& prim : model.meshes[node.mesh].primitives) add_primitive(model, prim, M, path, out);
     }
     for (int c : node.children) visit(c, M);
+    on_path[ni] = 0;
   };
   if (!model.scenes.empty()) {
     const int s = model.defaultScene >= 0 ? model.defaultScene : 0;
-    for (int n : model.scenes.at(s).nodes) visit(n, Eigen::Matrix4d::Identity());
+    if (s >= int(model.scenes.size())) throw_input(path, "scene", "default scene index out of range");
+    for (int n : model.scenes[s].nodes) visit(n, Eigen::Matrix4d::Identity());
   } else {
     for (const auto& mesh : model.meshes)
       for (const auto& prim : mesh.primitives) add_primitive(model, prim, Eigen::Matrix4d::Identity(), path, out);

@@ -378,3 +378,36 @@
     scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic, motion: {waypoints: [{t_s: 0, rotation_deg: fast}, {t_s: 1, position: [0, 0, 2]}]}}]\n"
   command: render {dir}/scene.yaml --out {out}
   expect: [rotation_deg]
+# ---------------------------------------------------------------- inputs the fuzzers failed on (tests/fuzz/seeds/*/regression-*)
+- name: fuzz_scene_key_not_a_name
+  files:
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml, pose: {position: [0, 0, 0], [rotation_deg]: [0, 0, 0]}}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  expect: [key]
+- name: fuzz_calib_matrix_huge
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1899.0, 0, 250.3, 0, 1899.0, 248.9, 0, 0, 1 ]\nD1: !!opencv-matrix\n   rows: 1000000000\n   cols: 1000\n   dt: d\n   data: [ -0.08, 0.05, 0, 0, 0 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [D1, size]
+- name: fuzz_gltf_buffer_index
+  files:
+    m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\"}], \"bufferViews\": [{\"buffer\": 7, \"byteLength\": 36}], \"buffers\": [{\"byteLength\": 36, \"uri\": \"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}"
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [buffer]
+- name: fuzz_gltf_node_cycle
+  files:
+    m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0, \"children\": [1]}, {\"children\": [0]}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\"}], \"bufferViews\": [{\"buffer\": 0, \"byteLength\": 36}], \"buffers\": [{\"byteLength\": 36, \"uri\": \"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}"
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [cycle]
+- name: fuzz_stack_json_number_overflow
+  stack: true
+  overwrite:
+    stack/stack.json: "{\"format\": \"sltwin-stack\", \"format_version\": 1, \"seed\": 1e400}"
+  command: reconstruct {dir}/stack --out {out}
+  names: stack.json
+  expect: [JSON]
