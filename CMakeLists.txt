@@ -4,7 +4,7 @@ project(sltwin VERSION 0.1.0 LANGUAGES CXX)
 option(SLTWIN_WITH_SIM "Build the Embree simulator (sim) and the commands that render" ON)
 option(SLTWIN_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(SLTWIN_SANITIZE "Instrument every target with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
-option(SLTWIN_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; instruments every target for coverage)" OFF)
+option(SLTWIN_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; coverage on the input parsers)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -155,6 +155,8 @@ void read_config(const YamlReader& r, Config& c) {
   }
   if (r.has("overrides")) {
     r.child("overrides");
+    for (const auto& kv : r.node()["overrides"])
+      if (!kv.first.IsScalar()) r.fail("overrides", "a key must be a dotted scene key, not a list or map");
     c.overrides = YAML::Clone(r.node()["overrides"]);
   }
 }

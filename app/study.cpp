@@ -611,6 +611,7 @@ Prepared prepare(const StudyArgs& args, long only = -1) {
   if (auto ov = cfg.opt_child("overrides")) {
     if (!ov->node().IsMap()) cfg.fail("overrides", "expected a map of dotted scene keys to values");
     for (const auto& kv : ov->node()) {
+      if (!kv.first.IsScalar()) cfg.fail("overrides", "a key must be a dotted scene key, not a list or map");
       const std::string k = kv.first.as<std::string>();
       ov->has(k);  // marks it read
       p.base.set(k, kv.second, a.config + " (overrides)");

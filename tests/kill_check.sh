@@ -21,9 +21,16 @@ objects:
 YAML
 printf 'distances_m: [0.5, 0.6, 0.8]\nsun_distances_m: [0.8]\nrepeats: 2\noverrides: {render.supersampling: 1}\n' > "$work/study.yaml"
 
-render_cmd() { "$exe" -q render "$work/scene.yaml" --out "$1"; }
-study_cmd() { "$exe" -q study precision "$work/study.yaml" --no-plots --out "$1" > /dev/null; }
-dataset_cmd() { "$exe" -q dataset "$src/scenes/datasets/default.yaml" --quick --count 5 --out "$1" > /dev/null; }
+# Each command line, run as the process itself (no shell function in between), so that the
+# signal reaches sltwin and its worker processes.
+cmd() {
+  case "$1" in
+    render) echo "$exe" -q render "$work/scene.yaml" --out "$2" ;;
+    study) echo "$exe" -q study precision "$work/study.yaml" --no-plots --out "$2" ;;
+    dataset) echo "$exe" -q dataset "$src/scenes/datasets/default.yaml" --quick --count 5 --out "$2" ;;
+  esac
+}
+run_to_end() { $(cmd "$1" "$2") > /dev/null; }
 
 # What must be identical to the uninterrupted run.
 outputs() {
@@ -67,30 +74,42 @@ for line in open(sys.argv[1]):
 
 kills=0
 for tool in render study dataset; do
+  landed=0
   ref="$work/$tool-ref"
   start=$(date +%s%N)
-  "${tool}_cmd" "$ref"
+  run_to_end "$tool" "$ref"
   ms=$(( ($(date +%s%N) - start) / 1000000 ))
   echo "kill_check: $tool uninterrupted in $ms ms"
   for sig in INT KILL; do
     d="$work/$tool-$sig-$kills"
     # Two kills into the same output directory, then the rerun.
     for round in 1 2; do
-      delay=$(( 100 + RANDOM % (ms > 200 ? ms - 100 : 100) ))
-      "${tool}_cmd" "$d" 2> /dev/null &
+      delay=$(( 100 + (RANDOM * 32768 + RANDOM) % (ms > 200 ? ms - 100 : 100) ))
+      # Job control: the command gets its own process group, and SIGINT is not ignored in it.
+      set -m
+      $(cmd "$tool" "$d") > /dev/null 2>&1 &
       pid=$!
+      set +m
       sleep "$(printf '%d.%03d' $((delay / 1000)) $((delay % 1000)))"
-      kill -s "$sig" "$pid" 2> /dev/null || true
-      wait "$pid" 2> /dev/null || true
-      # The workers of a process pool go with it; none may keep writing.
+      kill -s "$sig" -- "-$pid" 2> /dev/null || true
+      rc=0
+      wait "$pid" 2> /dev/null || rc=$?
+      case "$sig:$rc" in
+        INT:130|KILL:137|*:0) ;;  # killed by the signal, or done before it came
+        *) fail "$tool: exit status $rc after SIG$sig (expected 130, 137 or 0)" ;;
+      esac
+      [ "$rc" -eq 0 ] || landed=$((landed + 1))
+      for i in $(seq 50); do kill -0 -- "-$pid" 2> /dev/null || break; sleep 0.1; done
+      ! kill -0 -- "-$pid" 2> /dev/null || fail "$tool: a process of the killed command is still running"
       check_partial "$tool" "$d"
       kills=$((kills + 1))
     done
-    "${tool}_cmd" "$d" || fail "$tool: the rerun after SIG$sig failed"
+    run_to_end "$tool" "$d" || fail "$tool: the rerun after SIG$sig failed"
     for f in $(outputs "$tool" "$ref"); do
       cmp -s "$ref/$f" "$d/$f" || fail "$tool: $f after SIG$sig and a rerun differs from the uninterrupted run"
     done
   done
-  echo "kill_check: $tool: 4 kills (SIGINT, SIGKILL) and 2 reruns, every rerun equal to the uninterrupted run"
+  [ "$landed" -ge 2 ] || fail "$tool: only $landed of 4 signals arrived before the command finished"
+  echo "kill_check: $tool: $landed of 4 signals (SIGINT, SIGKILL) interrupted it; 2 reruns, each equal to the uninterrupted run"
 done
 echo "kill_check: $kills kills, all outputs whole, all reruns equal"

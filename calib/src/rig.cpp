@@ -212,6 +212,8 @@ RigDefinition load_rig_from(const YamlReader& r, const std::string& path);
 // Merges `over` into `base` key by key (maps recursively; anything else replaces).
 void merge_into(YAML::Node base, const YAML::Node& over, const std::string& prefix, const std::string& origin) {
   for (const auto& kv : over) {
+    if (!kv.first.IsScalar())
+      throw_input(origin, prefix.empty() ? "?" : prefix + ".?", "a key must be a plain name, not a list or map");
     const std::string k = kv.first.as<std::string>();
     const std::string dotted = prefix.empty() ? k : prefix + "." + k;
     if (!base[k]) {

@@ -5,6 +5,10 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/core/persistence.hpp>
 
+#include <fstream>
+#include <iterator>
+#include <sstream>
+
 #include "sltwin/core/error.h"
 
 namespace sltwin::calib {
@@ -144,17 +148,53 @@ StereoCalibration parse_calibration(const cv::FileStorage& fs, const std::string
 StereoCalibration read_calibration(const std::filesystem::path& path) {
   const std::string file = path.string();
   if (!std::filesystem::exists(path)) throw_input(file, "", "calibration file is missing");
+  // The text is checked before OpenCV parses it: OpenCV 4.6's YAML reader loops forever on some
+  // malformed directive and document-marker sequences (found by fuzz_calibration). What it
+  // writes itself, and what sltwin accepts, is one document: a %YAML:1.0 line, a --- line,
+  // then the nodes.
+  std::string text;
+  {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw_input(file, "", "calibration file is unreadable");
+    constexpr std::streamsize kMaxBytes = 1 << 20;  // a calibration is a few kB
+    text.assign(std::istreambuf_iterator<char>(in), {});
+    if (std::streamsize(text.size()) > kMaxBytes)
+      throw_input(file, "", "is larger than 1 MiB: not a calibration");
+  }
+  {
+    std::istringstream lines(text);
+    std::string line;
+    int n = 0;
+    while (std::getline(lines, line)) {
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      ++n;
+      const bool directive = !line.empty() && line[0] == '%';
+      const bool marker = line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0;
+      if (n == 1 && line.rfind("%YAML", 0) != 0)
+        throw_input(file, "", "expected OpenCV FileStorage YAML, starting with %YAML:1.0", 1);
+      if (n == 2 && line != "---") throw_input(file, "", "expected --- after the %YAML line", 2);
+      if (n > 2 && (directive || marker))
+        throw_input(file, "", "holds more than one YAML document or directive", n);
+      if (line.find('\0') != std::string::npos) throw_input(file, "", "holds a NUL byte", n);
+    }
+  }
   cv::FileStorage fs;
   try {
-    fs.open(file, cv::FileStorage::READ);
+    fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
   } catch (const cv::Exception& e) {
     throw_input(file, "", "not a readable OpenCV FileStorage file: " + e.msg);
+  } catch (const std::exception& e) {  // OpenCV's parser lets some of its own failures through
+    throw_input(file, "", std::string("not a readable OpenCV FileStorage file: ") + e.what());
   }
   if (!fs.isOpened()) throw_input(file, "", "not a readable OpenCV FileStorage file");
   try {
     return parse_calibration(fs, file);
   } catch (const cv::Exception& e) {
     throw_input(file, "", "not a valid calibration: " + e.msg);
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw_input(file, "", std::string("not a valid calibration: ") + e.what());
   }
 }
 

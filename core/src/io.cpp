@@ -1,4 +1,5 @@
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 
 #include <ImfChannelList.h>
 #include <ImfFrameBuffer.h>
@@ -43,9 +44,32 @@ void write_png8(const fs::path& path, const ImageU8& img) {
   if (!cv::imwrite(path.string(), m)) throw std::runtime_error("cannot write " + path.string());
 }
 
+std::optional<std::pair<int, int>> png_size(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char h[24];
+  if (!in.read(reinterpret_cast<char*>(h), sizeof h)) return std::nullopt;
+  static const unsigned char sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (std::memcmp(h, sig, 8) != 0 || std::memcmp(h + 12, "IHDR", 4) != 0) return std::nullopt;
+  const auto be32 = [&](int o) {
+    return (std::uint32_t(h[o]) << 24) | (std::uint32_t(h[o + 1]) << 16) | (std::uint32_t(h[o + 2]) << 8) | h[o + 3];
+  };
+  const std::uint32_t w = be32(16), hh = be32(20);
+  if (w == 0 || hh == 0 || w > 0x7fffffffu || hh > 0x7fffffffu) return std::nullopt;
+  return std::pair<int, int>{int(w), int(hh)};
+}
+
 ImageU16 read_png16(const fs::path& path) {
   if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
-  cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  const auto size = png_size(path);
+  if (!size) throw_input(path.string(), "", "not a PNG file");
+  if (const std::string p = limits::image_size_problem(size->first, size->second); !p.empty())
+    throw_input(path.string(), "", p);
+  cv::Mat m;
+  try {
+    m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw_input(path.string(), "", "not a readable image: " + e.msg);
+  }
   if (m.empty()) throw_input(path.string(), "", "not a readable image");
   if (m.type() != CV_16UC1) throw_input(path.string(), "", "expected a 16-bit single-channel PNG");
   ImageU16 img(m.cols, m.rows);

@@ -169,6 +169,12 @@ Stack read_stack(const std::filesystem::path& dir) {
       if (!fs::exists(p))
         throw_input(p.string(), std::string(sub) + "/" + frame_name(i),
                     "frame is missing (stack.json lists " + std::to_string(n) + " frames)");
+      // The header's size first, so a frame that does not fit is refused before it is decoded.
+      if (const auto sz = png_size(p); sz && (sz->first != s.meta.width || sz->second != s.meta.height))
+        throw_input(p.string(), "image_size",
+                    "image is " + std::to_string(sz->first) + "x" + std::to_string(sz->second) +
+                        " but stack.json says " + std::to_string(s.meta.width) + "x" +
+                        std::to_string(s.meta.height));
       ImageU16 img = read_png16(p);
       if (!img.same_size(s.meta.width, s.meta.height))
         throw_input(p.string(), "image_size",

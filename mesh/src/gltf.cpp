@@ -149,12 +149,16 @@ TriangleMesh load_gltf(const std::string& path) {
                          : loader.LoadASCIIFromFile(&model, &err, &warn, path);
   if (!ok) throw_input(path, "", "cannot load glTF: " + err);
   TriangleMesh out;
-  std::vector<char> on_path(model.nodes.size(), 0);
+  // glTF's nodes form disjoint trees: a node reached twice (a cycle, or a second parent, which
+  // could multiply a mesh exponentially) is refused, and so is a hierarchy deeper than 256.
+  std::vector<char> visited(model.nodes.size(), 0);
+  int depth = 0;
   std::function<void(int, const Eigen::Matrix4d&)> visit = [&](int ni, const Eigen::Matrix4d& parent) {
     if (ni < 0 || ni >= int(model.nodes.size())) throw_input(path, "nodes", "node index out of range");
-    // A node among its own ancestors would recurse forever: glTF's node hierarchy is a forest.
-    if (on_path[ni]) throw_input(path, "nodes[" + std::to_string(ni) + "].children", "the node hierarchy has a cycle");
-    on_path[ni] = 1;
+    if (visited[ni])
+      throw_input(path, "nodes[" + std::to_string(ni) + "]", "the node is reached twice (a cycle or a second parent)");
+    if (++depth > 256) throw_input(path, "nodes", "the node hierarchy is deeper than 256");
+    visited[ni] = 1;
     const auto& node = model.nodes[ni];
     const Eigen::Matrix4d M = parent * node_matrix(node);
     if (node.mesh >= 0) {
@@ -162,7 +166,7 @@ TriangleMesh load_gltf(const std::string& path) {
       for (const auto& prim : model.meshes[node.mesh].primitives) add_primitive(model, prim, M, path, out);
     }
     for (int c : node.children) visit(c, M);
-    on_path[ni] = 0;
+    --depth;
   };
   if (!model.scenes.empty()) {
     const int s = model.defaultScene >= 0 ? model.defaultScene : 0;

@@ -1,6 +1,8 @@
 // File formats users' tools already read: 16-bit PNG, float EXR, binary PLY, JSON;
 // and atomic writes (temporary name, then rename) for files and directories.
 #pragma once
+#include <optional>
+#include <utility>
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
@@ -17,6 +19,8 @@ void write_png16(const fs::path& path, const ImageU16& img);
 void write_png8(const fs::path& path, const ImageU8& img);
 // Throws InputError naming the file if missing or unreadable, or not 16-bit.
 ImageU16 read_png16(const fs::path& path);
+// Width and height from a PNG's header, without decoding; nullopt where it is not a PNG.
+std::optional<std::pair<int, int>> png_size(const fs::path& path);
 ImageU8 read_png8(const fs::path& path);
 
 // Float EXR with one channel per plane (e.g. {"Z"} or {"X","Y","Z"}).
