@@ -336,9 +336,9 @@ inline void remap_normalize_row(const unsigned short* const* frames, int n_frame
           __builtin_memcpy(&B, f + src_width, sizeof B);
           __builtin_memcpy(&C, f + 2 * src_width, sizeof C);
 #if defined(__clang__)
-          // The same two-source permutation of 32-bit lanes (index bit 4 picks the source).
-          const u32x16 top = (u32x16)_mm512_permutex2var_epi32((__m512i)A, (__m512i)perm, (__m512i)B);
-          const u32x16 bot = (u32x16)_mm512_permutex2var_epi32((__m512i)B, (__m512i)perm, (__m512i)C);
+          // The same two-source permutation of the 32 16-bit lanes (index bit 5 picks the source).
+          const u32x16 top = (u32x16)_mm512_permutex2var_epi16((__m512i)A, (__m512i)perm, (__m512i)B);
+          const u32x16 bot = (u32x16)_mm512_permutex2var_epi16((__m512i)B, (__m512i)perm, (__m512i)C);
 #else
           const u32x16 top = __builtin_shuffle(A, B, perm);  // (x0, y0) | (x0 + 1, y0)
           const u32x16 bot = __builtin_shuffle(B, C, perm);  // (x0, y0 + 1) | (x0 + 1, y0 + 1)
