@@ -4,6 +4,7 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 namespace sltwin::calib {
 
@@ -44,24 +45,14 @@ bool inside(const CameraIntrinsics& c, const Eigen::Vector2d& p) {
   return p.x() >= 0 && p.y() >= 0 && p.x() <= c.width - 1 && p.y() <= c.height - 1;
 }
 
-// Midpoint of the closest approach of two rays o1 + s d1 and o2 + t d2.
-Eigen::Vector3d midpoint(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1, const Eigen::Vector3d& o2,
-                         const Eigen::Vector3d& d2) {
+// The closest points o1 + s d1 and o2 + t d2 of two rays.
+std::pair<Eigen::Vector3d, Eigen::Vector3d> closest_points(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1,
+                                                           const Eigen::Vector3d& o2, const Eigen::Vector3d& d2) {
   const Eigen::Vector3d w = o1 - o2;
   const double a = d1.dot(d1), b = d1.dot(d2), c = d2.dot(d2), d = d1.dot(w), e = d2.dot(w);
   const double den = a * c - b * b;
   const double s = (b * e - c * d) / den, t = (a * e - b * d) / den;
-  return 0.5 * (o1 + s * d1 + o2 + t * d2);
-}
-
-// (o1 + s d1) - (o2 + t d2) at the closest approach of the two rays.
-Eigen::Vector3d gap(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1, const Eigen::Vector3d& o2,
-                    const Eigen::Vector3d& d2) {
-  const Eigen::Vector3d w = o1 - o2;
-  const double a = d1.dot(d1), b = d1.dot(d2), c = d2.dot(d2), d = d1.dot(w), e = d2.dot(w);
-  const double den = a * c - b * b;
-  const double s = (b * e - c * d) / den, t = (a * e - b * d) / den;
-  return o1 + s * d1 - (o2 + t * d2);
+  return {o1 + s * d1, o2 + t * d2};
 }
 
 }  // namespace
@@ -95,10 +86,11 @@ CalibrationErrors compare_calibrations(const StereoCalibration& est, const Stere
         if (!inside(tru.left, pl) || !inside(tru.right, pr)) continue;
         const Eigen::Vector3d dl = unproject(est.left, pl);
         const Eigen::Vector3d dr_ = est.R.transpose() * unproject(est.right, pr);
-        rel.push_back((midpoint(Eigen::Vector3d::Zero(), dl, c_est, dr_).z() - z) / z);
+        const auto [on_l, on_r] = closest_points(Eigen::Vector3d::Zero(), dl, c_est, dr_);
+        rel.push_back((0.5 * (on_l + on_r).z() - z) / z);  // the midpoint's depth
         // The rays' vertical miss at their closest approach over the depth: zero when the
         // estimated epipolar geometry holds.
-        pitch_sum += gap(Eigen::Vector3d::Zero(), dl, c_est, dr_).y() / z;
+        pitch_sum += (on_l - on_r).y() / z;
         ++pitch_n;
       }
     pt.points = int(rel.size());
