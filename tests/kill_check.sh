@@ -84,7 +84,11 @@ for tool in render study dataset; do
     d="$work/$tool-$sig-$kills"
     # Two kills into the same output directory, then the rerun.
     for round in 1 2; do
-      delay=$(( 100 + (RANDOM * 32768 + RANDOM) % (ms > 200 ? ms - 100 : 100) ))
+      # The first kill comes within the first half of the uninterrupted time, the second within
+      # the first quarter: the rerun into the same directory resumes and has less work left,
+      # so a later kill could come after it has finished.
+      span=$(( ms / (round == 1 ? 2 : 4) ))
+      delay=$(( 100 + (RANDOM * 32768 + RANDOM) % (span > 200 ? span - 100 : 100) ))
       # Job control: the command gets its own process group, and SIGINT is not ignored in it.
       set -m
       $(cmd "$tool" "$d") > /dev/null 2>&1 &

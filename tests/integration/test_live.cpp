@@ -339,7 +339,16 @@ TEST_CASE("genicam: a 15-pair stack through GigE Vision fake cameras and the mem
       if (k > 0) {
         CHECK(s->meta.frames[std::size_t(k)].timestamp_s > s->meta.frames[std::size_t(k - 1)].timestamp_s);
         const auto& prev = s->meta.extra["frames"][std::size_t(k - 1)];
-        for (int c = 0; c < 2; ++c) CHECK(fx["frame_id"][c].get<std::uint64_t>() % 65535 == (prev["frame_id"][c].get<std::uint64_t>() + 1) % 65535);
+        // Consecutive block ids (1..65535, wrapping to 1), except where the pair was taken
+        // again: each retry may have advanced a camera by one more frame.
+        const std::uint64_t retries = fx["frame_retries"].get<std::uint64_t>();
+        for (int c = 0; c < 2; ++c) {
+          const std::uint64_t step =
+              (fx["frame_id"][c].get<std::uint64_t>() + 65535 - prev["frame_id"][c].get<std::uint64_t>() % 65535) % 65535;
+          INFO("camera " << c << ": id step " << step << ", retries " << retries);
+          CHECK(step >= 1);
+          CHECK(step <= 1 + retries);
+        }
       }
     }
     // Written as the renderer writes one, read back, reconstructed by the CLI.
