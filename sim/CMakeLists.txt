@@ -8,3 +8,5 @@ target_link_libraries(sltwin_sim
   PUBLIC sltwin::core sltwin::calib sltwin::scenes sltwin::materials
   PRIVATE embree TBB::tbb opencv_core PkgConfig::FFTW3F)
 sltwin_target_defaults(sltwin_sim)
+# errno is never read: without it sqrt is one instruction and the phase loops vectorize.
+target_compile_options(sltwin_sim PRIVATE -fno-math-errno)

@@ -5,9 +5,14 @@
 namespace sltwin::calib {
 
 Eigen::Vector2d undistort_normalized(const CameraIntrinsics& c, const Eigen::Vector2d& pixel) {
+  return undistort_normalized(c, pixel, Eigen::Vector2d((pixel(0) - c.cx) / c.fx, (pixel(1) - c.cy) / c.fy));
+}
+
+Eigen::Vector2d undistort_normalized(const CameraIntrinsics& c, const Eigen::Vector2d& pixel,
+                                     const Eigen::Vector2d& start) {
   const Eigen::Vector2d target((pixel(0) - c.cx) / c.fx, (pixel(1) - c.cy) / c.fy);
   const double k1 = c.dist[0], k2 = c.dist[1], p1 = c.dist[2], p2 = c.dist[3], k3 = c.dist[4];
-  Eigen::Vector2d x = target;
+  Eigen::Vector2d x = start;
   for (int it = 0; it < 20; ++it) {
     const Eigen::Vector2d r = distort<double>(c, x) - target;
     if (r.squaredNorm() < 1e-30) break;

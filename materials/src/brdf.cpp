@@ -5,6 +5,7 @@
 #include <complex>
 #include <numbers>
 
+#include "sltwin/core/phase.h"
 #include "sltwin/core/rng.h"
 
 namespace sltwin::materials {
@@ -429,22 +430,38 @@ constexpr int kWrinkleWaves = 32;
 Eigen::Vector2d wrinkle_gradient(const WrinkleField& w, std::uint64_t seed,
                                  const Eigen::Vector2d& uv) {
   if (w.slope_rms_deg <= 0) return Eigen::Vector2d::Zero();
-  const double sigma_k = std::sqrt(2.0) / w.correlation_length_m;
-  double kx[kWrinkleWaves], ky[kWrinkleWaves], phase[kWrinkleWaves], sum_k2 = 0;
-  for (int j = 0; j < kWrinkleWaves; ++j) {
-    Rng rng(hash_coords({seed, 0x77726e6b6cULL, std::uint64_t(j)}));
-    const double r = sigma_k * std::sqrt(-2.0 * std::log(1.0 - rng.uniform()));
-    const double theta = 2.0 * kPi * rng.uniform();
-    kx[j] = r * std::cos(theta);
-    ky[j] = r * std::sin(theta);
-    phase[j] = 2.0 * kPi * rng.uniform();
-    sum_k2 += r * r;
+  // The waves depend only on the seed and the field's parameters: the last set drawn is kept
+  // per thread, since a renderer asks for one surface's normals many times in a row.
+  struct Waves {
+    std::uint64_t seed;
+    double correlation_length_m, slope_rms_deg;
+    double kx[kWrinkleWaves], ky[kWrinkleWaves], phase[kWrinkleWaves], a;
+  };
+  thread_local Waves last{~0ull, -1.0, -1.0, {}, {}, {}, 0.0};
+  Waves& wv = last;
+  if (wv.seed != seed || wv.correlation_length_m != w.correlation_length_m || wv.slope_rms_deg != w.slope_rms_deg) {
+    const double sigma_k = std::sqrt(2.0) / w.correlation_length_m;
+    double sum_k2 = 0;
+    for (int j = 0; j < kWrinkleWaves; ++j) {
+      Rng rng(hash_coords({seed, 0x77726e6b6cULL, std::uint64_t(j)}));
+      const double r = sigma_k * std::sqrt(-2.0 * std::log(1.0 - rng.uniform()));
+      const double theta = 2.0 * kPi * rng.uniform();
+      wv.kx[j] = r * std::cos(theta);
+      wv.ky[j] = r * std::sin(theta);
+      wv.phase[j] = 2.0 * kPi * rng.uniform();
+      sum_k2 += r * r;
+    }
+    wv.a = sum_k2 > 0 ? std::tan(deg2rad(w.slope_rms_deg)) * std::sqrt(2.0 / sum_k2) : 0.0;
+    wv.seed = seed;
+    wv.correlation_length_m = w.correlation_length_m;
+    wv.slope_rms_deg = w.slope_rms_deg;
   }
-  if (!(sum_k2 > 0)) return Eigen::Vector2d::Zero();
-  const double a = std::tan(deg2rad(w.slope_rms_deg)) * std::sqrt(2.0 / sum_k2);
+  if (!(wv.a > 0)) return Eigen::Vector2d::Zero();
+  const double a = wv.a;
+  const double *kx = wv.kx, *ky = wv.ky, *phase = wv.phase;
   Eigen::Vector2d g = Eigen::Vector2d::Zero();
   for (int j = 0; j < kWrinkleWaves; ++j) {
-    const double s = std::sin(kx[j] * uv.x() + ky[j] * uv.y() + phase[j]);
+    const double s = sincos_phase(kx[j] * uv.x() + ky[j] * uv.y() + phase[j]).s;
     g -= a * s * Eigen::Vector2d(kx[j], ky[j]);
   }
   return g;

@@ -170,6 +170,9 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
     if (s.sun.spectrum != "AM0" && s.sun.spectrum != "AM1.5G") sec->fail("spectrum", "must be AM0 or AM1.5G");
     sec->opt("scale", s.sun.scale);
     if (!(s.sun.scale >= 0 && s.sun.scale <= 100)) sec->fail("scale", "must be in [0, 100]");
+    sec->opt("ambient_fraction", s.sun.ambient_fraction);
+    if (!(s.sun.ambient_fraction >= 0 && s.sun.ambient_fraction <= 1))
+      sec->fail("ambient_fraction", "must be in [0, 1] (Earth albedo is at most about 0.4)");
     sec->finish();
   }
   if (auto sec = r.opt_child("projector")) calib::read_projector(*sec, s.rig.projector);
@@ -300,7 +303,8 @@ std::string resolved_yaml(const Scene& s) {
     e << YAML::Key << "sun" << YAML::Value << YAML::BeginMap << YAML::Key << "direction_to_sun" << YAML::Value
       << YAML::Flow << YAML::BeginSeq << s.sun.direction_to_sun.x() << s.sun.direction_to_sun.y()
       << s.sun.direction_to_sun.z() << YAML::EndSeq << YAML::Key << "spectrum" << YAML::Value << s.sun.spectrum
-      << YAML::Key << "scale" << YAML::Value << s.sun.scale << YAML::EndMap;
+      << YAML::Key << "scale" << YAML::Value << s.sun.scale << YAML::Key << "ambient_fraction" << YAML::Value
+      << s.sun.ambient_fraction << YAML::EndMap;
   e << YAML::Key << "objects" << YAML::Value << YAML::BeginSeq;
   for (const auto& o : s.objects) {
     e << YAML::BeginMap << YAML::Key << "name" << YAML::Value << o.name << YAML::Key << "id"

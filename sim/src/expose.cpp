@@ -4,6 +4,7 @@
 #include <tbb/task_arena.h>
 
 #include <stdexcept>
+#include <vector>
 
 #include "sltwin/core/rng.h"
 #include "sltwin/sim/sensor.h"
@@ -15,13 +16,20 @@ void expose_frames(const calib::SensorParams& sensor, const std::vector<ImageF>&
                    tbb::task_arena& arena) {
   if (frames.empty()) return;
   const int W = rate[std::size_t(frames[0])].width, H = rate[std::size_t(frames[0])].height;
+  // The fixed pattern is the same in every frame: drawn once per pixel.
+  std::vector<PixelFpn> fpn(std::size_t(W) * H);
+  arena.execute([&] {
+    tbb::parallel_for(0, H, [&](int y) {
+      for (int x = 0; x < W; ++x) fpn[std::size_t(y) * W + x] = pixel_fpn(sensor, std::uint64_t(c), x, y);
+    });
+  });
   arena.execute([&] {
     tbb::parallel_for(0, int(frames.size()) * H, [&](int fy) {
       const int f = frames[std::size_t(fy / H)], y = fy % H;
       const std::uint64_t row = hash_coords({seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y)});
       for (int x = 0; x < W; ++x) {
         Rng rng(hash_extend(row, std::uint64_t(x)));
-        out[std::size_t(f)](x, y) = expose_pixel(sensor, rate[std::size_t(f)](x, y), exposure, rng, pixel_fpn(sensor, std::uint64_t(c), x, y));
+        out[std::size_t(f)](x, y) = expose_pixel(sensor, rate[std::size_t(f)](x, y), exposure, rng, fpn[std::size_t(y) * W + x]);
       }
     });
   });

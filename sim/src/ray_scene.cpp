@@ -176,6 +176,36 @@ void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d
   }
 }
 
+void RayScene::occluded_many(const ShadowRay* rays, int n, double time_s, std::uint8_t* out) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  const float time = ray_time(time_s);
+  alignas(64) RTCRay16 r;
+  alignas(64) int valid[16];
+  for (int base = 0; base < n; base += 16) {
+    const int m = std::min(16, n - base);
+    for (int i = 0; i < 16; ++i) {
+      const ShadowRay& q = rays[base + std::min(i, m - 1)];
+      valid[i] = i < m ? -1 : 0;
+      r.org_x[i] = q.o.x();
+      r.org_y[i] = q.o.y();
+      r.org_z[i] = q.o.z();
+      r.dir_x[i] = q.d.x();
+      r.dir_y[i] = q.d.y();
+      r.dir_z[i] = q.d.z();
+      r.tnear[i] = q.tnear;
+      r.tfar[i] = q.tfar;
+      r.time[i] = time;
+      r.mask[i] = ~0u;
+      r.id[i] = unsigned(i);
+      r.flags[i] = 0;
+    }
+    rtcOccluded16(valid, impl_->scene, &ctx, &r);
+    for (int i = 0; i < m; ++i) out[base + i] = r.tfar[i] < 0 ? 1 : 0;  // Embree sets tfar to -inf on a hit
+  }
+}
+
 bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
                         float tfar, double time_s) const {
   RTCIntersectContext ctx;

@@ -16,6 +16,7 @@
 #include <utility>
 
 #include "sltwin/calib/projector.h"
+#include "sltwin/core/huge_pages.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
 #include "sltwin/core/rng.h"
@@ -25,6 +26,7 @@
 #include "sltwin/sim/expose.h"
 #include "sltwin/sim/speckle.h"
 #include "sltwin/sim/spectral.h"
+#include "sltwin/core/phase.h"
 
 namespace sltwin::sim {
 
@@ -44,6 +46,84 @@ struct Sample {
   // as the source (sim/speckle.h); the per-source path differences are applied per frequency.
   std::complex<float> field;
 };
+
+// One row's lit supersamples, laid out by component, and their phases from the two sources of
+// one frequency. The paths relative to the projector centre take the cancellation-free form
+// |x - p| - |x| = (|p|^2 - 2 x.p) / (|x - p| + |x|); the loop has no call and no branch, so it
+// vectorizes.
+struct RowPhases {
+  std::vector<double> x, y, z, c1, s1, c2, s2, dr;
+  std::vector<std::uint32_t> g;  // grid cell
+  std::vector<std::complex<float>> field;
+  void clear() {
+    x.clear();
+    y.clear();
+    z.clear();
+    g.clear();
+    field.clear();
+  }
+  void push(const Sample& s, std::uint32_t cell) {
+    x.push_back(s.xp.x());
+    y.push_back(s.xp.y());
+    z.push_back(s.xp.z());
+    g.push_back(cell);
+    field.push_back(s.field);
+  }
+  void phases(const calib::FringeSources& src);
+};
+
+// The kernel of RowPhases::phases, built for three instruction sets (GCC picks the best one at
+// load time): with AVX-512 it runs about 6x faster than with the x86-64 baseline. The sets
+// round differently (fused multiply-adds), so a render is bit-identical on one machine, not
+// across machines with different instruction sets.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#endif
+void two_source_phases(std::size_t m, const double* __restrict X, const double* __restrict Y,
+                       const double* __restrict Z, double k, const double* p1, const double* p2, double* __restrict C1,
+                       double* __restrict S1, double* __restrict C2, double* __restrict S2, double* __restrict DR) {
+  const double p1x = p1[0], p1y = p1[1], p1z = p1[2], q1 = p1x * p1x + p1y * p1y + p1z * p1z;
+  const double p2x = p2[0], p2y = p2[1], p2z = p2[2], q2 = p2x * p2x + p2y * p2y + p2z * p2z;
+  for (std::size_t i = 0; i < m; ++i) {
+    const double px = X[i], py = Y[i], pz = Z[i];
+    const double r0 = std::sqrt(px * px + py * py + pz * pz);
+    const double ax = px - p1x, ay = py - p1y, az = pz - p1z;
+    const double bx = px - p2x, by = py - p2y, bz = pz - p2z;
+    const double r1 = (q1 - 2 * (px * p1x + py * p1y + pz * p1z)) / (std::sqrt(ax * ax + ay * ay + az * az) + r0);
+    const double r2 = (q2 - 2 * (px * p2x + py * p2y + pz * p2z)) / (std::sqrt(bx * bx + by * by + bz * bz) + r0);
+    const SinCos e1 = sincos_phase(k * r1), e2 = sincos_phase(k * r2);
+    C1[i] = e1.c;
+    S1[i] = e1.s;
+    C2[i] = e2.c;
+    S2[i] = e2.s;
+    DR[i] = r1 - r2;
+  }
+}
+
+void RowPhases::phases(const calib::FringeSources& src) {
+  const std::size_t m = g.size();
+  for (auto* v : {&c1, &s1, &c2, &s2, &dr}) v->resize(m);
+  two_source_phases(m, x.data(), y.data(), z.data(), src.k, src.p1.data(), src.p2.data(), c1.data(), s1.data(),
+                    c2.data(), s2.data(), dr.data());
+}
+
+// The directional albedo of a surface point toward wo, the integral of f cos over the upper
+// hemisphere: the mean weight of 16 BSDF samples (Lambertian: exact; delta lobes: their
+// reflectance), stratified 4 x 4 over the direction and in 16 strata (a fixed permutation of
+// the 16) over the lobe choice, from a stream hashed from the point's place in the image.
+double directional_albedo(const materials::SurfacePoint& sp, const Eigen::Vector3d& wo, std::uint64_t seed) {
+  constexpr int k = 4;
+  Rng rng(seed);
+  double sum = 0;
+  for (int j = 0; j < k; ++j)
+    for (int i = 0; i < k; ++i) {
+      const Eigen::Vector3d u = rng.uniform3();
+      const double u3 = ((j * k + i) * 7 % (k * k) + u.z()) / (k * k);
+      const materials::BsdfSample bs = materials::sample(sp.bsdf, sp.frame, wo, (i + u.x()) / k, (j + u.y()) / k, u3);
+      if (bs.weight > 0 && bs.wi.dot(sp.frame.n) > 0) sum += bs.weight;
+    }
+  return sum / (k * k);
+}
 
 // The stack renderer. One "instant" is a trace of both cameras' supersample grids with the
 // geometry at given times (one time per image row: a rolling shutter exposes rows at different
@@ -70,7 +150,7 @@ class StackRenderer {
     Sample s;
   };
   struct Instant {
-    std::vector<Sample> samples;                       // direct light, W * H * nss
+    std::vector<Sample, HugePageAllocator<Sample>> samples;  // direct light, W * H * nss
     std::vector<std::vector<IndirectSample>> indirect;  // per row
     ImageF sun;                                        // incoherent sunlight (e-/s per pixel)
     // Thin-lens defocus W20 (waves) of each supersample's first hit; empty when all is in focus.
@@ -102,6 +182,8 @@ class StackRenderer {
                     const Eigen::Vector3d& wo0, double path0, double cos4, Rng& rng,
                     std::vector<IndirectSample>& out, float* sun_cell, long& count) const;
   void shade(const Instant inst[2], const std::vector<int>& frames, std::vector<ImageF> out[2]);
+  // Camera-frame unit directions of row y's supersample rays, W * nss of them, x-major.
+  void row_ray_dirs(int c, int y, Eigen::Vector3d* out) const;
   double sun_in_band(double chief) const;
   // The largest image displacement (px) of any object's bounding-box corner or centre during
   // one exposure, over the frames and both cameras.
@@ -114,6 +196,7 @@ class StackRenderer {
   calib::CameraIntrinsics K_[2];
   Pose device_from_cam_[2];
   double lambda_laser_, k_laser_, e_per_radiance_, sun_e_per_radiance_ = 0;
+  double ambient_ = 0;  // sun.ambient_fraction
   ImageF laser_filter_[2], chief_[2];
   std::vector<double> sun_table_;
   double sun_table_step_ = 0;
@@ -171,9 +254,9 @@ DefocusLayers defocus_layers(const std::vector<float>& defocus, std::size_t size
 
 // filter(part, w20) on each layer's part of the grid, summed in the order of the layers. Cells
 // outside every layer must be zero. part and sum are scratch (their capacity is reused).
-template <class T, class Filter>
-void filter_by_layers(std::vector<T>& grid, const DefocusLayers& L, Filter&& filter, std::vector<T>& part,
-                      std::vector<T>& sum) {
+template <class Grid, class Filter>
+void filter_by_layers(Grid& grid, const DefocusLayers& L, Filter&& filter, Grid& part, Grid& sum) {
+  using T = typename Grid::value_type;
   if (L.q.size() <= 1) {
     filter(grid, L.q.empty() ? 0.0 : L.q[0] / 32.0);
     return;
@@ -189,9 +272,10 @@ void filter_by_layers(std::vector<T>& grid, const DefocusLayers& L, Filter&& fil
 }
 
 // One grid with the layers of its own nonzero cells.
-template <class T, class Filter>
-void filter_by_defocus_layer(std::vector<T>& grid, const std::vector<float>& defocus, Filter&& filter) {
-  std::vector<T> part, sum;
+template <class Grid, class Filter>
+void filter_by_defocus_layer(Grid& grid, const std::vector<float>& defocus, Filter&& filter) {
+  using T = typename Grid::value_type;
+  Grid part, sum;
   filter_by_layers(grid, defocus_layers(defocus, grid.size(), [&](std::size_t i) { return grid[i] != T(0); }),
                    std::forward<Filter>(filter), part, sum);
 }
@@ -235,6 +319,7 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
                            cone_averaged_in_band_irradiance(spectrum, rig.filter, i * sun_table_step_, cone));
     // Electrons per radiance for the sun's in-band light (the filter and lens are in the table).
     sun_e_per_radiance_ = electrons_per_radiance(rig.sensor, rig.f_number, 1.0, rig.filter.centre_nm * 1e-9);
+    ambient_ = scene.sun.ambient_fraction;
     if (!rig.telecentric)
       for (int c = 0; c < 2; ++c)
         for (int y = 0; y < H_; ++y)
@@ -276,6 +361,28 @@ const OtfFilter& StackRenderer::laser_otf(double defocus_waves) {
     f = std::make_unique<const OtfFilter>(W_ * n_, H_ * n_, rig_.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig_.f_number,
                                           q / 32.0);
   return *f;
+}
+
+void StackRenderer::row_ray_dirs(int c, int y, Eigen::Vector3d* out) const {
+  const int n = n_, nss = nss_;
+  const calib::CameraIntrinsics& K = K_[c];
+  // Supersamples on a stratified n x n grid over each pixel [x-0.5, x+0.5]^2. Undistortion
+  // starts from the linear extrapolation of the two solutions to the left along the same
+  // supersample row (one Newton step instead of four; 40 % less time).
+  std::vector<Eigen::Vector2d> last(static_cast<std::size_t>(n)), before(static_cast<std::size_t>(n));
+  for (int x = 0; x < W_; ++x)
+    for (int sub = 0; sub < nss; ++sub) {
+      const int sx = sub % n, sy = sub / n, i = x * n + sx;  // i: supersample column
+      const Eigen::Vector2d px(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n);
+      Eigen::Vector2d& a = last[std::size_t(sy)];
+      Eigen::Vector2d& b = before[std::size_t(sy)];
+      const Eigen::Vector2d u = i == 0   ? calib::undistort_normalized(K, px)
+                                : i == 1 ? calib::undistort_normalized(K, px, a + Eigen::Vector2d(1.0 / (n * K.fx), 0))
+                                         : calib::undistort_normalized(K, px, 2 * a - b);
+      b = a;
+      a = u;
+      out[x * nss + sub] = Eigen::Vector3d(u.x(), u.y(), 1.0).normalized();
+    }
 }
 
 double StackRenderer::sun_in_band(double chief) const {
@@ -400,9 +507,9 @@ std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, 
   const double path = hgt * (wi.dot(nrm) + wo.dot(nrm)) + (X - ps.projector_center).norm() + path_m;
   // Reduced to [0, 2 pi) before the float conversion; the reduction's rounding (about 1e-9 rad
   // at a metre) is far below the float phase's own.
-  const double kp = k_laser_ * path;
-  const double phase = kp - 2.0 * M_PI * std::floor(kp * (0.5 / M_PI));
-  return std::polar(float(std::sqrt(rate)), float(phase));
+  const SinCos e = sincos_phase(k_laser_ * path);
+  const double a = std::sqrt(rate);
+  return {float(a * e.c), float(a * e.s)};
 }
 
 void StackRenderer::interreflect(const RayScene& rays, const PoseSet& ps, double t, int c, int x, int y, int sub,
@@ -469,6 +576,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
   out.sun = ImageF(W, H, 0.f);
   out.defocus.assign(defocus_per_inv_m_[c] > 0 ? std::size_t(W) * n * H * n : 0, 0.f);
   const bool sun = scene_.sun.enabled && shade_samples;
+  const bool ambient = sun && ambient_ > 0;
   const Eigen::Vector3d to_sun = scene_.sun.direction_to_sun;
   // Sunlight per supersample, blurred by the incoherent (Airy) PSF before pixel integration.
   std::vector<float> sun_grid(sun ? std::size_t(W) * n * H * n : 0, 0.f);
@@ -497,39 +605,42 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       std::vector<Eigen::Vector3d> row_dc(row_rays);
       std::vector<Eigen::Vector3f> row_dw(row_rays);
       std::vector<Hit> row_hit(row_rays);
-      for (int x = 0; x < W; ++x)
-        for (int sub = 0; sub < nss; ++sub) {
-          const int sx = sub % n, sy = sub / n;
-          const int k = x * nss + sub;
-          row_dc[k] = ray_dirs_[c].empty()
-                          ? calib::unproject(K, Eigen::Vector2d(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n)).normalized()
-                          : ray_dirs_[c][(std::size_t(y) * W + x) * nss + sub];
-          row_dw[k] = (R * row_dc[k]).cast<float>();
-        }
+      if (ray_dirs_[c].empty())
+        row_ray_dirs(c, y, row_dc.data());
+      else
+        std::copy_n(ray_dirs_[c].begin() + std::ptrdiff_t(std::size_t(y) * W * nss), row_rays, row_dc.begin());
+      for (int k = 0; k < row_rays; ++k) row_dw[k] = (R * row_dc[k]).cast<float>();
       rays.intersect_many(origin.cast<float>(), row_dw.data(), row_rays, t, row_hit.data());
       rc += row_rays;
+      // Every hit's point and material first, with the shadow rays toward the sun and the
+      // projector collected per source; then the shadow rays in packets; then the shading,
+      // supersample by supersample in the same order.
+      struct Point {
+        Eigen::Vector3d X, nrm;
+        int sp = -1;              // index into row_sp; -1: no hit
+        int sun_ray = -1, proj_ray = -1;  // indices into the shadow rays; -1: none
+        double e = 0;             // projector irradiance before the shadow test
+      };
+      std::vector<Point> pts(row_rays);
+      std::vector<materials::SurfacePoint> row_sp;
+      std::vector<double> row_albedo;  // per row_sp entry: its directional albedo (ambient on)
+      std::vector<ShadowRay> sun_rays, proj_rays;
       for (int x = 0; x < W; ++x) {
-        // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
-        // A pixel is "pure" when every supersample sees the same lit object: only then does
-        // it have one true depth (mixed pixels at occlusion edges do not).
-        int first_mesh = -2;
-        bool pure = true;
         int sp_mesh = -1;
         Eigen::Vector3d sp_normal = Eigen::Vector3d::Zero();
-        materials::SurfacePoint sp_cache;
         for (int sy = 0; sy < n; ++sy)
           for (int sx = 0; sx < n; ++sx) {
             const int sub = sy * n + sx;
             const Eigen::Vector3d& dc = row_dc[x * nss + sub];
             const Eigen::Vector3d dw = R * dc;
-            Sample& s = out.samples[(std::size_t(y) * W + x) * nss + sub];
             const Hit& h = row_hit[x * nss + sub];
-            if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
-            if (!h.valid || h.mesh != first_mesh) pure = false;
             if (!h.valid) continue;
+            Point& pt = pts[x * nss + sub];
             const Eigen::Vector3d X = origin + double(h.t) * dw;
             Eigen::Vector3d nrm = rays.shading_normal(h, t).cast<double>();
             if (nrm.dot(dw) > 0) nrm = -nrm;
+            pt.X = X;
+            pt.nrm = nrm;
             if (!out.defocus.empty())
               out.defocus[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] =
                   float(defocus_per_inv_m_[c] * (1.0 / (double(h.t) * dc.z()) - 1.0 / rig_.focus_distance_m));
@@ -540,32 +651,77 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             // a pixel covers at most 0.5 mm in the working range, and grid lines are box-filtered
             // over the pixel's footprint.
             if (h.mesh != sp_mesh || (nrm - sp_normal).squaredNorm() > 1e-12 || scene_.objects[h.mesh].board) {
-              sp_cache = surface_point(ps, h.mesh, X, nrm, double(h.t) / K.fx);
+              row_sp.push_back(surface_point(ps, h.mesh, X, nrm, double(h.t) / K.fx));
               sp_mesh = h.mesh;
               sp_normal = nrm;
               // A board's print is integrated over the supersample's cell, as the pixel
               // integrates it: point samples would stair-step its edges by a twentieth of
               // a pixel and bias every corner the detector finds.
               if (scene_.objects[h.mesh].board)
-                sp_cache.bsdf = materials::Lambertian{board_albedo_over_cell(
+                row_sp.back().bsdf = materials::Lambertian{board_albedo_over_cell(
                     ps, h.mesh, K, origin, R, Eigen::Vector2d(x - 0.5 + (sx + 0.5) / n, y - 0.5 + (sy + 0.5) / n),
                     1.0 / n, X, nrm)};
             }
-            const materials::SurfacePoint& sp = sp_cache;
+            if (ambient && row_albedo.size() < row_sp.size())
+              row_albedo.push_back(directional_albedo(
+                  row_sp.back(), -dw, hash_coords({0xa1be'd0ull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(x * nss + sub)})));
+            pt.sp = int(row_sp.size()) - 1;
+            const Eigen::Vector3d& sn = row_sp.back().frame.n;
+            const float eps = 1e-5f * float(1.0 + X.norm());
+            if (sun && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
+              pt.sun_ray = int(sun_rays.size());
+              sun_rays.push_back({X.cast<float>(), to_sun.cast<float>(), eps, 1e30f});
+            }
+            // The projector: facing it, inside its beam, then the shadow ray.
+            if (sn.dot(ps.projector_center - X) > 0) {
+              pt.e = calib::mean_irradiance(rig_.projector, ps.projector_from_world * X,
+                                            ps.projector_from_world.linear() * sn);
+              if (pt.e > 0) {
+                const Eigen::Vector3d to = ps.projector_center - X;
+                const double dist = to.norm();
+                pt.proj_ray = int(proj_rays.size());
+                proj_rays.push_back({X.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps});
+              }
+            }
+          }
+      }
+      std::vector<std::uint8_t> sun_blocked(sun_rays.size()), proj_blocked(proj_rays.size());
+      rays.occluded_many(sun_rays.data(), int(sun_rays.size()), t, sun_blocked.data());
+      rays.occluded_many(proj_rays.data(), int(proj_rays.size()), t, proj_blocked.data());
+      rc += long(sun_rays.size() + proj_rays.size());
+      for (int x = 0; x < W; ++x) {
+        // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
+        // A pixel is "pure" when every supersample sees the same lit object: only then does
+        // it have one true depth (mixed pixels at occlusion edges do not).
+        int first_mesh = -2;
+        bool pure = true;
+        for (int sy = 0; sy < n; ++sy)
+          for (int sx = 0; sx < n; ++sx) {
+            const int sub = sy * n + sx;
+            const Eigen::Vector3d& dc = row_dc[x * nss + sub];
+            const Eigen::Vector3d dw = R * dc;
+            Sample& s = out.samples[(std::size_t(y) * W + x) * nss + sub];
+            const Hit& h = row_hit[x * nss + sub];
+            if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
+            if (!h.valid || h.mesh != first_mesh) pure = false;
+            if (!h.valid) continue;
+            const Point& pt = pts[x * nss + sub];
+            const Eigen::Vector3d& X = pt.X;
+            const Eigen::Vector3d& nrm = pt.nrm;
+            const materials::SurfacePoint& sp = row_sp[std::size_t(pt.sp)];
             const Eigen::Vector3d& sn = sp.frame.n;
             const double cos4 = std::pow(dc.z(), 4);
             float* sun_cell = sun ? &sun_grid[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] : nullptr;
-            if (sun && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
+            if (pt.sun_ray >= 0 && !sun_blocked[std::size_t(pt.sun_ray)]) {
               // Incoherent sunlight: shadowed, reflected through the BRDF, in-band through
               // this pixel's filter cone; no speckle.
-              const float eps = 1e-5f * float(1.0 + X.norm());
-              ++rc;
-              if (!rays.occluded(X.cast<float>(), to_sun.cast<float>(), eps, 1e30f, t)) {
-                const double L = materials::eval(sp.bsdf, sp.frame, to_sun, -dw) * sn.dot(to_sun) *
-                                 sun_in_band(chief_[c](x, y));
-                *sun_cell = float(L * sun_e_per_radiance_ * cos4);
-              }
+              const double L = materials::eval(sp.bsdf, sp.frame, to_sun, -dw) * sn.dot(to_sun) *
+                               sun_in_band(chief_[c](x, y));
+              *sun_cell = float(L * sun_e_per_radiance_ * cos4);
             }
+            if (ambient)  // isotropic radiance fraction * E / pi, reflected with the albedo
+              *sun_cell += float(row_albedo[std::size_t(pt.sp)] * ambient_ / M_PI * sun_in_band(chief_[c](x, y)) *
+                                 sun_e_per_radiance_ * cos4);
             if (shade_samples && scene_.render.interreflection_depth > 0) {
               // The chain's samples are fixed per supersample (not drawn per capture or instant),
               // so a static scene renders the same estimate every time, as the light is.
@@ -573,7 +729,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
               interreflect(rays, ps, t, c, x, y, sub, X, nrm, sp, -dw, double(h.t), cos4, rng, out.indirect[y],
                            sun_cell, rc);
             }
-            const double e = sn.dot(ps.projector_center - X) > 0 ? projector_irradiance(rays, ps, X, sn, t, rc) : 0.0;
+            const double e = pt.proj_ray >= 0 && !proj_blocked[std::size_t(pt.proj_ray)] ? pt.e : 0.0;
             if (e <= 0) {
               pure = false;
               continue;
@@ -684,6 +840,13 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
     std::vector<std::pair<int, double>> jobs;
     for (int c = 0; c < 2; ++c)
       for (const auto& [tilt, fs] : by_tilt) jobs.push_back({c, tilt});
+    // Per-thread grids, reused by the jobs a thread runs (fresh pages cost a fault each).
+    struct CoherentScratch {
+      Field f1, f2;
+      std::vector<float> vis;
+      RowPhases row;
+    };
+    tbb::enumerable_thread_specific<CoherentScratch> coherent_scratch;
     arena_.execute([&] {
       tbb::parallel_for(0, int(jobs.size()), [&](int j) {
         const int c = jobs[j].first;
@@ -691,31 +854,40 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
         calib::FringeSources src = calib::fringe_sources(proj, tilt, 0.0);
         src.k = k_laser_;
         const int gw = W * n;
-        Field f1(std::size_t(gw) * H * n, {0.f, 0.f}), f2(f1.size(), {0.f, 0.f});
-        std::vector<float> vis(f1.size(), 0.f);  // visibility of the cross term per supersample
-        // Path from each source relative to the centre, in a cancellation-free form:
-        // |x - p| - |x| = (|p|^2 - 2 x.p) / (|x - p| + |x|).
-        auto add = [&](const Sample& sm, std::size_t g) {
-          const Eigen::Vector3d xp = sm.xp.cast<double>();
-          const double r0 = xp.norm();
-          auto rel = [&](const Eigen::Vector3d& p) { return (p.squaredNorm() - 2 * xp.dot(p)) / ((xp - p).norm() + r0); };
-          const float amp = float(M_SQRT1_2);
-          const double r1 = rel(src.p1), r2 = rel(src.p2);
-          f1[g] += sm.field * std::polar(amp, float(src.k * r1));
-          f2[g] += sm.field * std::polar(amp, float(src.k * r2));
-          // Paths of different lengths share the supersample: the direct one sets the
-          // visibility of the cross term (the chains' own arm difference is close to it).
-          if (vis[g] == 0.f) vis[g] = float(src.visibility * coherence(r1 - r2));
-        };
+        const std::size_t gsize = std::size_t(gw) * H * n;
+        CoherentScratch& cs = coherent_scratch.local();
+        Field& f1 = cs.f1;
+        Field& f2 = cs.f2;
+        std::vector<float>& vis = cs.vis;  // visibility of the cross term per supersample
+        f1.assign(gsize, {0.f, 0.f});
+        f2.assign(gsize, {0.f, 0.f});
+        vis.assign(gsize, 0.f);
+        const float amp = float(M_SQRT1_2);
         for (int y = 0; y < H; ++y) {
+          // The row's lit supersamples (direct light, then the row's chains, in a fixed
+          // order), their phases from both sources in one pass, then their fields added.
+          RowPhases& b = cs.row;
+          b.clear();
           for (int x = 0; x < W; ++x)
             for (int k = 0; k < nss; ++k) {
               const Sample& sm = inst[c].samples[(std::size_t(y) * W + x) * nss + k];
-              if (sm.rate > 0) add(sm, std::size_t(y * n + k / n) * gw + (x * n + k % n));
+              if (sm.rate > 0) b.push(sm, std::uint32_t(std::size_t(y * n + k / n) * gw + (x * n + k % n)));
             }
           for (const IndirectSample& is : inst[c].indirect[y]) {
             const int x = int(is.k) / nss, k = int(is.k) % nss;
-            add(is.s, std::size_t(y * n + k / n) * gw + (x * n + k % n));
+            b.push(is.s, std::uint32_t(std::size_t(y * n + k / n) * gw + (x * n + k % n)));
+          }
+          b.phases(src);
+          for (std::size_t i = 0; i < b.g.size(); ++i) {
+            const std::size_t g = b.g[i];
+            const std::complex<float> fd = b.field[i];
+            const float c1 = amp * float(b.c1[i]), s1 = amp * float(b.s1[i]);
+            const float c2 = amp * float(b.c2[i]), s2 = amp * float(b.s2[i]);
+            f1[g] += std::complex<float>(fd.real() * c1 - fd.imag() * s1, fd.real() * s1 + fd.imag() * c1);
+            f2[g] += std::complex<float>(fd.real() * c2 - fd.imag() * s2, fd.real() * s2 + fd.imag() * c2);
+            // Paths of different lengths share the supersample: the direct one sets the
+            // visibility of the cross term (the chains' own arm difference is close to it).
+            if (vis[g] == 0.f) vis[g] = float(src.visibility * coherence(b.dr[i]));
           }
         }
         const auto pupil = [&](Field& g, double w20) { pupil_->apply(g, w20); };
@@ -734,9 +906,10 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
               std::complex<double> q = 0;
               for (int sx = 0; sx < n; ++sx) {
                 const std::size_t g = row + x * n + sx;
-                const std::complex<float> a = f1[g], b = f2[g];
-                p += double(std::norm(a)) + double(std::norm(b));
-                q += double(vis[g]) * std::complex<double>(a * std::conj(b));
+                const float ar = f1[g].real(), ai = f1[g].imag(), br = f2[g].real(), bi = f2[g].imag();
+                p += double(ar * ar + ai * ai) + double(br * br + bi * bi);
+                // a b*, written out: std::complex's product checks for NaN and defeats vectorization.
+                q += double(vis[g]) * std::complex<double>(ar * br + ai * bi, ai * br - ar * bi);
               }
               P[std::size_t(y) * W + x] += p;
               Q[std::size_t(y) * W + x] += q;
@@ -843,8 +1016,9 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
           const double a = double(sm.rate) * src.visibility * coherence(dpath);
           if (a == 0) return;
           fringes = true;
-          re[g] = float(double(re[g]) + a * std::cos(src.k * dpath));
-          im[g] = float(double(im[g]) + a * std::sin(src.k * dpath));
+          const SinCos e = sincos_phase(src.k * dpath);
+          re[g] = float(double(re[g]) + a * e.c);
+          im[g] = float(double(im[g]) + a * e.s);
         });
         if (fringes) {  // an all-zero C (visibility 0) stays zero through the lens
           lens(re, c, s);
@@ -954,15 +1128,11 @@ RenderResult StackRenderer::run() {
   if (motion) {
     t0 = Clock::now();
     for (int c = 0; c < 2; ++c) {
-      ray_dirs_[c].resize(std::size_t(W) * H * nss_);
+      std::vector<Eigen::Vector3d> dirs(std::size_t(W) * H * nss_);
       arena_.execute([&] {
-        tbb::parallel_for(0, H, [&](int y) {
-          for (int x = 0; x < W; ++x)
-            for (int k = 0; k < nss_; ++k)
-              ray_dirs_[c][(std::size_t(y) * W + x) * nss_ + k] =
-                  calib::unproject(K_[c], Eigen::Vector2d(x - 0.5 + (k % n_ + 0.5) / n_, y - 0.5 + (k / n_ + 0.5) / n_)).normalized();
-        });
+        tbb::parallel_for(0, H, [&](int y) { row_ray_dirs(c, y, &dirs[std::size_t(y) * W * nss_]); });
       });
+      ray_dirs_[c] = std::move(dirs);
     }
     std::vector<MovingMesh> moving;
     for (const auto& o : scene_.objects) moving.push_back({o.mesh, o.motion});

@@ -223,3 +223,21 @@ TEST_CASE("pattern frames from frequencies: tilts give the frequencies back and 
     CHECK(back[i].phase_rad == Approx(steps[i].phase_rad).margin(1e-8));
   }
 }
+
+TEST_CASE("undistortion from a neighbour's solution equals the cold start") {
+  sltwin::calib::CameraIntrinsics K;
+  K.width = K.height = 500;
+  K.fx = K.fy = 1800;
+  K.cx = K.cy = 249.5;
+  K.dist = {-0.25, 0.12, 1e-3, -8e-4, -0.02};
+  double worst = 0;
+  for (double y = -0.5; y < 500; y += 37.3)
+    for (double x = -0.5; x < 500; x += 1.0 / 3) {
+      const Eigen::Vector2d px(x, y), cold = sltwin::calib::undistort_normalized(K, px);
+      const Eigen::Vector2d warm = sltwin::calib::undistort_normalized(K, px, cold + Eigen::Vector2d(-1.0 / (3 * K.fx), 0));
+      worst = std::max(worst, (warm - cold).norm());
+      REQUIRE((sltwin::calib::distort<double>(K, warm) - Eigen::Vector2d((x - K.cx) / K.fx, (y - K.cy) / K.fy)).norm() < 1e-13);
+    }
+  INFO("largest difference " << worst);
+  CHECK(worst < 1e-13);
+}

@@ -1,9 +1,12 @@
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <filesystem>
+#include <random>
 
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/phase.h"
 #include "sltwin/core/rng.h"
 #include "sltwin/core/stack.h"
 #include "sltwin/core/yaml.h"
@@ -131,4 +134,29 @@ TEST_CASE("EXR round trip") {
   REQUIRE(b.same_size(5, 3));
   CHECK(b.data == a.data);
   CHECK_THROWS_AS(read_exr(p, "Q"), InputError);
+}
+
+TEST_CASE("sincos_phase equals libm's sine and cosine over optical phases") {
+  // Phases as the renderer meets them: k times paths from micrometres to 100 m at 810 nm
+  // (up to 8e8 rad), both signs, and the quadrant boundaries. The error bound is the
+  // reduction's, ulp(phase) * 2, plus 1e-14 for the series.
+  std::mt19937_64 gen(7);
+  std::uniform_real_distribution<double> expo(-6, 2), unit(-1, 1);
+  const double k = 2 * M_PI / 810e-9;
+  double worst = 0;
+  int n = 0;
+  auto check = [&](double ph) {
+    const sltwin::SinCos e = sltwin::sincos_phase(ph);
+    const long double tol = 2.0L * std::nextafter(std::fabs(ph), INFINITY) - 2.0L * std::fabs(ph) + 1e-14L;
+    const long double ds = std::fabs(e.s - std::sin((long double)ph)), dc = std::fabs(e.c - std::cos((long double)ph));
+    worst = std::max(worst, double(std::max(ds, dc) / tol));
+    ++n;
+    REQUIRE(ds <= tol);
+    REQUIRE(dc <= tol);
+  };
+  for (int i = 0; i < 20000; ++i) check(k * std::copysign(std::pow(10.0, expo(gen)), unit(gen)));
+  for (int q = -8; q <= 8; ++q)
+    for (double d : {-1e-9, 0.0, 1e-9}) check(q * M_PI / 4 + d);
+  INFO("worst error / bound: " << worst << " over " << n << " phases");
+  CHECK(worst <= 1.0);
 }

@@ -14,6 +14,7 @@
 #include "sltwin/calib/rig.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/rng.h"
+#include "sltwin/materials/brdf.h"
 #include "sltwin/sim/sensor.h"
 #include "sltwin/sim/spectral.h"
 #include "sltwin/calib/camera.h"
@@ -594,14 +595,15 @@ TEST_CASE("rig: filter, lens, laser and fixed-pattern keys parse and are range-c
 }
 
 // A noise-free white Lambertian plane at 0.6 m on the prototype, with extra scene sections.
-static scenes::Scene white_plane_scene(const std::string& name, const std::string& extra, int supersampling) {
+static scenes::Scene white_plane_scene(const std::string& name, const std::string& extra, int supersampling,
+                                       const std::string& material = "white_panel") {
   const fs::path dir = tmp_dir();
   fs::create_directories(dir);
   const fs::path p = dir / (name + ".yaml");
   std::ofstream(p) << "seed: 2\nrig:\n  camera: " << kProto << "\n"
                    << "sensor: {shot_noise: false, read_noise: false}\n" << extra
                    << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
-                      "material: white_panel}\n"
+                      "material: " << material << "}\n"
                    << "render: {supersampling: " << supersampling << "}\n";
   return scenes::load_scene(p.string());
 }
@@ -643,6 +645,64 @@ TEST_CASE("rendered sun: in-band irradiance on a sunlit white plane matches spec
     CHECK(worst < 0.02);
     CHECK(e_band > 3.5);  // AM0 about 4.1, AM1.5G about 3.9 W/m^2 through the 4 nm filter
   }
+}
+
+// Ambient (Earth albedo) light: an isotropic radiance fraction * E_in_band / pi, unshadowed,
+// reflected with each first hit's directional albedo. With the sun behind the plane only the
+// ambient term is left: rho * fraction * E / pi for the white Lambertian plane, and for glossy
+// paint the albedo from an independent quadrature of its BRDF (the renderer estimates it from
+// 16 stratified BSDF samples per pixel).
+TEST_CASE("rendered ambient light: a plane returns its directional albedo x fraction x E_in_band / pi", "[physics]") {
+  RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  const double fraction = 0.3;
+  const std::string sun = "sun: {direction_to_sun: [0, 0, 1], ambient_fraction: 0.3}\n";  // behind the plane
+  for (const std::string material : {"white_panel", "glossy_white_paint"}) {
+    INFO(material);
+    const auto lit = white_plane_scene("ambient_" + material, sun, 2, material);
+    const auto dark = white_plane_scene("noambient_" + material, "", 2, material);
+    const RenderResult a = render(lit, ro), b = render(dark, ro);
+    const calib::RigDefinition& rig = lit.rig;
+    const SolarSpectrum sp = load_solar_spectrum(*solar_spectrum_from_name("AM0"));
+    const double e_band = lens_transmission(rig) * cone_averaged_in_band_irradiance(sp, rig.filter, 0.0,
+                                                                                      marginal_half_angle(rig.f_number));
+    const double e_per_l = electrons_per_radiance(rig.sensor, rig.f_number, 1.0, rig.filter.centre_nm * 1e-9);
+    // Directional albedo toward the camera (on axis): midpoint quadrature of f cos over the
+    // hemisphere of the plane's normal (-z).
+    const materials::Bsdf& bsdf = lit.materials[std::size_t(lit.objects[0].material_id - 1)].bsdf;
+    const materials::Frame frame = materials::make_frame(Eigen::Vector3d(0, 0, -1));
+    const Eigen::Vector3d wo(0, 0, -1);
+    double albedo = 0;
+    const int nt = 400, np = 200;
+    for (int i = 0; i < nt; ++i)
+      for (int j = 0; j < np; ++j) {
+        const double th = (i + 0.5) / nt * M_PI / 2, ph = (j + 0.5) / np * 2 * M_PI;
+        const Eigen::Vector3d wi = std::sin(th) * (std::cos(ph) * frame.t + std::sin(ph) * frame.b) + std::cos(th) * frame.n;
+        albedo += materials::eval(bsdf, frame, wi, wo) * std::cos(th) * std::sin(th) * (M_PI / 2 / nt) * (2 * M_PI / np);
+      }
+    double sum = 0, worst = 0;
+    int n = 0;
+    for (int y = 230; y < 270; y += 4)
+      for (int x = 230; x < 270; x += 4) {
+        const double measured = a.signal[0][0](x, y) - b.signal[0][0](x, y);
+        const Eigen::Vector3d d = calib::unproject(rig.left, Eigen::Vector2d(x, y)).normalized();
+        const double expect = albedo * fraction * e_band / M_PI * e_per_l * std::pow(d.z(), 4);
+        sum += measured / expect;
+        worst = std::max(worst, std::abs(measured / expect - 1));
+        ++n;
+      }
+    INFO("albedo " << albedo << "; mean ratio " << sum / n << ", worst " << worst << " over " << n << " pixels");
+    CHECK(sum / n == Approx(1.0).epsilon(0.01));
+    // Per pixel, 16 samples are exact for the Lambertian panel; on the paint, whose clear coat
+    // (F = 0.04, alpha 0.1) is picked in about one sample of 16, a pixel's estimate is off by up
+    // to about 5 %; the mean over the pixels is unbiased.
+    CHECK(worst < (material == "white_panel" ? 0.01 : 0.08));
+    if (material == "white_panel") CHECK(albedo == Approx(0.70).epsilon(1e-3));
+  }
+  // Out of range: a clear error naming the field.
+  CHECK_THROWS_WITH(white_plane_scene("ambient_bad", "sun: {direction_to_sun: [0, 0, 1], ambient_fraction: 2}\n", 1),
+                    Catch::Contains("sun.ambient_fraction"));
 }
 
 // The laser drift moves the line in every pixel's filter cone: the rendered laser signal scales

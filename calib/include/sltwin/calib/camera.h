@@ -40,6 +40,10 @@ Eigen::Matrix<T, 2, 1> project(const CameraIntrinsics& c, const Eigen::Matrix<T,
 
 // Pixel to normalised undistorted coordinates, by Newton iteration on the distortion model.
 Eigen::Vector2d undistort_normalized(const CameraIntrinsics& c, const Eigen::Vector2d& pixel);
+// The same from a starting point (a neighbouring pixel's solution saves iterations); the
+// result agrees with the above to the iteration's tolerance, about 1e-13.
+Eigen::Vector2d undistort_normalized(const CameraIntrinsics& c, const Eigen::Vector2d& pixel,
+                                     const Eigen::Vector2d& start);
 
 // Pixel to the ray direction (x, y, 1) in the camera frame.
 inline Eigen::Vector3d unproject(const CameraIntrinsics& c, const Eigen::Vector2d& pixel) {

@@ -56,6 +56,10 @@ struct SunSettings {
   Eigen::Vector3d direction_to_sun = Eigen::Vector3d(0, 0, -1);  // world frame, unit
   std::string spectrum = "AM0";                                   // AM0 | AM1.5G
   double scale = 1.0;                                             // irradiance multiplier (e.g. eclipse, 1/r^2)
+  // Earth albedo or other diffuse light: an isotropic in-band radiance from every direction
+  // whose irradiance on a plane is this fraction of the sun's normal in-band irradiance.
+  // Not shadowed, reflected once (each first hit's directional albedo), no speckle.
+  double ambient_fraction = 0.0;
 };
 
 struct Scene {

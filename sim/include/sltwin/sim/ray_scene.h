@@ -3,6 +3,7 @@
 // a brute-force implementation sits beside it for tests on tiny scenes.
 #pragma once
 #include <Eigen/Core>
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -20,6 +21,12 @@ struct Hit {
 };
 
 // A mesh in its object frame and where the object is over time.
+// An occlusion query: is anything on o + t d, t in (tnear, tfar)? d must be unit length.
+struct ShadowRay {
+  Eigen::Vector3f o, d;
+  float tnear, tfar;
+};
+
 struct MovingMesh {
   mesh::TriangleMesh object_mesh;
   Trajectory world_from_object;
@@ -46,6 +53,10 @@ class RayScene {
   // n rays from one origin at one time (a camera row), t in (0, inf): the closest hit of each,
   // traced in packets of 16. Same hits as intersect() up to the packet kernels' rounding.
   void intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s, Hit* out) const;
+  // n occlusion queries at one time, traced in packets of 16 (give neighbouring queries
+  // neighbouring places: shadow rays of one row toward one source): out[i] = 1 where ray i is
+  // blocked. Same answers as occluded() up to the packet kernels' rounding.
+  void occluded_many(const ShadowRay* rays, int n, double time_s, std::uint8_t* out) const;
 
   int mesh_count() const { return int(meshes_.size()); }
   bool moving(int i) const { return moving_[i] != 0; }

@@ -21,6 +21,8 @@
 
 #include <Eigen/Core>
 
+#include "sltwin/core/huge_pages.h"
+
 namespace sltwin::sim {
 
 struct SpeckleParams {
@@ -34,7 +36,7 @@ struct SpeckleParams {
 double micro_height(const SpeckleParams& p, std::uint64_t object_id, const Eigen::Vector3d& local);
 
 // The complex field on one camera's supersample grid, row-major, w x h.
-using Field = std::vector<std::complex<float>>;
+using Field = std::vector<std::complex<float>, HugePageAllocator<std::complex<float>>>;
 
 // Coherent imaging through a circular pupil on a regular grid: multiplies the field's spectrum
 // by the pupil disc |nu| < 1/(2 lambda F#). The grid is zero padded to an FFT-friendly size so
