@@ -10,3 +10,6 @@ target_link_libraries(sltwin_sim
 sltwin_target_defaults(sltwin_sim)
 # errno is never read: without it sqrt is one instruction and the phase loops vectorize.
 target_compile_options(sltwin_sim PRIVATE -fno-math-errno)
+# No fused multiply-adds in the renderer: its phase kernel is built for several instruction sets
+# (picked at load time), and without contraction every one gives the same bits.
+set_source_files_properties(src/render.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

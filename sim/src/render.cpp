@@ -53,7 +53,7 @@ struct Sample {
 // vectorizes.
 struct RowPhases {
   std::vector<double> x, y, z, c1, s1, c2, s2, dr;
-  std::vector<std::uint32_t> g;  // grid cell
+  std::vector<std::size_t> g;  // grid cell
   std::vector<std::complex<float>> field;
   void clear() {
     x.clear();
@@ -62,7 +62,7 @@ struct RowPhases {
     g.clear();
     field.clear();
   }
-  void push(const Sample& s, std::uint32_t cell) {
+  void push(const Sample& s, std::size_t cell) {
     x.push_back(s.xp.x());
     y.push_back(s.xp.y());
     z.push_back(s.xp.z());
@@ -73,9 +73,8 @@ struct RowPhases {
 };
 
 // The kernel of RowPhases::phases, built for three instruction sets (GCC picks the best one at
-// load time): with AVX-512 it runs about 6x faster than with the x86-64 baseline. The sets
-// round differently (fused multiply-adds), so a render is bit-identical on one machine, not
-// across machines with different instruction sets.
+// load time): with AVX-512 it runs about 6x faster than with the x86-64 baseline. render.cpp is
+// compiled without fused multiply-adds, so every set gives the same bits.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #endif
@@ -108,17 +107,22 @@ void RowPhases::phases(const calib::FringeSources& src) {
 }
 
 // The directional albedo of a surface point toward wo, the integral of f cos over the upper
-// hemisphere: the mean weight of 16 BSDF samples (Lambertian: exact; delta lobes: their
-// reflectance), stratified 4 x 4 over the direction and in 16 strata (a fixed permutation of
-// the 16) over the lobe choice, from a stream hashed from the point's place in the image.
+// hemisphere: the mean weight of 16 BSDF samples (exact for a Lambertian surface), stratified
+// 4 x 4 over the direction and in 16 strata, randomly paired with those, over the lobe choice;
+// from a stream hashed from the point's place in the image.
 double directional_albedo(const materials::SurfacePoint& sp, const Eigen::Vector3d& wo, std::uint64_t seed) {
   constexpr int k = 4;
   Rng rng(seed);
+  // The lobe strata in a random order per point (Fisher-Yates): a fixed pairing with the
+  // direction strata would always give a lobe the same directions, a bias no average removes.
+  int lobe[k * k];
+  for (int s = 0; s < k * k; ++s) lobe[s] = s;
+  for (int s = k * k - 1; s > 0; --s) std::swap(lobe[s], lobe[std::min(s, int(rng.uniform() * (s + 1)))]);
   double sum = 0;
   for (int j = 0; j < k; ++j)
     for (int i = 0; i < k; ++i) {
       const Eigen::Vector3d u = rng.uniform3();
-      const double u3 = ((j * k + i) * 7 % (k * k) + u.z()) / (k * k);
+      const double u3 = (lobe[j * k + i] + u.z()) / (k * k);
       const materials::BsdfSample bs = materials::sample(sp.bsdf, sp.frame, wo, (i + u.x()) / k, (j + u.y()) / k, u3);
       if (bs.weight > 0 && bs.wi.dot(sp.frame.n) > 0) sum += bs.weight;
     }
@@ -505,8 +509,8 @@ std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, 
   // centre and the path back to the camera centre.
   const double hgt = micro_height(speckle_, std::uint64_t(object), ps.object_from_world[mesh] * X);
   const double path = hgt * (wi.dot(nrm) + wo.dot(nrm)) + (X - ps.projector_center).norm() + path_m;
-  // Reduced to [0, 2 pi) before the float conversion; the reduction's rounding (about 1e-9 rad
-  // at a metre) is far below the float phase's own.
+  // The phase is reduced in double (about 1e-9 rad of rounding at a metre) before the field is
+  // rounded to float.
   const SinCos e = sincos_phase(k_laser_ * path);
   const double a = std::sqrt(rate);
   return {float(a * e.c), float(a * e.s)};
@@ -871,11 +875,11 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
           for (int x = 0; x < W; ++x)
             for (int k = 0; k < nss; ++k) {
               const Sample& sm = inst[c].samples[(std::size_t(y) * W + x) * nss + k];
-              if (sm.rate > 0) b.push(sm, std::uint32_t(std::size_t(y * n + k / n) * gw + (x * n + k % n)));
+              if (sm.rate > 0) b.push(sm, std::size_t(y * n + k / n) * gw + (x * n + k % n));
             }
           for (const IndirectSample& is : inst[c].indirect[y]) {
             const int x = int(is.k) / nss, k = int(is.k) % nss;
-            b.push(is.s, std::uint32_t(std::size_t(y * n + k / n) * gw + (x * n + k % n)));
+            b.push(is.s, std::size_t(y * n + k / n) * gw + (x * n + k % n));
           }
           b.phases(src);
           for (std::size_t i = 0; i < b.g.size(); ++i) {
@@ -1226,7 +1230,8 @@ RenderResult StackRenderer::run() {
                                                    scene_.sun.direction_to_sun.z()}},
                       {"spectrum", scene_.sun.spectrum},
                       {"scale", scene_.sun.scale},
-                      {"in_band_irradiance_on_axis_w_m2", sun_table_.empty() ? 0.0 : sun_table_[0]}};
+                      {"in_band_irradiance_on_axis_w_m2", sun_table_.empty() ? 0.0 : sun_table_[0]},
+                      {"ambient_fraction", scene_.sun.ambient_fraction}};
   res.calib = calib::calibration_from_rig(rig);
   res.timings_ms["total"] = ms_since(t_start);
   return res;

@@ -596,13 +596,13 @@ TEST_CASE("rig: filter, lens, laser and fixed-pattern keys parse and are range-c
 
 // A noise-free white Lambertian plane at 0.6 m on the prototype, with extra scene sections.
 static scenes::Scene white_plane_scene(const std::string& name, const std::string& extra, int supersampling,
-                                       const std::string& material = "white_panel") {
+                                       const std::string& material = "white_panel", double yaw_deg = 0) {
   const fs::path dir = tmp_dir();
   fs::create_directories(dir);
   const fs::path p = dir / (name + ".yaml");
   std::ofstream(p) << "seed: 2\nrig:\n  camera: " << kProto << "\n"
                    << "sensor: {shot_noise: false, read_noise: false}\n" << extra
-                   << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
+                   << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6], rotation_deg: [0, " << yaw_deg << ", 0]}, "
                       "material: " << material << "}\n"
                    << "render: {supersampling: " << supersampling << "}\n";
   return scenes::load_scene(p.string());
@@ -658,29 +658,43 @@ TEST_CASE("rendered ambient light: a plane returns its directional albedo x frac
   ro.progress = false;
   const double fraction = 0.3;
   const std::string sun = "sun: {direction_to_sun: [0, 0, 1], ambient_fraction: 0.3}\n";  // behind the plane
-  for (const std::string material : {"white_panel", "glossy_white_paint"}) {
-    INFO(material);
-    const auto lit = white_plane_scene("ambient_" + material, sun, 2, material);
-    const auto dark = white_plane_scene("noambient_" + material, "", 2, material);
+  // The white panel and glossy white paint on axis; glossy black paint turned 75 degrees, whose
+  // albedo is mostly its clear coat's Fresnel reflection and so depends on the view.
+  const std::vector<std::pair<std::string, double>> cases{{"white_panel", 0}, {"glossy_white_paint", 0}, {"glossy_black_paint", 75}};
+  for (const auto& [material, yaw] : cases) {
+    INFO(material << " turned " << yaw << " deg");
+    const std::string tag = material + "_" + std::to_string(int(yaw));
+    const auto lit = white_plane_scene("ambient_" + tag, sun, 2, material, yaw);
+    const auto dark = white_plane_scene("noambient_" + tag, "", 2, material, yaw);
     const RenderResult a = render(lit, ro), b = render(dark, ro);
     const calib::RigDefinition& rig = lit.rig;
     const SolarSpectrum sp = load_solar_spectrum(*solar_spectrum_from_name("AM0"));
     const double e_band = lens_transmission(rig) * cone_averaged_in_band_irradiance(sp, rig.filter, 0.0,
                                                                                       marginal_half_angle(rig.f_number));
     const double e_per_l = electrons_per_radiance(rig.sensor, rig.f_number, 1.0, rig.filter.centre_nm * 1e-9);
-    // Directional albedo toward the camera (on axis): midpoint quadrature of f cos over the
-    // hemisphere of the plane's normal (-z).
+    // Directional albedo toward the camera at the centre pixel (left camera frame: the truth
+    // normal, the reversed pixel ray), by midpoint quadrature of f cos over the hemisphere.
     const materials::Bsdf& bsdf = lit.materials[std::size_t(lit.objects[0].material_id - 1)].bsdf;
-    const materials::Frame frame = materials::make_frame(Eigen::Vector3d(0, 0, -1));
-    const Eigen::Vector3d wo(0, 0, -1);
-    double albedo = 0;
-    const int nt = 400, np = 200;
-    for (int i = 0; i < nt; ++i)
-      for (int j = 0; j < np; ++j) {
-        const double th = (i + 0.5) / nt * M_PI / 2, ph = (j + 0.5) / np * 2 * M_PI;
-        const Eigen::Vector3d wi = std::sin(th) * (std::cos(ph) * frame.t + std::sin(ph) * frame.b) + std::cos(th) * frame.n;
-        albedo += materials::eval(bsdf, frame, wi, wo) * std::cos(th) * std::sin(th) * (M_PI / 2 / nt) * (2 * M_PI / np);
-      }
+    const Eigen::Vector3d nrm(a.truth[0].nx(250, 250), a.truth[0].ny(250, 250), a.truth[0].nz(250, 250));
+    const materials::Frame frame = materials::make_frame(nrm.normalized());
+    const Eigen::Vector3d wo = -calib::unproject(rig.left, Eigen::Vector2d(250, 250)).normalized();
+    INFO("cos(view) " << wo.dot(frame.n));
+    auto quadrature_albedo = [&](const Eigen::Vector3d& view) {
+      double sum = 0;
+      const int nt = 400, np = 200;
+      for (int i = 0; i < nt; ++i)
+        for (int j = 0; j < np; ++j) {
+          const double th = (i + 0.5) / nt * M_PI / 2, ph = (j + 0.5) / np * 2 * M_PI;
+          const Eigen::Vector3d wi =
+              std::sin(th) * (std::cos(ph) * frame.t + std::sin(ph) * frame.b) + std::cos(th) * frame.n;
+          sum += materials::eval(bsdf, frame, wi, view) * std::cos(th) * std::sin(th) * (M_PI / 2 / nt) * (2 * M_PI / np);
+        }
+      return sum;
+    };
+    const double albedo = quadrature_albedo(wo);
+    // Turned: a renderer that took the normal for the view would be off by far more than the
+    // tolerance below.
+    if (yaw != 0) CHECK(std::abs(albedo / quadrature_albedo(frame.n) - 1) > 0.2);
     double sum = 0, worst = 0;
     int n = 0;
     for (int y = 230; y < 270; y += 4)
@@ -694,10 +708,11 @@ TEST_CASE("rendered ambient light: a plane returns its directional albedo x frac
       }
     INFO("albedo " << albedo << "; mean ratio " << sum / n << ", worst " << worst << " over " << n << " pixels");
     CHECK(sum / n == Approx(1.0).epsilon(0.01));
-    // Per pixel, 16 samples are exact for the Lambertian panel; on the paint, whose clear coat
-    // (F = 0.04, alpha 0.1) is picked in about one sample of 16, a pixel's estimate is off by up
-    // to about 5 %; the mean over the pixels is unbiased.
-    CHECK(worst < (material == "white_panel" ? 0.01 : 0.08));
+    // Per pixel, 16 samples are exact for the Lambertian panel. On the paints a pixel's
+    // estimate is off by up to 2.5 % (white, on axis: the clear coat, F = 0.04, is picked in
+    // about one sample of 16) and 14 % (black, 75 degrees: the coat's glossy lobe dominates);
+    // the mean over the pixels is unbiased.
+    CHECK(worst < (material == "white_panel" ? 0.01 : 0.2));
     if (material == "white_panel") CHECK(albedo == Approx(0.70).epsilon(1e-3));
   }
   // Out of range: a clear error naming the field.

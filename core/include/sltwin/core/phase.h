@@ -7,6 +7,10 @@
 
 #include <cmath>
 
+#ifdef __FAST_MATH__
+#error "sincos_phase rounds by adding and subtracting 1.5 * 2^52, which -ffast-math folds away"
+#endif
+
 namespace sltwin {
 
 struct SinCos {

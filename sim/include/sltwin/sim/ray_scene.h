@@ -20,13 +20,13 @@ struct Hit {
   float u = 0, v = 0; // barycentrics of vertices 1 and 2
 };
 
-// A mesh in its object frame and where the object is over time.
 // An occlusion query: is anything on o + t d, t in (tnear, tfar)? d must be unit length.
 struct ShadowRay {
   Eigen::Vector3f o, d;
   float tnear, tfar;
 };
 
+// A mesh in its object frame and where the object is over time.
 struct MovingMesh {
   mesh::TriangleMesh object_mesh;
   Trajectory world_from_object;
