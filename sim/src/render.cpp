@@ -47,6 +47,14 @@ struct Sample {
   std::complex<float> field;
 };
 
+// One camera supersample's hit, resolved before its shadow rays are traced.
+struct RowPoint {
+  Eigen::Vector3d X, nrm;
+  int sp = -1;                      // index into the row's surface points; -1: no hit
+  int sun_ray = -1, proj_ray = -1;  // indices into the row's shadow rays; -1: none
+  double e = 0;                     // projector irradiance before the shadow test
+};
+
 // One row's lit supersamples, laid out by component, and their phases from the two sources of
 // one frequency. The paths relative to the projector centre take the cancellation-free form
 // |x - p| - |x| = (|p|^2 - 2 x.p) / (|x - p| + |x|); the loop has no call and no branch, so it
@@ -597,6 +605,19 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
     tr.valid = ImageU8(W, H);
   }
   std::vector<long> row_count(H, 0);
+  // Per-thread row buffers, reused row after row (each is hundreds of kilobytes: fresh ones
+  // would be mapped and faulted in per row).
+  struct RowScratch {
+    std::vector<Eigen::Vector3d> dc;
+    std::vector<Eigen::Vector3f> dw;
+    std::vector<Hit> hit;
+    std::vector<RowPoint> pts;
+    std::vector<materials::SurfacePoint> sp;
+    std::vector<double> albedo;
+    std::vector<ShadowRay> sun_rays, proj_rays;
+    std::vector<std::uint8_t> sun_blocked, proj_blocked;
+  };
+  tbb::enumerable_thread_specific<RowScratch> row_scratch;
   arena_.execute([&] {
     tbb::parallel_for(0, H, [&](int y) {
       const double t = row_time(y);
@@ -606,9 +627,13 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       long rc = 0;
       // The row's camera rays, traced together in packets before any is shaded.
       const int row_rays = W * nss;
-      std::vector<Eigen::Vector3d> row_dc(row_rays);
-      std::vector<Eigen::Vector3f> row_dw(row_rays);
-      std::vector<Hit> row_hit(row_rays);
+      RowScratch& scratch = row_scratch.local();
+      std::vector<Eigen::Vector3d>& row_dc = scratch.dc;
+      std::vector<Eigen::Vector3f>& row_dw = scratch.dw;
+      std::vector<Hit>& row_hit = scratch.hit;
+      row_dc.resize(row_rays);
+      row_dw.resize(row_rays);
+      row_hit.resize(row_rays);
       if (ray_dirs_[c].empty())
         row_ray_dirs(c, y, row_dc.data());
       else
@@ -619,16 +644,16 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       // Every hit's point and material first, with the shadow rays toward the sun and the
       // projector collected per source; then the shadow rays in packets; then the shading,
       // supersample by supersample in the same order.
-      struct Point {
-        Eigen::Vector3d X, nrm;
-        int sp = -1;              // index into row_sp; -1: no hit
-        int sun_ray = -1, proj_ray = -1;  // indices into the shadow rays; -1: none
-        double e = 0;             // projector irradiance before the shadow test
-      };
-      std::vector<Point> pts(row_rays);
-      std::vector<materials::SurfacePoint> row_sp;
-      std::vector<double> row_albedo;  // per row_sp entry: its directional albedo (ambient on)
-      std::vector<ShadowRay> sun_rays, proj_rays;
+      std::vector<RowPoint>& pts = scratch.pts;
+      pts.assign(row_rays, RowPoint{});
+      std::vector<materials::SurfacePoint>& row_sp = scratch.sp;
+      std::vector<double>& row_albedo = scratch.albedo;  // per row_sp entry: its directional albedo (ambient on)
+      std::vector<ShadowRay>& sun_rays = scratch.sun_rays;
+      std::vector<ShadowRay>& proj_rays = scratch.proj_rays;
+      row_sp.clear();
+      row_albedo.clear();
+      sun_rays.clear();
+      proj_rays.clear();
       for (int x = 0; x < W; ++x) {
         int sp_mesh = -1;
         Eigen::Vector3d sp_normal = Eigen::Vector3d::Zero();
@@ -639,7 +664,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             const Eigen::Vector3d dw = R * dc;
             const Hit& h = row_hit[x * nss + sub];
             if (!h.valid) continue;
-            Point& pt = pts[x * nss + sub];
+            RowPoint& pt = pts[x * nss + sub];
             const Eigen::Vector3d X = origin + double(h.t) * dw;
             Eigen::Vector3d nrm = rays.shading_normal(h, t).cast<double>();
             if (nrm.dot(dw) > 0) nrm = -nrm;
@@ -689,7 +714,10 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             }
           }
       }
-      std::vector<std::uint8_t> sun_blocked(sun_rays.size()), proj_blocked(proj_rays.size());
+      std::vector<std::uint8_t>& sun_blocked = scratch.sun_blocked;
+      std::vector<std::uint8_t>& proj_blocked = scratch.proj_blocked;
+      sun_blocked.resize(sun_rays.size());
+      proj_blocked.resize(proj_rays.size());
       rays.occluded_many(sun_rays.data(), int(sun_rays.size()), t, sun_blocked.data());
       rays.occluded_many(proj_rays.data(), int(proj_rays.size()), t, proj_blocked.data());
       rc += long(sun_rays.size() + proj_rays.size());
@@ -709,7 +737,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             if (first_mesh == -2) first_mesh = h.valid ? h.mesh : -1;
             if (!h.valid || h.mesh != first_mesh) pure = false;
             if (!h.valid) continue;
-            const Point& pt = pts[x * nss + sub];
+            const RowPoint& pt = pts[x * nss + sub];
             const Eigen::Vector3d& X = pt.X;
             const Eigen::Vector3d& nrm = pt.nrm;
             const materials::SurfacePoint& sp = row_sp[std::size_t(pt.sp)];
