@@ -133,6 +133,27 @@ Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   return h;
 }
 
+namespace {
+
+// Lane i of a 16-ray packet: a unit-direction ray at one time, with every mask bit set.
+void set_lane(RTCRay16& r, int i, const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear, float tfar,
+              float time) {
+  r.org_x[i] = o.x();
+  r.org_y[i] = o.y();
+  r.org_z[i] = o.z();
+  r.dir_x[i] = d.x();
+  r.dir_y[i] = d.y();
+  r.dir_z[i] = d.z();
+  r.tnear[i] = tnear;
+  r.tfar[i] = tfar;
+  r.time[i] = time;
+  r.mask[i] = ~0u;
+  r.id[i] = unsigned(i);
+  r.flags[i] = 0;
+}
+
+}  // namespace
+
 void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s,
                               Hit* out) const {
   RTCIntersectContext ctx;
@@ -146,18 +167,7 @@ void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d
     for (int i = 0; i < 16; ++i) {
       const int k = base + std::min(i, m - 1);
       valid[i] = i < m ? -1 : 0;
-      rh.ray.org_x[i] = o.x();
-      rh.ray.org_y[i] = o.y();
-      rh.ray.org_z[i] = o.z();
-      rh.ray.dir_x[i] = d[k].x();
-      rh.ray.dir_y[i] = d[k].y();
-      rh.ray.dir_z[i] = d[k].z();
-      rh.ray.tnear[i] = 0.f;
-      rh.ray.tfar[i] = 1e30f;
-      rh.ray.time[i] = time;
-      rh.ray.mask[i] = ~0u;
-      rh.ray.id[i] = unsigned(i);
-      rh.ray.flags[i] = 0;
+      set_lane(rh.ray, i, o, d[k], 0.f, 1e30f, time);
       rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
     }
@@ -188,18 +198,7 @@ void RayScene::occluded_many(const ShadowRay* rays, int n, double time_s, std::u
     for (int i = 0; i < 16; ++i) {
       const ShadowRay& q = rays[base + std::min(i, m - 1)];
       valid[i] = i < m ? -1 : 0;
-      r.org_x[i] = q.o.x();
-      r.org_y[i] = q.o.y();
-      r.org_z[i] = q.o.z();
-      r.dir_x[i] = q.d.x();
-      r.dir_y[i] = q.d.y();
-      r.dir_z[i] = q.d.z();
-      r.tnear[i] = q.tnear;
-      r.tfar[i] = q.tfar;
-      r.time[i] = time;
-      r.mask[i] = ~0u;
-      r.id[i] = unsigned(i);
-      r.flags[i] = 0;
+      set_lane(r, i, q.o, q.d, q.tnear, q.tfar, time);
     }
     rtcOccluded16(valid, impl_->scene, &ctx, &r);
     for (int i = 0; i < m; ++i) out[base + i] = r.tfar[i] < 0 ? 1 : 0;  // Embree sets tfar to -inf on a hit

@@ -173,6 +173,9 @@ class StackRenderer {
   PoseSet poses_at(double t) const;
   double projector_irradiance(const RayScene& rays, const PoseSet& ps, const Eigen::Vector3d& x,
                               const Eigen::Vector3d& n, double t, long& count) const;
+  // Its two parts: the irradiance before the shadow test, and the shadow ray toward the source.
+  double projector_unshadowed(const PoseSet& ps, const Eigen::Vector3d& x, const Eigen::Vector3d& n) const;
+  ShadowRay projector_shadow_ray(const PoseSet& ps, const Eigen::Vector3d& x) const;
   materials::SurfacePoint surface_point(const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                         const Eigen::Vector3d& nrm, double footprint_m) const;
   // Mean print albedo of a board over a supersample's cell (side `cell` px, centred on px).
@@ -455,16 +458,23 @@ StackRenderer::PoseSet StackRenderer::poses_at(double t) const {
 // Returns the mean irradiance (W/m^2, fringe factor 1), 0 when facing away or shadowed.
 double StackRenderer::projector_irradiance(const RayScene& rays, const PoseSet& ps, const Eigen::Vector3d& x,
                                            const Eigen::Vector3d& n, double t, long& count) const {
-  const Eigen::Vector3d xp = ps.projector_from_world * x;
-  const Eigen::Vector3d np = ps.projector_from_world.linear() * n;
-  const double e = calib::mean_irradiance(rig_.projector, xp, np);
+  const double e = projector_unshadowed(ps, x, n);
   if (e <= 0) return 0;
+  ++count;
+  const ShadowRay r = projector_shadow_ray(ps, x);
+  if (rays.occluded(r.o, r.d, r.tnear, r.tfar, t)) return 0;
+  return e;
+}
+
+double StackRenderer::projector_unshadowed(const PoseSet& ps, const Eigen::Vector3d& x, const Eigen::Vector3d& n) const {
+  return calib::mean_irradiance(rig_.projector, ps.projector_from_world * x, ps.projector_from_world.linear() * n);
+}
+
+ShadowRay StackRenderer::projector_shadow_ray(const PoseSet& ps, const Eigen::Vector3d& x) const {
   const Eigen::Vector3d to = ps.projector_center - x;
   const double dist = to.norm();
   const float eps = 1e-5f * float(1.0 + x.norm());
-  ++count;
-  if (rays.occluded(x.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps, t)) return 0;
-  return e;
+  return {x.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps};
 }
 
 // Shading frame at a hit: the normal, and the object's local x axis (else y) projected into the
@@ -703,13 +713,10 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             }
             // The projector: facing it, inside its beam, then the shadow ray.
             if (sn.dot(ps.projector_center - X) > 0) {
-              pt.e = calib::mean_irradiance(rig_.projector, ps.projector_from_world * X,
-                                            ps.projector_from_world.linear() * sn);
+              pt.e = projector_unshadowed(ps, X, sn);
               if (pt.e > 0) {
-                const Eigen::Vector3d to = ps.projector_center - X;
-                const double dist = to.norm();
                 pt.proj_ray = int(proj_rays.size());
-                proj_rays.push_back({X.cast<float>(), (to / dist).cast<float>(), eps, float(dist) - eps});
+                proj_rays.push_back(projector_shadow_ray(ps, X));
               }
             }
           }
