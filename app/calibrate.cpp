@@ -24,7 +24,7 @@ namespace {
 std::vector<calib::ViewPair> load_pairs(const fs::path& dir) {
   const fs::path l = dir / "left", r = dir / "right";
   for (const fs::path& d : {l, r})
-    if (!fs::is_directory(d))
+    if (!path_is_directory(d))
       throw InputError(dir.string(), "IMAGES_DIR", "expected sub-directories left/ and right/ with PNG images; " +
                                                        d.string() + " is missing");
   std::vector<std::string> names;
@@ -36,7 +36,7 @@ std::vector<calib::ViewPair> load_pairs(const fs::path& dir) {
   int w = -1, h = -1;
   std::string first;
   for (const auto& n : names) {
-    if (!fs::exists(r / n)) throw InputError((r / n).string(), "IMAGES_DIR", "right image missing for left/" + n);
+    if (!path_exists(r / n)) throw InputError((r / n).string(), "IMAGES_DIR", "right image missing for left/" + n);
     calib::ViewPair v;
     v.name = fs::path(n).stem().string();
     v.left = read_png16(l / n);

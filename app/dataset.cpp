@@ -82,7 +82,7 @@ void read_config(const YamlReader& r, Config& c) {
   if (r.has("seed")) c.seed = r.get<std::uint64_t>("seed");
   if (r.has("camera")) {
     c.camera = fs::absolute(resolve_relative(r.file(), r.get<std::string>("camera"))).lexically_normal().string();
-    if (!fs::exists(c.camera)) r.fail("camera", "camera definition '" + c.camera + "' does not exist");
+    if (!path_exists(c.camera)) r.fail("camera", "camera definition '" + c.camera + "' does not exist");
   }
   if (r.has("models")) {
     const YAML::Node m = r.node()["models"];
@@ -99,7 +99,7 @@ void read_config(const YamlReader& r, Config& c) {
       std::string label = t["type"].as<std::string>();
       if (t["file"]) {
         const std::string f = fs::absolute(resolve_relative(r.file(), t["file"].as<std::string>())).lexically_normal().string();
-        if (!fs::exists(f)) throw_input(r.file(), where + ".file", "model file '" + f + "' does not exist");
+        if (!path_exists(f)) throw_input(r.file(), where + ".file", "model file '" + f + "' does not exist");
         t["file"] = f;
         label = fs::path(f).stem().string();
       }
@@ -381,7 +381,7 @@ json render_sample(const PreparedDataset& p, std::size_t i, const fs::path& out,
 
 json done_record(const fs::path& out, const Sample& s, const std::string& hash) {
   json l = read_record(out / "samples" / (s.id + ".json"), hash);
-  if (!l.is_null() && !fs::exists(out / "samples" / s.id / "stack.json")) l = nullptr;
+  if (!l.is_null() && !path_exists(out / "samples" / s.id / "stack.json")) l = nullptr;
   return l;
 }
 
@@ -438,7 +438,7 @@ PlanStatus dataset_status(const fs::path& dir, const json& plan) {
   PlanStatus ps = plan_status(dir, plan, "samples");
   std::vector<long> done;
   for (long k : ps.done)
-    (fs::exists(dir / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json") ? done : ps.pending).push_back(k);
+    (path_exists(dir / "samples" / plan["points"][std::size_t(k)]["id"].get<std::string>() / "stack.json") ? done : ps.pending).push_back(k);
   ps.done = done;
   std::sort(ps.pending.begin(), ps.pending.end());
   return ps;

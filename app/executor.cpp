@@ -96,7 +96,7 @@ void ExecutorOptions::check() const {
 
 json read_plan(const fs::path& dir) {
   const fs::path f = dir / "plan.json";
-  if (!fs::exists(f)) throw_input(f.string(), "", "no plan here (make one with --plan DIR)");
+  if (!path_exists(f)) throw_input(f.string(), "", "no plan here (make one with --plan DIR)");
   const json p = read_json(f);  // malformed JSON: InputError naming the file
   if (!p.is_object() || !p.contains("points") || !p["points"].is_array()) throw_input(f.string(), "points", "not a plan");
   for (std::size_t i = 0; i < p["points"].size(); ++i) {
@@ -267,7 +267,7 @@ json submit_slurm(const std::vector<std::string>& command, const fs::path& dir, 
     return id;
   };
   json jobs = json::array();
-  if (fs::exists(sdir / "jobs.json")) {
+  if (path_exists(sdir / "jobs.json")) {
     try {
       jobs = read_json(sdir / "jobs.json");
     } catch (const std::exception&) {

@@ -33,14 +33,14 @@ json run_fidelity(const FidelityArgs& a) {
   json rows = json::array(), studies = json::array();
   for (const std::string& d : a.studies) {
     const fs::path file = fs::path(d) / "summary.json";
-    if (!fs::exists(file)) throw_input(file.string(), "", "no summary.json: run the study first (sltwin study NAME CONFIG --out " + d + ")");
+    if (!path_exists(file)) throw_input(file.string(), "", "no summary.json: run the study first (sltwin study NAME CONFIG --out " + d + ")");
     const json s = read_json(file);  // malformed JSON: InputError naming the file
     if (!s.is_object() || !s.contains("study") || !s["study"].is_string()) throw_input(file.string(), "study", "not a study summary");
     if (!s.contains("paper") || !s["paper"].is_array())
       throw_input(file.string(), "paper", "no paper rows: the summary comes from an older sltwin; rerun the study");
     std::uint64_t seed = 0;
     const fs::path cfg = fs::path(d) / "config_resolved.json";
-    if (fs::exists(cfg)) {
+    if (path_exists(cfg)) {
       const json c = read_json(cfg);
       if (c.contains("seed") && c["seed"].is_number_unsigned()) seed = c["seed"].get<std::uint64_t>();
     }

@@ -124,7 +124,7 @@ std::unique_ptr<live::FrameSource> make_source(SourceArgs& a, std::unique_ptr<li
 }
 
 nlohmann::json run_capture(SourceArgs& a, const std::string& out, const std::string& calib) {
-  if (!calib.empty() && !fs::exists(calib)) throw InputError(calib, "", "calibration file is missing");
+  if (!calib.empty() && !path_exists(calib)) throw InputError(calib, "", "calibration file is missing");
   // Read (and so validated) before any capture.
   std::optional<calib::StereoCalibration> given;
   if (!calib.empty()) given = calib::read_calibration(calib);
@@ -161,7 +161,7 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
   if (l.model.empty() != l.init.empty()) throw InputError("<options>", l.model.empty() ? "model" : "init", "--model and --init go together");
   std::unique_ptr<pose::Tracker> tracker;
   if (!l.model.empty()) {
-    if (!fs::exists(l.model)) throw InputError(l.model, "model", "file does not exist");
+    if (!path_exists(l.model)) throw InputError(l.model, "model", "file does not exist");
     tracker = std::make_unique<pose::Tracker>(pose::sample_mesh(mesh::load_gltf(l.model), track.spacing_mm * 1e-3, 1),
                                               read_initial_pose(l.init), track_options(track));
   }
@@ -170,7 +170,7 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
   // Replayed stacks without --calib each need their own calib.yaml: all checked before the first.
   if (const auto* rs = dynamic_cast<const live::ReplaySource*>(src.get()); rs && !fixed)
     for (const auto& d : rs->inputs())
-      if (!fs::exists(d / "calib.yaml")) throw InputError((d / "calib.yaml").string(), "calib", "missing: give --calib");
+      if (!path_exists(d / "calib.yaml")) throw InputError((d / "calib.yaml").string(), "calib", "missing: give --calib");
   g_stop = 0;
   auto old_int = std::signal(SIGINT, on_signal);
   auto old_term = std::signal(SIGTERM, on_signal);
@@ -190,7 +190,7 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
         cal = *fixed;
       } else if (const auto known = src->calibration()) {
         cal = *known;
-      } else if (!s->dir.empty() && fs::exists(s->dir / "calib.yaml")) {
+      } else if (!s->dir.empty() && path_exists(s->dir / "calib.yaml")) {
         cal_file = (s->dir / "calib.yaml").string();
         cal = calib::read_calibration(cal_file);
       } else {

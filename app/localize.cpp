@@ -17,7 +17,7 @@ namespace fs = std::filesystem;
 namespace sltwin::app {
 
 Pose read_initial_pose(const std::string& file) {
-  if (!fs::exists(file)) throw InputError(file, "init", "file does not exist");
+  if (!path_exists(file)) throw InputError(file, "init", "file does not exist");
   const nlohmann::json ij = read_json(file);
   const nlohmann::json& m = ij.is_object() ? ij.value("scene_from_model", nlohmann::json()) : ij;
   if (!m.is_array() || m.size() != 4) throw InputError(file, "scene_from_model", "expected a 4x4 matrix (rows)");
@@ -37,7 +37,7 @@ pose::RobustKernel parse_kernel(const std::string& k) {
 
 SceneCloud read_recon_cloud(const std::string& recon) {
   const fs::path cloud = fs::path(recon) / "cloud.ply";
-  if (!fs::exists(cloud)) throw InputError(recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
+  if (!path_exists(cloud)) throw InputError(recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
   SceneCloud c;
   for (const auto& p : read_ply_organized(cloud))
     if (p.valid && std::isfinite(p.z)) {
@@ -92,8 +92,8 @@ nlohmann::json covariance_json(const pose::IcpResult& r) {
 nlohmann::json run_localize(const LocalizeArgs& a) {
   if (!(a.spacing_mm > 0 && a.voxel_mm >= 0 && a.crop_margin_mm >= 0 && a.max_distance_mm > 0))
     throw InputError("<options>", "spacing/voxel/margin/max-distance", "must be positive (voxel and margin may be 0)");
-  if (!fs::exists(fs::path(a.recon) / "cloud.ply")) throw InputError(a.recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
-  if (!fs::exists(a.model)) throw InputError(a.model, "model", "file does not exist");
+  if (!path_exists(fs::path(a.recon) / "cloud.ply")) throw InputError(a.recon, "RECON_DIR", "no cloud.ply in the reconstruction directory");
+  if (!path_exists(a.model)) throw InputError(a.model, "model", "file does not exist");
   const Pose init = read_initial_pose(a.init);
   parse_kernel(a.kernel);  // a bad kernel name fails before any work
   std::unique_ptr<tbb::global_control> limit;

@@ -595,7 +595,7 @@ Prepared prepare(const StudyArgs& args, long only = -1) {
   std::string scene_path = scenes::scenes_dir() + "/" + p.study->default_scene();
   if (cfg.has("scene")) {
     scene_path = resolve_relative(a.config, cfg.get<std::string>("scene")).string();
-    if (!fs::exists(scene_path)) cfg.fail("scene", "scene file '" + scene_path + "' does not exist");
+    if (!path_exists(scene_path)) cfg.fail("scene", "scene file '" + scene_path + "' does not exist");
   }
   YAML::Node root;
   try {

@@ -8,6 +8,7 @@
 
 #include "study_core.h"
 #include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
 #include "sltwin/sim/render.h"
 
 namespace sltwin::app {
@@ -55,7 +56,7 @@ class MaterialsStudy final : public Study {
   void validate(const YamlReader& cfg) override {
     if (materials_.empty()) cfg.fail("materials", "needs at least one material");
     for (const auto& m : materials_)
-      if (!fs::exists(std::string(SLTWIN_DATA_DIR) + "/materials/" + m + ".yaml"))
+      if (!path_exists(std::string(SLTWIN_DATA_DIR) + "/materials/" + m + ".yaml"))
         cfg.fail("materials", "no material '" + m + "' in materials/");
     if (angles_.empty()) cfg.fail("angles_deg", "needs at least one angle");
     for (double a : angles_)

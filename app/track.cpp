@@ -33,7 +33,7 @@ struct Input {
 // the stack has one.
 std::optional<Pose> truth_pose(const fs::path& stack_dir, const std::string& object) {
   const fs::path file = stack_dir / "truth" / "poses.json";
-  if (stack_dir.empty() || !fs::exists(file)) return std::nullopt;
+  if (stack_dir.empty() || !path_exists(file)) return std::nullopt;
   const nlohmann::json j = read_json(file);
   const auto& objs = j.at("objects");
   int id = -1;
@@ -86,22 +86,22 @@ pose::TrackOptions track_options(const TrackArgs& a) {
 nlohmann::json run_track(const TrackArgs& a) {
   if (a.inputs.empty()) throw InputError("<options>", "inputs", "give at least one stack or reconstruction directory");
   const pose::TrackOptions to = track_options(a);
-  if (!fs::exists(a.model)) throw InputError(a.model, "model", "file does not exist");
+  if (!path_exists(a.model)) throw InputError(a.model, "model", "file does not exist");
   const Pose init = read_initial_pose(a.init);
   // Every input is checked before anything runs or is written.
   std::vector<Input> inputs;
   for (const auto& d : a.inputs) {
     Input in;
     in.dir = d;
-    if (fs::exists(in.dir / "stack.json")) {
+    if (path_exists(in.dir / "stack.json")) {
       in.is_stack = true;
       in.stack_dir = in.dir;
-    } else if (fs::exists(in.dir / "cloud.ply")) {
+    } else if (path_exists(in.dir / "cloud.ply")) {
       const fs::path rj = in.dir / "recon.json";
-      if (fs::exists(rj)) {
+      if (path_exists(rj)) {
         const nlohmann::json j = read_json(rj);
         if (j.contains("provenance") && j["provenance"].contains("stack")) in.stack_dir = j["provenance"]["stack"].get<std::string>();
-        if (!in.stack_dir.empty() && !fs::exists(in.stack_dir / "stack.json")) in.stack_dir.clear();
+        if (!in.stack_dir.empty() && !path_exists(in.stack_dir / "stack.json")) in.stack_dir.clear();
       }
     } else {
       throw InputError(d, "inputs", "neither a Stack (stack.json) nor a reconstruction (cloud.ply)");

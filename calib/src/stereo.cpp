@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
 
 namespace sltwin::calib {
 
@@ -147,7 +148,7 @@ StereoCalibration parse_calibration(const cv::FileStorage& fs, const std::string
 
 StereoCalibration read_calibration(const std::filesystem::path& path) {
   const std::string file = path.string();
-  if (!std::filesystem::exists(path)) throw_input(file, "", "calibration file is missing");
+  if (!path_exists(path)) throw_input(file, "", "calibration file is missing");
   // The text is checked before OpenCV parses it: OpenCV 4.6's YAML reader loops forever on some
   // malformed directive and document-marker sequences (found by fuzz_calibration). What it
   // writes itself, and what sltwin accepts, is one document: a %YAML:1.0 line, a --- line,

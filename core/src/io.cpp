@@ -59,7 +59,7 @@ std::optional<std::pair<int, int>> png_size(const fs::path& path) {
 }
 
 ImageU16 read_png16(const fs::path& path) {
-  if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
+  if (!path_exists(path)) throw_input(path.string(), "", "file is missing");
   const auto size = png_size(path);
   if (!size) throw_input(path.string(), "", "not a PNG file");
   if (const std::string p = limits::image_size_problem(size->first, size->second); !p.empty())
@@ -79,7 +79,7 @@ ImageU16 read_png16(const fs::path& path) {
 }
 
 ImageU8 read_png8(const fs::path& path) {
-  if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
+  if (!path_exists(path)) throw_input(path.string(), "", "file is missing");
   cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
   if (m.empty() || m.type() != CV_8UC1)
     throw_input(path.string(), "", "expected an 8-bit single-channel PNG");
@@ -110,7 +110,7 @@ void write_exr(const fs::path& path, const std::vector<const ImageF*>& planes,
 }
 
 ImageF read_exr(const fs::path& path, const std::string& channel) {
-  if (!fs::exists(path)) throw_input(path.string(), "", "file is missing");
+  if (!path_exists(path)) throw_input(path.string(), "", "file is missing");
   try {
     Imf::InputFile file(path.c_str());
     const auto dw = file.header().dataWindow();
@@ -270,6 +270,16 @@ void OutputDir::commit() {
   fs::rename(tmp_, final_);
   committed_ = true;
   if (!old.empty()) fs::remove_all(old);
+}
+
+bool path_exists(const fs::path& p) noexcept {
+  std::error_code ec;
+  return fs::exists(p, ec) && !ec;
+}
+
+bool path_is_directory(const fs::path& p) noexcept {
+  std::error_code ec;
+  return fs::is_directory(p, ec) && !ec;
 }
 
 fs::path resolve_relative(const fs::path& base_file, const std::string& rel) {

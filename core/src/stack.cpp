@@ -153,11 +153,11 @@ void write_stack_frames(const std::filesystem::path& dir, const StackMeta& meta,
 
 Stack read_stack(const std::filesystem::path& dir) {
   namespace fs = std::filesystem;
-  if (!fs::is_directory(dir)) throw_input(dir.string(), "", "stack directory does not exist");
+  if (!path_is_directory(dir)) throw_input(dir.string(), "", "stack directory does not exist");
   Stack s;
   s.dir = dir;
   const fs::path meta_file = dir / "stack.json";
-  if (!fs::exists(meta_file)) throw_input(meta_file.string(), "", "file is missing");
+  if (!path_exists(meta_file)) throw_input(meta_file.string(), "", "file is missing");
   s.meta = stack_meta_from_json(read_json(meta_file), meta_file.string());
   const int n = int(s.meta.frames.size());
   const int maxdn = (1 << s.meta.bit_depth) - 1;
@@ -166,7 +166,7 @@ Stack read_stack(const std::filesystem::path& dir) {
     const char* sub = cam == 0 ? "left" : "right";
     for (int i = 0; i < n; ++i) {
       const fs::path p = dir / sub / frame_name(i);
-      if (!fs::exists(p))
+      if (!path_exists(p))
         throw_input(p.string(), std::string(sub) + "/" + frame_name(i),
                     "frame is missing (stack.json lists " + std::to_string(n) + " frames)");
       // The header's size first, so a frame that does not fit is refused before it is decoded.

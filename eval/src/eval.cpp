@@ -14,13 +14,13 @@ namespace fs = std::filesystem;
 
 namespace {
 void require(const fs::path& p) {
-  if (!fs::exists(p)) throw_input(p.string(), "", "file is missing");
+  if (!path_exists(p)) throw_input(p.string(), "", "file is missing");
 }
 }  // namespace
 
 nlohmann::json evaluate(const fs::path& recon_dir, const fs::path& stack_dir, const EvalOptions& opt) {
   const fs::path truth = stack_dir / "truth";
-  if (!fs::is_directory(truth))
+  if (!path_is_directory(truth))
     throw_input(truth.string(), "truth", "the stack has no ground truth (only simulated stacks do)");
   for (const char* f : {"depth.exr", "disparity.exr", "rectification.yaml"}) require(recon_dir / f);
   for (const char* f : {"depth_left.exr", "valid_left.png", "object_id_left.png", "poses.json"}) require(truth / f);

@@ -44,7 +44,7 @@ ImageU16 read_dn(const fs::path& p, int& bits) {
 }  // namespace
 
 Stack read_image_pairs(const fs::path& dir) {
-  if (!fs::is_directory(dir / "left") || !fs::is_directory(dir / "right"))
+  if (!path_is_directory(dir / "left") || !path_is_directory(dir / "right"))
     throw InputError(dir.string(), "left/, right/", "an image-pair folder needs left/ and right/ subfolders (or a stack.json)");
   const std::vector<std::string> l = png_names(dir / "left"), r = png_names(dir / "right");
   if (l.empty()) throw InputError((dir / "left").string(), "", "holds no PNG frames");
@@ -95,10 +95,10 @@ ReplaySource::ReplaySource(std::vector<fs::path> inputs) : inputs_(std::move(inp
   // Every input's shape is checked before the first stack is given out (the frames themselves
   // are read, and checked, one stack at a time).
   for (const auto& p : inputs_) {
-    if (!fs::is_directory(p)) throw InputError(p.string(), "", "replay input is not a directory");
-    if (fs::exists(p / "stack.json")) {
+    if (!path_is_directory(p)) throw InputError(p.string(), "", "replay input is not a directory");
+    if (path_exists(p / "stack.json")) {
       stack_meta_from_json(read_json(p / "stack.json"), (p / "stack.json").string());
-    } else if (!fs::is_directory(p / "left") || !fs::is_directory(p / "right")) {
+    } else if (!path_is_directory(p / "left") || !path_is_directory(p / "right")) {
       throw InputError(p.string(), "stack.json", "neither a Stack (stack.json) nor an image-pair folder (left/, right/)");
     }
   }
@@ -107,7 +107,7 @@ ReplaySource::ReplaySource(std::vector<fs::path> inputs) : inputs_(std::move(inp
 std::optional<Stack> ReplaySource::next() {
   if (at_ >= inputs_.size()) return std::nullopt;
   const fs::path& p = inputs_[at_++];
-  if (fs::exists(p / "stack.json")) return read_stack(p);
+  if (path_exists(p / "stack.json")) return read_stack(p);
   return read_image_pairs(p);
 }
 

@@ -1,4 +1,5 @@
 #include "sltwin/materials/material.h"
+#include "sltwin/core/io.h"
 
 #include <filesystem>
 #include <sstream>
@@ -131,7 +132,7 @@ Material find_material(const std::string& name, const std::vector<std::string>& 
                        const std::string& file, const std::string& field, int line) {
   for (const auto& d : dirs) {
     const std::filesystem::path p = std::filesystem::path(d) / (name + ".yaml");
-    if (std::filesystem::exists(p)) return load_material(p.string());
+    if (path_exists(p)) return load_material(p.string());
   }
   std::string where;
   for (const auto& d : dirs) where += (where.empty() ? "" : ", ") + d;

@@ -7,6 +7,7 @@
 #include <functional>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/io.h"
 #include "sltwin/mesh/mesh.h"
 
 namespace sltwin::mesh {
@@ -140,7 +141,7 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
 }  // namespace
 
 TriangleMesh load_gltf(const std::string& path) {
-  if (!std::filesystem::exists(path)) throw_input(path, "", "glTF file is missing");
+  if (!path_exists(path)) throw_input(path, "", "glTF file is missing");
   tinygltf::TinyGLTF loader;
   tinygltf::Model model;
   std::string err, warn;

@@ -103,7 +103,7 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
   } else if (obj.type == "board") {
     const std::string f = o.get<std::string>("board");
     const std::string path = resolve_relative(scene_file, f).string();
-    if (!std::filesystem::exists(path)) o.fail("board", "board file '" + path + "' does not exist");
+    if (!path_exists(path)) o.fail("board", "board file '" + path + "' does not exist");
     auto board = std::make_shared<calib::Board>(calib::load_board(path));
     obj.mesh = make_board_mesh(*board);
     obj.board = std::move(board);
@@ -111,7 +111,7 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
   } else if (obj.type == "mesh") {
     const std::string f = o.get<std::string>("file");
     const std::string path = resolve_relative(scene_file, f).string();
-    if (!std::filesystem::exists(path))
+    if (!path_exists(path))
       o.fail("file", "glTF file '" + path + "' does not exist");
     double scale = 1.0;
     o.opt("scale", scale);
@@ -141,7 +141,7 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
   const YamlReader rig = r.child("rig");
   const std::string cam = rig.get<std::string>("camera");
   const std::string cam_path = resolve_relative(path, cam).string();
-  if (!std::filesystem::exists(cam_path))
+  if (!path_exists(cam_path))
     rig.fail("camera", "camera definition '" + cam_path + "' does not exist");
   if (rig.has("camera_overrides"))
     s.rig = calib::load_rig(cam_path, rig.node()["camera_overrides"], r.file(), rig.field("camera_overrides"));

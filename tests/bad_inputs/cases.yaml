@@ -20,6 +20,15 @@
   files: {scene.yaml: "seed: 1\nrig: {camera: nowhere.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
   command: render {dir}/scene.yaml --out {out}
   expect: [rig.camera, nowhere.yaml]
+- name: scene_camera_name_too_long
+  # found by fuzz_scene: std::filesystem threw "File name too long" out of the loader
+  files: {scene.yaml: "seed: 1\nrig: {camera: xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [rig.camera, does not exist]
+- name: scene_material_name_too_long
+  files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: plane, size: [1, 1], material: xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [material]
 - name: scene_object_type
   files: {scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: p, type: torus, size: [1, 1], material: white_plastic}]\n"}
   command: render {dir}/scene.yaml --out {out}

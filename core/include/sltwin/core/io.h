@@ -80,4 +80,11 @@ class OutputDir {
 // Resolves a path given in a file relative to that file's directory.
 fs::path resolve_relative(const fs::path& base_file, const std::string& rel);
 
+// Whether a path names something that exists (a directory, for path_is_directory). A path the
+// system cannot look up at all (a name too long, a component that is a file, no permission)
+// counts as absent, so that the caller's "does not exist" message names it, instead of
+// std::filesystem throwing filesystem_error out of a loader.
+bool path_exists(const fs::path& p) noexcept;
+bool path_is_directory(const fs::path& p) noexcept;
+
 }  // namespace sltwin
