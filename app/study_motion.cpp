@@ -194,9 +194,9 @@ class MotionStudy final : public Study {
   int captures_ = 3;
   double z0_ = 0.6;
   double interval_ = 0.3;
-  // Off by default: with speckle on, the renderer's speckle decorrelates between the frames of a
-  // moving rig far beyond the physics (docs/studies.md), which ruins the code at 2 cm/s already.
-  bool speckle_ = false;
+  // On by default: the speckle's decorrelation between the frames of a moving rig is what the
+  // plane deviation of the paper's Fig. 4 is made of (docs/studies.md).
+  bool speckle_ = true;
   double roi_ = 0.8;
 };
 }  // namespace

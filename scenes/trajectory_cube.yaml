@@ -2,8 +2,7 @@
 # that three faces are seen (every pose axis constrained). The study places the cube and moves
 # the rig; the rig has no pose here, so the study's waypoints can set it.
 #   Interreflection is off: the cube alone is convex, so a reflected ray never meets the scene
-# again (exact, not an approximation). Speckle is off, as in the motion study (docs/studies.md:
-# the renderer's speckle decorrelates under rig motion far beyond the physics).
+# again (exact, not an approximation). Speckle is off to keep the study's run time (docs/studies.md).
 seed: 11
 rig:
   camera: ../calib/prototype.yaml

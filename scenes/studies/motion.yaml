@@ -5,7 +5,7 @@ velocities_cm_s: [0, 2, 4, 6, 8]  # camera toward the plane, along its optical a
 captures_per_velocity: 3          # 3D images along each approach
 start_distance_m: 0.6
 capture_interval_s: 0.3           # capture k starts k x this into the approach
-speckle: false                    # see docs/studies.md: speckle under rig motion is not trustworthy yet
+speckle: true                     # surface-attached speckle (docs/studies.md)
 roi_fraction: 0.8
 quick:                            # the --quick (CI) size
   velocities_cm_s: [0, 8]

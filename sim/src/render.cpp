@@ -114,6 +114,42 @@ void RowPhases::phases(const calib::FringeSources& src) {
                     c2.data(), s2.data(), dr.data());
 }
 
+// One supersample footprint on a facet's scatterer lattice (StackRenderer::footprint_field):
+// the footprint's centre in plane coordinates (u, v), the inverse of its plane-to-grid Jacobian,
+// and the path of a scatterer at plane offset (du, dv) as h * obl + c0 + b . d + d^T Q d.
+struct FootprintCoef {
+  const SpeckleParams* p;
+  const FacetLattice* L;
+  double u, v, ji00, ji01, ji10, ji11, obl, c0, b1, b2, q11, q12, q22, amp, k;
+};
+
+// The kernel of footprint_field for the m lattice cells (I, J) of a footprint, flattened (its
+// rows are only a few cells long, too short for vectors of 8): each scatterer's grid offset from the footprint's centre (gx, gy) and its field (ar, ai), zero
+// when its image falls outside the footprint's grid cell. Built for the same instruction sets
+// as two_source_phases, with the same bits on each.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#endif
+void footprint_cells(const FootprintCoef& c, int m, const std::int64_t* __restrict I, const std::int64_t* __restrict J,
+                     float* __restrict AR, float* __restrict AI, float* __restrict GX, float* __restrict GY) {
+  const FootprintCoef f = c;
+  const SpeckleParams p = *c.p;
+  const FacetLattice& L = *c.L;
+  for (int t = 0; t < m; ++t) {
+    const Scatterer sc = lattice_scatterer(p, L, I[t], J[t]);
+    const double du = sc.u - f.u, dv = sc.v - f.v;
+    const double gx = f.ji00 * du + f.ji01 * dv, gy = f.ji10 * du + f.ji11 * dv;
+    // Bitwise, not short-circuit: the loop stays free of branches and vectorizes.
+    const double inside = double((gx >= -0.5) & (gx < 0.5) & (gy >= -0.5) & (gy < 0.5));
+    const double path = sc.h * f.obl + f.c0 + f.b1 * du + f.b2 * dv + (f.q11 * du + 2 * f.q12 * dv) * du + f.q22 * dv * dv;
+    const SinCos e = sincos_phase(f.k * path);
+    AR[t] = float(inside * f.amp * e.c);
+    AI[t] = float(inside * f.amp * e.s);
+    GX[t] = float(gx);
+    GY[t] = float(gy);
+  }
+}
+
 // The directional albedo of a surface point toward wo, the integral of f cos over the upper
 // hemisphere: the mean weight of 16 BSDF samples (exact for a Lambertian surface), stratified
 // 4 x 4 over the direction and in 16 strata, randomly paired with those, over the lobe choice;
@@ -182,6 +218,15 @@ class StackRenderer {
   double board_albedo_over_cell(const PoseSet& ps, int mesh, const calib::CameraIntrinsics& K,
                                 const Eigen::Vector3d& origin, const Eigen::Matrix3d& R, const Eigen::Vector2d& px,
                                 double cell, const Eigen::Vector3d& X, const Eigen::Vector3d& nrm) const;
+  // The scatterers in one supersample's footprint on its facet (sim/speckle.h), deposited by
+  // bilinear weights onto the 3 x 3 grid cells around it (acc[dy + 1][dx + 1]). X: the hit on
+  // triangle `prim` of `mesh`; o: the camera centre; d: the ray's world direction scaled to unit
+  // camera-frame z, and dd_x, dd_y its change per grid cell; nrm, wi, wo: the shading normal and
+  // the unit directions to the projector and the camera; rate: the supersample's signal.
+  void footprint_field(const PoseSet& ps, int mesh, int prim, const Eigen::Vector3d& X, const Eigen::Vector3d& o,
+                       double t_d, const Eigen::Vector3d& d, const Eigen::Vector3d& dd_x, const Eigen::Vector3d& dd_y,
+                       const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo, double rate,
+                       std::complex<float> acc[3][3]) const;
   // The coherent surface field of a projector-lit point reached over `path_m` from the camera.
   std::complex<float> surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                     const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
@@ -216,6 +261,7 @@ class StackRenderer {
   std::vector<double> sun_table_;
   double sun_table_step_ = 0;
   SpeckleParams speckle_;
+  std::vector<std::vector<FacetLattice>> lattices_;  // speckle on: per object and triangle, its plane's scatterer lattice
   std::unique_ptr<PupilFilter> pupil_;
   // render.lens_psf: incoherent images (speckle-free laser light, the sun) through the lens's
   // OTF with the thin-lens defocus; off, an ideal lens.
@@ -351,8 +397,22 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
   speckle_.enabled = scene.render.speckle;
   speckle_.cell_m = scene.render.speckle_cell_um * 1e-6;
   speckle_.height_range_m = scene.render.speckle_height_range_um * 1e-6;
-  if (speckle_.enabled)
-    pupil_ = std::make_unique<PupilFilter>(W_ * n_, H_ * n_, rig.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig.f_number);
+  if (speckle_.enabled) {
+    pupil_ = std::make_unique<PupilFilter>(W_ * n_, H_ * n_, rig.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig.f_number,
+                                           true);
+    for (const auto& o : scene_.objects) {
+      std::vector<FacetLattice>& lat = lattices_.emplace_back();
+      lat.reserve(o.mesh.triangles.size());
+      for (const Eigen::Vector3i& tri : o.mesh.triangles) {
+        const Eigen::Vector3d p0 = o.mesh.positions[tri[0]].cast<double>();
+        const Eigen::Vector3d e = (o.mesh.positions[tri[1]].cast<double>() - p0)
+                                      .cross(o.mesh.positions[tri[2]].cast<double>() - p0);
+        const double len = e.norm();
+        const Eigen::Vector3d nrm = len > 0 ? Eigen::Vector3d(e / len) : Eigen::Vector3d::UnitZ();
+        lat.push_back(facet_lattice(std::uint64_t(o.id), nrm, nrm.dot(p0)));
+      }
+    }
+  }
   // The mirror's true state per frame: commanded + drift over the nominal 10 ms frame clock +
   // jitter (a temporal process, so drawn from the capture seed). Zero jitter and drift give
   // exactly the commanded state.
@@ -520,6 +580,84 @@ double StackRenderer::board_albedo_over_cell(const PoseSet& ps, int mesh, const 
   return sum / (k * k);
 }
 
+void StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const Eigen::Vector3d& X,
+                                    const Eigen::Vector3d& o, double t_d, const Eigen::Vector3d& d,
+                                    const Eigen::Vector3d& dd_x, const Eigen::Vector3d& dd_y,
+                                    const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
+                                    double rate, std::complex<float> acc[3][3]) const {
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) acc[j][i] = 0;
+  const FacetLattice& L = lattices_[std::size_t(mesh)][std::size_t(prim)];
+  const Pose& wfo = ps.world_from_object[mesh];
+  const Eigen::Vector3d T1 = wfo.linear() * L.t1, T2 = wfo.linear() * L.t2, m = T1.cross(T2);
+  // The footprint: the ray X(g) = o + t(g) d(g) meets the facet's plane, so per grid cell it
+  // moves by t (dd - d (dd.m) / (d.m)); in plane coordinates that is the Jacobian J.
+  const double dm = d.dot(m);
+  const Eigen::Vector3d gx = t_d * (dd_x - d * (dd_x.dot(m) / dm)), gy = t_d * (dd_y - d * (dd_y.dot(m) / dm));
+  Eigen::Matrix2d J;
+  J << T1.dot(gx), T1.dot(gy), T2.dot(gx), T2.dot(gy);
+  const double area = std::abs(J.determinant());
+  const Eigen::Vector3d Xl = ps.object_from_world[mesh] * X;
+  const double u = L.t1.dot(Xl), v = L.t2.dot(Xl);
+  // The lattice cells that can hold a scatterer of the footprint. At grazing incidence the
+  // footprint can span very many cells; beyond 64 x 64 the point's own field stands for them
+  // (the speckle of such a supersample is not resolved anyway).
+  const double s = speckle_.cell_m;
+  const double hu = 0.5 * (std::abs(J(0, 0)) + std::abs(J(0, 1))), hv = 0.5 * (std::abs(J(1, 0)) + std::abs(J(1, 1)));
+  if (!(area > 0) || !std::isfinite(area) || hu > 32 * s || hv > 32 * s) {
+    acc[1][1] = surface_field(scene_.objects[mesh].id, ps, mesh, X, nrm, wi, wo, (X - o).norm(), rate);
+    return;
+  }
+  const Eigen::Matrix2d Ji = J.inverse();
+  const double amp = std::sqrt(rate * s * s / area);
+  const double obliquity = wi.dot(nrm) + wo.dot(nrm);
+  // The paths of a scatterer at plane offset (du, dv) from the hit, to the projector centre and
+  // to the camera centre, as a quadratic in the offset about the hit's exact point X0 on the
+  // plane: |X0 + D - P| = r + D.e + (|D|^2 - (D.e)^2) / (2 r) + O(|D|^3 / r^2), e = (X0 - P) / r,
+  // D = du T1 + dv T2 (|D|^2 = du^2 + dv^2). The rest is below 2e-12 m for a footprint of 0.15 mm
+  // at 0.9 m (2e-5 rad of phase).
+  const Eigen::Vector3d X0 = wfo * L.point(u, v);
+  double c0 = 0, b1 = 0, b2 = 0, q11 = 0, q12 = 0, q22 = 0;
+  for (const Eigen::Vector3d* P : {&ps.projector_center, &o}) {
+    const Eigen::Vector3d dx = X0 - *P;
+    const double r = dx.norm(), a1 = T1.dot(dx) / r, a2 = T2.dot(dx) / r, h2 = 0.5 / r;
+    c0 += r;
+    b1 += a1;
+    b2 += a2;
+    q11 += (1 - a1 * a1) * h2;
+    q12 -= a1 * a2 * h2;
+    q22 += (1 - a2 * a2) * h2;
+  }
+  const std::int64_t i0 = std::int64_t(std::floor((u - hu) / s)), i1 = std::int64_t(std::floor((u + hu) / s));
+  const std::int64_t j0 = std::int64_t(std::floor((v - hv) / s)), j1 = std::int64_t(std::floor((v + hv) / s));
+  const FootprintCoef fc{&speckle_, &L, u, v, Ji(0, 0), Ji(0, 1), Ji(1, 0), Ji(1, 1), obliquity, c0, b1, b2, q11,
+                         q12, q22, amp, k_laser_};
+  const int ni = int(i1 - i0 + 1), cells = ni * int(j1 - j0 + 1);
+  thread_local std::vector<std::int64_t> I, Jc;
+  thread_local std::vector<float> ar, ai, gxs, gys;
+  I.resize(std::size_t(cells));
+  Jc.resize(std::size_t(cells));
+  for (auto* b : {&ar, &ai, &gxs, &gys}) b->resize(std::size_t(cells));
+  for (std::size_t t = 0, jj = 0; jj <= std::size_t(j1 - j0); ++jj)
+    for (int ii = 0; ii < ni; ++ii, ++t) {
+      I[t] = i0 + ii;
+      Jc[t] = j0 + std::int64_t(jj);
+    }
+  footprint_cells(fc, cells, I.data(), Jc.data(), ar.data(), ai.data(), gxs.data(), gys.data());
+  for (int t = 0; t < cells; ++t) {
+    if (ar[t] == 0.f && ai[t] == 0.f) continue;  // outside the footprint
+    // Bilinear weights onto the cells around its image position (1 + g in the 3 x 3 block).
+    const float px = 1.f + gxs[t], py = 1.f + gys[t];
+    const int bx = int(px), by = int(py);
+    const float fx = px - float(bx), fy = py - float(by);
+    const float w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy), w01 = (1 - fx) * fy, w11 = fx * fy;
+    acc[by][bx] += std::complex<float>(w00 * ar[t], w00 * ai[t]);
+    acc[by][bx + 1] += std::complex<float>(w10 * ar[t], w10 * ai[t]);
+    acc[by + 1][bx] += std::complex<float>(w01 * ar[t], w01 * ai[t]);
+    acc[by + 1][bx + 1] += std::complex<float>(w11 * ar[t], w11 * ai[t]);
+  }
+}
+
 std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                                  const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
                                                  const Eigen::Vector3d& wo, double path_m, double rate) const {
@@ -615,6 +753,11 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
     tr.valid = ImageU8(W, H);
   }
   std::vector<long> row_count(H, 0);
+  // Speckle: each row's deposits onto the grid rows just above and below it, and which grid
+  // cells have a hit (only those take deposits).
+  const bool deposits = speckle_.enabled && shade_samples;
+  std::vector<std::vector<std::complex<float>>> halo(deposits ? 2 * std::size_t(H) : 0);
+  std::vector<std::uint8_t> hit_cell(deposits ? std::size_t(W) * n * H * n : 0, 0);
   // Per-thread row buffers, reused row after row (each is hundreds of kilobytes: fresh ones
   // would be mapped and faulted in per row).
   struct RowScratch {
@@ -651,6 +794,10 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       for (int k = 0; k < row_rays; ++k) row_dw[k] = (R * row_dc[k]).cast<float>();
       rays.intersect_many(origin.cast<float>(), row_dw.data(), row_rays, t, row_hit.data());
       rc += row_rays;
+      if (deposits) {
+        halo[2 * std::size_t(y)].assign(std::size_t(W) * n, 0.f);
+        halo[2 * std::size_t(y) + 1].assign(std::size_t(W) * n, 0.f);
+      }
       // Every hit's point and material first, with the shadow rays toward the sun and the
       // projector collected per source; then the shadow rays in packets; then the shading,
       // supersample by supersample in the same order.
@@ -674,6 +821,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             const Eigen::Vector3d dw = R * dc;
             const Hit& h = row_hit[x * nss + sub];
             if (!h.valid) continue;
+            if (deposits) hit_cell[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] = 1;
             RowPoint& pt = pts[x * nss + sub];
             const Eigen::Vector3d X = origin + double(h.t) * dw;
             Eigen::Vector3d nrm = rays.shading_normal(h, t).cast<double>();
@@ -768,6 +916,8 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
               interreflect(rays, ps, t, c, x, y, sub, X, nrm, sp, -dw, double(h.t), cos4, rng, out.indirect[y],
                            sun_cell, rc);
             }
+            // Every hit's place, lit or not: speckle deposits from lit neighbours reach it.
+            s.xp = (ps.projector_from_world * X).cast<float>();
             const double e = pt.proj_ray >= 0 && !proj_blocked[std::size_t(pt.proj_ray)] ? pt.e : 0.0;
             if (e <= 0) {
               pure = false;
@@ -775,10 +925,40 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             }
             const Eigen::Vector3d wi = (ps.projector_center - X).normalized();
             const double radiance = materials::eval(sp.bsdf, sp.frame, wi, -dw) * e;
-            s.xp = (ps.projector_from_world * X).cast<float>();
             s.rate = float(radiance * e_per_radiance_ * cos4 * laser_filter_[c](x, y));
-            if (speckle_.enabled && shade_samples)
-              s.field = surface_field(scene_.objects[h.mesh].id, ps, h.mesh, X, nrm, wi, -dw, double(h.t), double(s.rate));
+            if (speckle_.enabled && shade_samples && s.rate > 0) {
+              // The ray's direction at unit camera-frame z and its change per grid cell, from
+              // the neighbouring supersamples of the pixel (the pinhole's with one supersample).
+              const auto unit_z = [&](int i, int j) {
+                const Eigen::Vector3d& q = row_dc[x * nss + j * n + i];
+                return Eigen::Vector3d(q.x() / q.z(), q.y() / q.z(), 1.0);
+              };
+              Eigen::Vector3d ddx(1.0 / K.fx, 0, 0), ddy(0, 1.0 / K.fy, 0);
+              if (n > 1) {
+                ddx = sx + 1 < n ? unit_z(sx + 1, sy) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx - 1, sy);
+                ddy = sy + 1 < n ? unit_z(sx, sy + 1) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx, sy - 1);
+              }
+              std::complex<float> acc[3][3];
+              footprint_field(ps, h.mesh, h.prim, X, origin, double(h.t) * dc.z(), R * unit_z(sx, sy), R * ddx, R * ddy,
+                              nrm, wi, -dw, double(s.rate), acc);
+              // Onto this row's cells that have a hit; the cells of the rows above and below
+              // go to this row's halo, added after every row is done.
+              const int gx = x * n + sx;
+              for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                  const std::complex<float> a = acc[dy + 1][dx + 1];
+                  const int gxx = gx + dx, syy = sy + dy;
+                  if (a == std::complex<float>(0.f) || gxx < 0 || gxx >= W * n) continue;
+                  if (syy < 0) {
+                    halo[2 * std::size_t(y)][std::size_t(gxx)] += a;
+                  } else if (syy >= n) {
+                    halo[2 * std::size_t(y) + 1][std::size_t(gxx)] += a;
+                  } else {
+                    const int xx = gxx / n, kk = syy * n + gxx % n;
+                    if (row_hit[xx * nss + kk].valid) out.samples[(std::size_t(y) * W + xx) * nss + kk].field += a;
+                  }
+                }
+            }
           }
         pure_px(x, y) = pure ? 1 : 0;
         mesh_px(x, y) = first_mesh;
@@ -825,6 +1005,16 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
     });
   });
   for (long r : row_count) count += r;
+  // The halos, row by row in a fixed order (the same sums whatever the threads).
+  for (int y = 0; y < H && deposits; ++y)
+    for (int side = 0; side < 2; ++side) {
+      const int gy = side == 0 ? y * n - 1 : (y + 1) * n;
+      if (gy < 0 || gy >= H * n) continue;
+      const std::vector<std::complex<float>>& row = halo[2 * std::size_t(y) + side];
+      for (int gx = 0; gx < W * n; ++gx)
+        if (row[gx] != std::complex<float>(0.f) && hit_cell[std::size_t(gy) * (W * n) + gx])
+          out.samples[(std::size_t(gy / n) * W + gx / n) * nss + (gy % n) * n + gx % n].field += row[gx];
+    }
   if (sun) {
     if (lens_psf_)
       filter_by_defocus_layer(sun_grid, out.defocus, [&](std::vector<float>& g, double w20) {
@@ -910,11 +1100,27 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
           for (int x = 0; x < W; ++x)
             for (int k = 0; k < nss; ++k) {
               const Sample& sm = inst[c].samples[(std::size_t(y) * W + x) * nss + k];
-              if (sm.rate > 0) b.push(sm, std::size_t(y * n + k / n) * gw + (x * n + k % n));
+              if (sm.field != std::complex<float>(0.f)) b.push(sm, std::size_t(y * n + k / n) * gw + (x * n + k % n));
             }
-          for (const IndirectSample& is : inst[c].indirect[y]) {
+          for (std::size_t q = 0; q < inst[c].indirect[y].size(); ++q) {
+            // A chain's end point is one scatterer at a random place in its supersample's
+            // cell (hashed from its place in the row), deposited by bilinear weights as the
+            // surfaces' scatterers are.
+            const IndirectSample& is = inst[c].indirect[y][q];
             const int x = int(is.k) / nss, k = int(is.k) % nss;
-            b.push(is.s, std::size_t(y * n + k / n) * gw + (x * n + k % n));
+            Rng rng(hash_coords({0xc4a1'5ca7ull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(q)}));
+            const Eigen::Vector2d off = rng.uniform2();
+            const double gxf = x * n + k % n + off.x() - 0.5, gyf = y * n + k / n + off.y() - 0.5;
+            const int bx = int(std::floor(gxf)), by = int(std::floor(gyf));
+            const double fx = gxf - bx, fy = gyf - by;
+            for (int oy = 0; oy < 2; ++oy)
+              for (int ox = 0; ox < 2; ++ox) {
+                const int gx = bx + ox, gy = by + oy;
+                if (gx < 0 || gx >= gw || gy < 0 || gy >= H * n) continue;
+                Sample part = is.s;
+                part.field *= float((ox ? fx : 1 - fx) * (oy ? fy : 1 - fy));
+                b.push(part, std::size_t(gy) * gw + gx);
+              }
           }
           b.phases(src);
           for (std::size_t i = 0; i < b.g.size(); ++i) {

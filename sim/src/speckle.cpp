@@ -23,6 +23,32 @@ double micro_height(const SpeckleParams& p, std::uint64_t object_id, const Eigen
   return p.height_range_m * rng.uniform();
 }
 
+FacetLattice facet_lattice(std::uint64_t object_id, const Eigen::Vector3d& normal, double offset_m) {
+  // The plane is keyed by its normal and offset rounded to 2^-24 and 0.1 um, so facets that
+  // are coplanar up to rounding share it, and the frame is built from the rounded normal, so
+  // they share it bit for bit.
+  const auto q = [](double v, double unit) { return std::int64_t(std::llround(v / unit)); };
+  std::int64_t qx = q(normal.x(), 0x1.0p-24), qy = q(normal.y(), 0x1.0p-24), qz = q(normal.z(), 0x1.0p-24);
+  if (qx == 0 && qy == 0 && qz == 0) qz = 1;  // a degenerate facet: any plane will do
+  // One orientation per plane, whichever way its facets wind.
+  if (qz < 0 || (qz == 0 && (qy < 0 || (qy == 0 && qx < 0)))) {
+    qx = -qx, qy = -qy, qz = -qz;
+    offset_m = -offset_m;
+  }
+  const Eigen::Vector3d n = Eigen::Vector3d(double(qx), double(qy), double(qz)).normalized();
+  FacetLattice L;
+  L.origin = offset_m * n;
+  L.key = hash_coords({0x5ca77e7e1a77ull, object_id, std::uint64_t(qx), std::uint64_t(qy), std::uint64_t(qz),
+                       std::uint64_t(q(offset_m, 1e-7))});
+  // Orthonormal basis from a unit vector without a branch on its direction (Duff et al.,
+  // "Building an orthonormal basis, revisited", JCGT 6(1), 2017).
+  const double sign = std::copysign(1.0, n.z());
+  const double a = -1.0 / (sign + n.z()), b = n.x() * n.y() * a;
+  L.t1 = Eigen::Vector3d(1.0 + sign * n.x() * n.x() * a, sign * b, -sign * n.x());
+  L.t2 = Eigen::Vector3d(b, sign + n.y() * n.y() * a, -n.y());
+  return L;
+}
+
 namespace {
 
 using cfloat = std::complex<float>;  // layout-compatible with fftwf_complex
@@ -137,7 +163,7 @@ struct PupilFilter::Plans {
   Plan row_fwd, row_inv, col_fwd, col_inv;
 };
 
-PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number)
+PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number, bool bilinear_input)
     : w_(w), h_(h), pw_(padded_size(w, pitch_m, wavelength_m, f_number)), ph_(padded_size(h, pitch_m, wavelength_m, f_number)) {
   // Coherent cutoff NA / lambda = 1 / (2 lambda F#) in the image plane (cycles/m): the amplitude
   // PSF is the jinc with its first zero at 1.22 lambda F#.
@@ -165,6 +191,14 @@ PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, doub
   for (int v = 0; v < ph_; ++v) {
     const double fy = (v <= ph_ / 2 ? v : v - ph_) / (ph_ * pitch_m);
     rho2_row_.push_back(fy * fy / (cutoff * cutoff));
+  }
+  if (bilinear_input) {
+    const auto gain = [](int u, int n) {
+      const double omega = 2 * M_PI * double(u <= n / 2 ? u : u - n) / n;
+      return float(1.0 / std::sqrt(bilinear_deposit_power(omega)));
+    };
+    for (int u : cols_) gain_col_.push_back(gain(u, pw_));
+    for (int v = 0; v < ph_; ++v) gain_row_.push_back(gain(v, ph_));
   }
   frac_ = double(passed) / (double(pw_) * ph_);
   // Inverse with 1/N, and 1/sqrt(passed fraction) on the amplitude: the mean intensity of a
@@ -196,7 +230,16 @@ void PupilFilter::apply(Field& f, double defocus_waves) const {
     cfloat* c = &band[j * ldb];
     std::fill(c + h_, c + ph_, cfloat(0));
     plans_->col_fwd.c2c(c, col.get());
-    if (defocus_waves == 0) {
+    if (!gain_col_.empty()) {
+      const float gc = scale_ * gain_col_[j];
+      const auto pupil = [&](int v) {
+        const float g = gc * gain_row_[std::size_t(v)];
+        return defocus_waves == 0 ? cfloat(g, 0.f)
+                                  : cfloat(std::polar(double(g), 2 * M_PI * defocus_waves * (rho2_col_[j] + rho2_row_[v])));
+      };
+      for (int v = 0; v < lo_[j]; ++v) col[v] *= pupil(v);
+      for (int v = hi_[j]; v < ph_; ++v) col[v] *= pupil(v);
+    } else if (defocus_waves == 0) {
       for (int v = 0; v < lo_[j]; ++v) col[v] *= scale_;
       for (int v = hi_[j]; v < ph_; ++v) col[v] *= scale_;
     } else {

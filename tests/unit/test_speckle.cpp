@@ -25,23 +25,39 @@ constexpr double kLambda = 810e-9;
 
 // A plane z = z0 seen by an ideal pinhole camera at the origin (focal length f_m, image-plane
 // grid of w x w samples at `pitch`, centred), lit by a point source: the coherent image-plane
-// field of the renderer's model before and after the pupil.
+// field of the renderer's model before and after the pupil. The plane's scatterer lattice
+// (sim/speckle.h) is deposited at each scatterer's image position by bilinear weights, with the
+// amplitude that gives a mean intensity of 1 per grid cell.
 sim::Field plane_field(int w, double pitch, double f_m, double z0, const Eigen::Vector3d& source, double f_number,
                        std::uint64_t object_id = 1) {
   sim::SpeckleParams sp;
   const double k = 2 * kPi / kLambda;
+  const sim::FacetLattice L = sim::facet_lattice(object_id, Eigen::Vector3d(0, 0, 1), z0);
+  REQUIRE(L.t1.isApprox(Eigen::Vector3d::UnitX()));
+  REQUIRE(L.t2.isApprox(Eigen::Vector3d::UnitY()));
+  const double footprint = pitch * z0 / f_m;  // one grid cell on the plane
+  const double amp = sp.cell_m / footprint;
   sim::Field f(std::size_t(w) * w);
-  for (int y = 0; y < w; ++y)
-    for (int x = 0; x < w; ++x) {
-      const double u = (x - 0.5 * w) * pitch, v = (y - 0.5 * w) * pitch;
-      const Eigen::Vector3d X = z0 * Eigen::Vector3d(u / f_m, v / f_m, 1.0);
+  const double half = 0.5 * w * footprint;
+  const auto lo = std::int64_t(std::floor(-half / sp.cell_m)) - 1, hi = std::int64_t(std::ceil(half / sp.cell_m)) + 1;
+  for (std::int64_t j = lo; j <= hi; ++j)
+    for (std::int64_t i = lo; i <= hi; ++i) {
+      const sim::Scatterer sc = sim::lattice_scatterer(sp, L, i, j);
+      const Eigen::Vector3d X = L.point(sc.u, sc.v);
+      const double gx = sc.u / footprint + 0.5 * w, gy = sc.v / footprint + 0.5 * w;  // grid position
+      const int bx = int(std::floor(gx)), by = int(std::floor(gy));
+      if (bx < 0 || by < 0 || bx + 1 >= w || by + 1 >= w) continue;
       const Eigen::Vector3d n(0, 0, -1);
       const Eigen::Vector3d wi = (source - X).normalized(), wo = (-X).normalized();
-      const double h = sim::micro_height(sp, object_id, X);
-      const double path = h * (wi.dot(n) + wo.dot(n)) + (X - source).norm() + X.norm();
-      f[std::size_t(y) * w + x] = std::polar(1.0f, float(std::fmod(k * path, 2 * kPi)));
+      const double path = sc.h * (wi.dot(n) + wo.dot(n)) + (X - source).norm() + X.norm();
+      const std::complex<float> a = std::polar(float(amp), float(std::fmod(k * path, 2 * kPi)));
+      const float fx = float(gx - bx), fy = float(gy - by);
+      f[std::size_t(by) * w + bx] += (1 - fx) * (1 - fy) * a;
+      f[std::size_t(by) * w + bx + 1] += fx * (1 - fy) * a;
+      f[std::size_t(by + 1) * w + bx] += (1 - fx) * fy * a;
+      f[std::size_t(by + 1) * w + bx + 1] += fx * fy * a;
     }
-  const sim::PupilFilter pupil(w, w, pitch, kLambda, f_number);
+  const sim::PupilFilter pupil(w, w, pitch, kLambda, f_number, true);
   pupil.apply(f);
   return f;
 }
@@ -85,7 +101,8 @@ double acf_fwhm_m(const std::vector<double>& I, int w, double pitch) {
   return 2.0 * m * pitch;
 }
 
-scenes::Scene plane_scene(const std::string& name, std::uint64_t seed, const std::string& extra = "") {
+scenes::Scene plane_scene(const std::string& name, std::uint64_t seed, const std::string& extra = "",
+                          const std::string& position = "[0, 0, 0.6]") {
   const fs::path dir = fs::path(SLTWIN_TEST_TMP) / "speckle";
   fs::create_directories(dir);
   // Uniform coherent light: both sources 1 nm apart at the projector centre (three phase steps,
@@ -96,7 +113,7 @@ scenes::Scene plane_scene(const std::string& name, std::uint64_t seed, const std
   std::ofstream(p) << "seed: " << seed << "\nrig:\n  camera: " << SLTWIN_DATA_DIR << "/calib/prototype.yaml\n"
                    << "projector: {patterns: uniform_patterns.json}\n"
                    << "sensor: {shot_noise: false, read_noise: false}\n"
-                   << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, "
+                   << "objects:\n  - {name: p, type: plane, size: [0.6, 0.6], pose: {position: " << position << "}, "
                       "material: white_panel}\n"
                    << extra;
   return scenes::load_scene(p.string());
@@ -258,4 +275,86 @@ TEST_CASE("incoherent imaging: a sinusoid through the pupil keeps its mean and l
     CHECK(p.x() == Approx(1.0).margin(0.005));
     CHECK(std::abs(std::hypot(p.y(), p.z()) - expect) < 0.005);
   }
+}
+
+TEST_CASE("rendered speckle moves with the surface: it follows a lateral move and survives an axial one",
+          "[physics][speckle]") {
+  sim::RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  const std::string on = "render: {supersampling: 3, speckle: true}\n";
+  const sim::RenderResult inc = sim::render(plane_scene("move_off", 3, "render: {supersampling: 3}\n"), ro);
+  // The speckle factor of the left camera for the plane at `position`, over the static plane's
+  // incoherent image (its envelope changes by well under 1 % with these moves).
+  const auto ratio = [&](const std::string& name, const std::string& position) {
+    const sim::RenderResult r = sim::render(plane_scene(name, 3, on, position), ro);
+    ImageF q(500, 500, 0.f);
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      const float b = inc.signal[0][0].data[i];
+      q.data[i] = b > 0 ? r.signal[0][0].data[i] / b : 0.f;
+    }
+    return q;
+  };
+  const ImageF base = ratio("move_base", "[0, 0, 0.6]");
+  // Correlation of base(x, y) with moved(x + dx, y + dy) over the central region.
+  const auto shifted = [&](const ImageF& moved, int dx, int dy) {
+    std::vector<double> a, b;
+    for (int y = 120; y < 380; ++y)
+      for (int x = 120; x < 380; ++x) {
+        a.push_back(base(x, y));
+        b.push_back(moved(x + dx, y + dy));
+      }
+    return pearson(a, b);
+  };
+  // 0.2 mm along the line of sight: the image scales by 0.03 % (at most 0.04 px here) and every
+  // path changes by about the same length, so the speckle stays (a camera-fixed random field
+  // would decorrelate as soon as a surface point crossed one of its cells).
+  const double rho_axial = shifted(ratio("move_axial", "[0, 0, 0.6002]"), 0, 0);
+  INFO("axial 0.2 mm: correlation " << rho_axial);
+  CHECK(rho_axial > 0.95);
+  // Sideways by 0.317 mm, in the plane: the image moves 1.0 px (f cos^2(yaw) / z = 3153 px/m for
+  // the converged left camera) and the speckle moves with it. Seen from the surface, the source
+  // and the camera both move by -0.317 mm at about 0.6 m, which shifts the part of the angular
+  // spectrum the pupil takes by 2 x 0.317 mm in its plane: the field coherence is the overlap
+  // of two pupil discs (D = f / F# = 2.20 mm) 0.634 mm apart, mu = 0.639, and the intensity
+  // correlation |mu|^2 = 0.41 (uniform mu: pixel integration keeps it).
+  const ImageF lateral = ratio("move_lateral", "[0.0003172, 0, 0.6]");
+  double best = -1;
+  int best_dx = 0, best_dy = 0;
+  for (int dy = -2; dy <= 2; ++dy)
+    for (int dx = -3; dx <= 3; ++dx) {
+      const double r = shifted(lateral, dx, dy);
+      if (r > best) best = r, best_dx = dx, best_dy = dy;
+    }
+  const double D = 1899 * 6.5e-6 / 5.6, x = 2 * 0.3172e-3 / D;
+  const double mu = 2 / kPi * (std::acos(x) - x * std::sqrt(1 - x * x));
+  // The pixel sums its 3 x 3 supersamples, so the correlation of the pixel values is
+  // sum_ab |G_s(r_ab)|^2 / sum_ab |G_0(r_ab)|^2 over the supersample pairs, G_s(r) the Fourier
+  // transform of the overlap of the pupil disc (radius 1 / (2 lambda F#) in the image plane)
+  // with its copy shifted by x times its diameter (Goodman, Speckle Phenomena in Optics, ch. 4).
+  const auto pixel_sum = [&](double shift) {
+    const double nc = 0.5 / (kLambda * 5.6), step = 6.5e-6 / 3;
+    const int m = 160;
+    double sum = 0;
+    for (int ry = -2; ry <= 2; ++ry)
+      for (int rx = -2; rx <= 2; ++rx) {
+        std::complex<double> g = 0;
+        for (int j = 0; j < m; ++j)
+          for (int i = 0; i < m; ++i) {
+            const double u = nc * (2 * (i + 0.5) / m - 1), v = nc * (2 * (j + 0.5) / m - 1);
+            const double us = u - shift * 2 * nc;
+            if (u * u + v * v < nc * nc && us * us + v * v < nc * nc)
+              g += std::polar(1.0, 2 * kPi * (u * rx + v * ry) * step);
+          }
+        sum += (3 - std::abs(rx)) * (3 - std::abs(ry)) * std::norm(g);  // pairs at that offset
+      }
+    return sum;
+  };
+  const double expect = pixel_sum(x) / pixel_sum(0);
+  INFO("lateral 0.317 mm: best correlation " << best << " at (" << best_dx << ", " << best_dy << ") px; unshifted "
+                                              << shifted(lateral, 0, 0) << "; point |mu|^2 " << mu * mu
+                                              << ", pixel-integrated " << expect);
+  CHECK(best_dx == 1);
+  CHECK(best_dy == 0);
+  CHECK(std::abs(best - expect) < 0.05);
 }

@@ -33,7 +33,7 @@ struct RenderSettings {
   // Laser speckle by coherent summation (sim/speckle.h). The supersample grid must resolve the
   // speckle intensity: pixel pitch / n below lambda F# / 2 (n >= 3 for the prototype).
   bool speckle = false;
-  double speckle_cell_um = 20;           // micro-height cell on the surface
+  double speckle_cell_um = 50;           // scatterer lattice cell on the surface
   double speckle_height_range_um = 3.24; // micro-heights uniform in [0, range)
   // The lens's incoherent PSF (diffraction-limited Airy OTF, with the thin-lens defocus) on the
   // speckle-free laser image and on the sun's. false images through an ideal lens (no
