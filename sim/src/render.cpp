@@ -37,6 +37,8 @@ double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
+constexpr int kMaxSupersampling = 16;  // render.supersampling's bound (scenes/scene.cpp)
+
 // One supersample of one pixel: the hit point in the projector frame and its signal rate
 // (e-/s) for a fringe factor of 1. rate == 0 means no light from the projector.
 struct Sample {
@@ -120,13 +122,14 @@ void RowPhases::phases(const calib::FringeSources& src) {
 struct FootprintCoef {
   const SpeckleParams* p;
   const FacetLattice* L;
-  double u, v, ji00, ji01, ji10, ji11, obl, c0, b1, b2, q11, q12, q22, amp, k;
+  double u, v, ji00, ji01, ji10, ji11, half, obl, c0, b1, b2, q11, q12, q22, k;
 };
 
-// The kernel of footprint_field for the m lattice cells (I, J) of a footprint, flattened (its
-// rows are only a few cells long, too short for vectors of 8): each scatterer's grid offset from the footprint's centre (gx, gy) and its field (ar, ai), zero
-// when its image falls outside the footprint's grid cell. Built for the same instruction sets
-// as two_source_phases, with the same bits on each.
+// The kernels of footprint_field, built for the same instruction sets as two_source_phases,
+// with the same bits on each. The first, over the m lattice cells (I, J) of a footprint
+// flattened (its rows are only a few cells long, too short for vectors of 8): each cell's
+// scatterer's grid offset (gx, gy) from the centre cell and its unit phasor (ar, ai), zero
+// outside the block of bn x bn cells, [-half, half)^2.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #endif
@@ -140,13 +143,54 @@ void footprint_cells(const FootprintCoef& c, int m, const std::int64_t* __restri
     const double du = sc.u - f.u, dv = sc.v - f.v;
     const double gx = f.ji00 * du + f.ji01 * dv, gy = f.ji10 * du + f.ji11 * dv;
     // Bitwise, not short-circuit: the loop stays free of branches and vectorizes.
-    const double inside = double((gx >= -0.5) & (gx < 0.5) & (gy >= -0.5) & (gy < 0.5));
+    const double inside = double((gx >= -f.half) & (gx < f.half) & (gy >= -f.half) & (gy < f.half));
     const double path = sc.h * f.obl + f.c0 + f.b1 * du + f.b2 * dv + (f.q11 * du + 2 * f.q12 * dv) * du + f.q22 * dv * dv;
     const SinCos e = sincos_phase(f.k * path);
-    AR[t] = float(inside * f.amp * e.c);
-    AI[t] = float(inside * f.amp * e.s);
+    AR[t] = float(inside * e.c);
+    AI[t] = float(inside * e.s);
     GX[t] = float(gx);
     GY[t] = float(gy);
+  }
+}
+
+inline float clampf(float v, float lo, float hi) { return std::min(std::max(v, lo), hi); }
+
+// The second: each scatterer's place in the bordered (bn + 2)^2 block. It falls in cell OWN
+// (whose amplitude it takes) and is spread by bilinear weights onto the 2 x 2 cells o, o + 1,
+// o + stride, o + stride + 1, o = IDX (indices as floats, exact below 2^24); W[0..7] are the real
+// and imaginary parts of the four deposits per unit amplitude. Clamps, not branches: a
+// scatterer outside the block has a zero phasor and lands on the border.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#endif
+void footprint_deposits(int m, int bn, const float* __restrict AR, const float* __restrict AI,
+                        const float* __restrict GX, const float* __restrict GY, float* __restrict IDX,
+                        float* __restrict OWN, float* const* W) {
+  const float centre = 0.5f * float(bn - 1), top = float(bn - 1), fstride = float(bn + 2), fbn = float(bn);
+  float* __restrict W0 = W[0];
+  float* __restrict W1 = W[1];
+  float* __restrict W2 = W[2];
+  float* __restrict W3 = W[3];
+  float* __restrict W4 = W[4];
+  float* __restrict W5 = W[5];
+  float* __restrict W6 = W[6];
+  float* __restrict W7 = W[7];
+  for (int t = 0; t < m; ++t) {
+    const float px = clampf(centre + GX[t], -0.5f, top + 0.5f), py = clampf(centre + GY[t], -0.5f, top + 0.5f);
+    const float ox = clampf(std::floor(px + 0.5f), 0.f, top), oy = clampf(std::floor(py + 0.5f), 0.f, top);
+    const float bx = clampf(std::floor(px), -1.f, top), by = clampf(std::floor(py), -1.f, top);
+    const float fx = px - bx, fy = py - by, re = AR[t], im = AI[t];
+    const float w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy), w01 = (1 - fx) * fy, w11 = fx * fy;
+    IDX[t] = (by + 1) * fstride + bx + 1;
+    OWN[t] = oy * fbn + ox;
+    W0[t] = w00 * re;
+    W1[t] = w00 * im;
+    W2[t] = w10 * re;
+    W3[t] = w10 * im;
+    W4[t] = w01 * re;
+    W5[t] = w01 * im;
+    W6[t] = w11 * re;
+    W7[t] = w11 * im;
   }
 }
 
@@ -218,15 +262,19 @@ class StackRenderer {
   double board_albedo_over_cell(const PoseSet& ps, int mesh, const calib::CameraIntrinsics& K,
                                 const Eigen::Vector3d& origin, const Eigen::Matrix3d& R, const Eigen::Vector2d& px,
                                 double cell, const Eigen::Vector3d& X, const Eigen::Vector3d& nrm) const;
-  // The scatterers in one supersample's footprint on its facet (sim/speckle.h), deposited by
-  // bilinear weights onto the 3 x 3 grid cells around it (acc[dy + 1][dx + 1]). X: the hit on
-  // triangle `prim` of `mesh`; o: the camera centre; d: the ray's world direction scaled to unit
-  // camera-frame z, and dd_x, dd_y its change per grid cell; nrm, wi, wo: the shading normal and
-  // the unit directions to the projector and the camera; rate: the supersample's signal.
-  void footprint_field(const PoseSet& ps, int mesh, int prim, const Eigen::Vector3d& X, const Eigen::Vector3d& o,
+  // The scatterers in the footprint of a block of bn x bn grid cells on one facet (sim/speckle.h):
+  // one supersample (bn = 1) or a whole pixel (bn = n, n odd), deposited by bilinear weights
+  // onto the (bn + 2)^2 cells of the block and its border, acc row-major. X: the hit of the
+  // block's centre cell on triangle `prim` of `mesh`; o: the camera centre; t_d, d: its ray as
+  // X = o + t_d d with d the world direction scaled to unit camera-frame z, and dd_x, dd_y its
+  // change per grid cell; nrm, wi, wo: the shading normal and the unit directions to the
+  // projector and the camera; rates: each cell's signal, row-major. A scatterer takes the
+  // amplitude of the cell its image falls in. False (acc untouched) when the footprint is
+  // degenerate or spans more than 64 lattice cells (grazing incidence).
+  bool footprint_field(const PoseSet& ps, int mesh, int prim, const Eigen::Vector3d& X, const Eigen::Vector3d& o,
                        double t_d, const Eigen::Vector3d& d, const Eigen::Vector3d& dd_x, const Eigen::Vector3d& dd_y,
-                       const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo, double rate,
-                       std::complex<float> acc[3][3]) const;
+                       const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo, int bn,
+                       const double* rates, std::complex<float>* acc) const;
   // The coherent surface field of a projector-lit point reached over `path_m` from the camera.
   std::complex<float> surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
                                     const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi,
@@ -580,13 +628,11 @@ double StackRenderer::board_albedo_over_cell(const PoseSet& ps, int mesh, const 
   return sum / (k * k);
 }
 
-void StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const Eigen::Vector3d& X,
+bool StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const Eigen::Vector3d& X,
                                     const Eigen::Vector3d& o, double t_d, const Eigen::Vector3d& d,
                                     const Eigen::Vector3d& dd_x, const Eigen::Vector3d& dd_y,
                                     const Eigen::Vector3d& nrm, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
-                                    double rate, std::complex<float> acc[3][3]) const {
-  for (int j = 0; j < 3; ++j)
-    for (int i = 0; i < 3; ++i) acc[j][i] = 0;
+                                    int bn, const double* rates, std::complex<float>* acc) const {
   const FacetLattice& L = lattices_[std::size_t(mesh)][std::size_t(prim)];
   const Pose& wfo = ps.world_from_object[mesh];
   const Eigen::Vector3d T1 = wfo.linear() * L.t1, T2 = wfo.linear() * L.t2, m = T1.cross(T2);
@@ -596,26 +642,20 @@ void StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
   const Eigen::Vector3d gx = t_d * (dd_x - d * (dd_x.dot(m) / dm)), gy = t_d * (dd_y - d * (dd_y.dot(m) / dm));
   Eigen::Matrix2d J;
   J << T1.dot(gx), T1.dot(gy), T2.dot(gx), T2.dot(gy);
-  const double area = std::abs(J.determinant());
+  const double area = std::abs(J.determinant());  // per grid cell
   const Eigen::Vector3d Xl = ps.object_from_world[mesh] * X;
   const double u = L.t1.dot(Xl), v = L.t2.dot(Xl);
-  // The lattice cells that can hold a scatterer of the footprint. At grazing incidence the
-  // footprint can span very many cells; beyond 64 x 64 the point's own field stands for them
-  // (the speckle of such a supersample is not resolved anyway).
-  const double s = speckle_.cell_m;
-  const double hu = 0.5 * (std::abs(J(0, 0)) + std::abs(J(0, 1))), hv = 0.5 * (std::abs(J(1, 0)) + std::abs(J(1, 1)));
-  if (!(area > 0) || !std::isfinite(area) || hu > 32 * s || hv > 32 * s) {
-    acc[1][1] = surface_field(scene_.objects[mesh].id, ps, mesh, X, nrm, wi, wo, (X - o).norm(), rate);
-    return;
-  }
+  // The lattice cells that can hold a scatterer of the footprint.
+  const double s = speckle_.cell_m, half = 0.5 * bn;
+  const double hu = half * (std::abs(J(0, 0)) + std::abs(J(0, 1))), hv = half * (std::abs(J(1, 0)) + std::abs(J(1, 1)));
+  if (!(area > 0) || !std::isfinite(area) || hu > 32 * s || hv > 32 * s) return false;
   const Eigen::Matrix2d Ji = J.inverse();
-  const double amp = std::sqrt(rate * s * s / area);
   const double obliquity = wi.dot(nrm) + wo.dot(nrm);
   // The paths of a scatterer at plane offset (du, dv) from the hit, to the projector centre and
   // to the camera centre, as a quadratic in the offset about the hit's exact point X0 on the
   // plane: |X0 + D - P| = r + D.e + (|D|^2 - (D.e)^2) / (2 r) + O(|D|^3 / r^2), e = (X0 - P) / r,
-  // D = du T1 + dv T2 (|D|^2 = du^2 + dv^2). The rest is below 2e-12 m for a footprint of 0.15 mm
-  // at 0.9 m (2e-5 rad of phase).
+  // D = du T1 + dv T2 (|D|^2 = du^2 + dv^2). The rest is below 1e-11 m for a pixel's footprint
+  // (0.5 mm) at 0.9 m (1e-4 rad of phase).
   const Eigen::Vector3d X0 = wfo * L.point(u, v);
   double c0 = 0, b1 = 0, b2 = 0, q11 = 0, q12 = 0, q22 = 0;
   for (const Eigen::Vector3d* P : {&ps.projector_center, &o}) {
@@ -630,32 +670,37 @@ void StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
   }
   const std::int64_t i0 = std::int64_t(std::floor((u - hu) / s)), i1 = std::int64_t(std::floor((u + hu) / s));
   const std::int64_t j0 = std::int64_t(std::floor((v - hv) / s)), j1 = std::int64_t(std::floor((v + hv) / s));
-  const FootprintCoef fc{&speckle_, &L, u, v, Ji(0, 0), Ji(0, 1), Ji(1, 0), Ji(1, 1), obliquity, c0, b1, b2, q11,
-                         q12, q22, amp, k_laser_};
+  const FootprintCoef fc{&speckle_, &L, u, v, Ji(0, 0), Ji(0, 1), Ji(1, 0), Ji(1, 1), half, obliquity,
+                         c0, b1, b2, q11, q12, q22, k_laser_};
   const int ni = int(i1 - i0 + 1), cells = ni * int(j1 - j0 + 1);
   thread_local std::vector<std::int64_t> I, Jc;
-  thread_local std::vector<float> ar, ai, gxs, gys;
+  thread_local std::vector<float> ar, ai, gxs, gys, idx, own, w[8], amp;
   I.resize(std::size_t(cells));
   Jc.resize(std::size_t(cells));
-  for (auto* b : {&ar, &ai, &gxs, &gys}) b->resize(std::size_t(cells));
+  for (auto* b : {&ar, &ai, &gxs, &gys, &idx, &own}) b->resize(std::size_t(cells));
+  for (auto& b : w) b.resize(std::size_t(cells));
   for (std::size_t t = 0, jj = 0; jj <= std::size_t(j1 - j0); ++jj)
     for (int ii = 0; ii < ni; ++ii, ++t) {
       I[t] = i0 + ii;
       Jc[t] = j0 + std::int64_t(jj);
     }
+  // Amplitude sqrt(rate x cell area / footprint area), per grid cell of the block.
+  amp.resize(std::size_t(bn) * bn);
+  for (int k = 0; k < bn * bn; ++k) amp[std::size_t(k)] = float(std::sqrt(rates[k] * s * s / area));
+  float* const wp[8] = {w[0].data(), w[1].data(), w[2].data(), w[3].data(),
+                        w[4].data(), w[5].data(), w[6].data(), w[7].data()};
   footprint_cells(fc, cells, I.data(), Jc.data(), ar.data(), ai.data(), gxs.data(), gys.data());
-  for (int t = 0; t < cells; ++t) {
-    if (ar[t] == 0.f && ai[t] == 0.f) continue;  // outside the footprint
-    // Bilinear weights onto the cells around its image position (1 + g in the 3 x 3 block).
-    const float px = 1.f + gxs[t], py = 1.f + gys[t];
-    const int bx = int(px), by = int(py);
-    const float fx = px - float(bx), fy = py - float(by);
-    const float w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy), w01 = (1 - fx) * fy, w11 = fx * fy;
-    acc[by][bx] += std::complex<float>(w00 * ar[t], w00 * ai[t]);
-    acc[by][bx + 1] += std::complex<float>(w10 * ar[t], w10 * ai[t]);
-    acc[by + 1][bx] += std::complex<float>(w01 * ar[t], w01 * ai[t]);
-    acc[by + 1][bx + 1] += std::complex<float>(w11 * ar[t], w11 * ai[t]);
+  footprint_deposits(cells, bn, ar.data(), ai.data(), gxs.data(), gys.data(), idx.data(), own.data(), wp);
+  const int stride = bn + 2;
+  for (std::size_t t = 0; t < std::size_t(cells); ++t) {  // zero deposits outside the block
+    std::complex<float>* q = acc + int(idx[t]);
+    const float a = amp[std::size_t(own[t])];
+    q[0] += std::complex<float>(a * w[0][t], a * w[1][t]);
+    q[1] += std::complex<float>(a * w[2][t], a * w[3][t]);
+    q[stride] += std::complex<float>(a * w[4][t], a * w[5][t]);
+    q[stride + 1] += std::complex<float>(a * w[6][t], a * w[7][t]);
   }
+  return true;
 }
 
 std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, int mesh, const Eigen::Vector3d& X,
@@ -876,6 +921,88 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       rays.occluded_many(sun_rays.data(), int(sun_rays.size()), t, sun_blocked.data());
       rays.occluded_many(proj_rays.data(), int(proj_rays.size()), t, proj_blocked.data());
       rc += long(sun_rays.size() + proj_rays.size());
+      // Speckle: the scatterers of pixel x's footprint onto the grid, after its supersamples are
+      // shaded. A pixel whose supersamples all lit one facet plane is one footprint (n odd);
+      // otherwise each lit supersample is its own, and one whose footprint is too large for
+      // the lattice (grazing incidence) stands for it with its own point's field.
+      const auto deposit_pixel = [&](int x) {
+        // The ray's direction at unit camera-frame z and its change per grid cell, from the
+        // pixel's supersamples (the pinhole's with one supersample).
+        const auto unit_z = [&](int i, int j) {
+          const Eigen::Vector3d& q = row_dc[x * nss + j * n + i];
+          return Eigen::Vector3d(q.x() / q.z(), q.y() / q.z(), 1.0);
+        };
+        const auto sample = [&](int k) -> Sample& { return out.samples[(std::size_t(y) * W + x) * nss + k]; };
+        // Adds a (bn + 2)^2 block whose first inner cell is supersample (sx0, sy0) of this pixel:
+        // onto this row's cells that have a hit; the cells of the rows above and below go to
+        // this row's halo, added after every row is done.
+        const auto add_block = [&](int sx0, int sy0, int bn, const std::complex<float>* acc) {
+          for (int by = 0; by < bn + 2; ++by)
+            for (int bx = 0; bx < bn + 2; ++bx) {
+              const std::complex<float> a = acc[by * (bn + 2) + bx];
+              const int gxx = x * n + sx0 + bx - 1, syy = sy0 + by - 1;
+              if (a == std::complex<float>(0.f) || gxx < 0 || gxx >= W * n) continue;
+              if (syy < 0) {
+                halo[2 * std::size_t(y)][std::size_t(gxx)] += a;
+              } else if (syy >= n) {
+                halo[2 * std::size_t(y) + 1][std::size_t(gxx)] += a;
+              } else {
+                const int xx = gxx / n, kk = syy * n + gxx % n;
+                if (row_hit[xx * nss + kk].valid) out.samples[(std::size_t(y) * W + xx) * nss + kk].field += a;
+              }
+            }
+        };
+        const auto hit_of = [&](int k) -> const Hit& { return row_hit[x * nss + k]; };
+        std::complex<float> acc[(kMaxSupersampling + 2) * (kMaxSupersampling + 2)];
+        double rates[kMaxSupersampling * kMaxSupersampling];
+        // One footprint for the pixel?
+        bool whole = n % 2 == 1 && n > 1;
+        for (int k = 0; k < nss && whole; ++k) {
+          const Hit& hk = hit_of(k);
+          whole = hk.valid && sample(k).rate > 0 && hk.mesh == hit_of(0).mesh &&
+                  lattices_[std::size_t(hk.mesh)][std::size_t(hk.prim)].key ==
+                      lattices_[std::size_t(hit_of(0).mesh)][std::size_t(hit_of(0).prim)].key;
+          rates[k] = whole ? double(sample(k).rate) : 0.0;
+        }
+        const auto footprint = [&](int sx, int sy, int bn, const double* r) {
+          const int k = sy * n + sx;
+          const Hit& hk = hit_of(k);
+          const RowPoint& pt = pts[x * nss + k];
+          const Eigen::Vector3d dc = row_dc[x * nss + k];
+          Eigen::Vector3d ddx(1.0 / K.fx, 0, 0), ddy(0, 1.0 / K.fy, 0);
+          if (n > 1) {
+            ddx = sx + 1 < n ? unit_z(sx + 1, sy) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx - 1, sy);
+            ddy = sy + 1 < n ? unit_z(sx, sy + 1) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx, sy - 1);
+          }
+          if (bn > 1) {  // centred differences across the pixel
+            ddx = (unit_z(n - 1, sy) - unit_z(0, sy)) / double(n - 1);
+            ddy = (unit_z(sx, n - 1) - unit_z(sx, 0)) / double(n - 1);
+          }
+          const Eigen::Vector3d wi = (ps.projector_center - pt.X).normalized();
+          const int cells = (bn + 2) * (bn + 2);
+          std::fill_n(acc, cells, std::complex<float>(0.f));
+          return footprint_field(ps, hk.mesh, hk.prim, pt.X, origin, double(hk.t) * dc.z(), R * unit_z(sx, sy), R * ddx,
+                                 R * ddy, pt.nrm, wi, -(R * dc), bn, r, acc);
+        };
+        if (whole && footprint(n / 2, n / 2, n, rates)) {
+          add_block(0, 0, n, acc);
+          return;
+        }
+        for (int sy = 0; sy < n; ++sy)
+          for (int sx = 0; sx < n; ++sx) {
+            const int k = sy * n + sx;
+            if (!hit_of(k).valid || !(sample(k).rate > 0)) continue;
+            const double r = sample(k).rate;
+            if (!footprint(sx, sy, 1, &r)) {
+              const RowPoint& pt = pts[x * nss + k];
+              const Eigen::Vector3d dw = R * row_dc[x * nss + k];
+              std::fill_n(acc, 9, std::complex<float>(0.f));
+              acc[4] = surface_field(scene_.objects[hit_of(k).mesh].id, ps, hit_of(k).mesh, pt.X, pt.nrm,
+                                     (ps.projector_center - pt.X).normalized(), -dw, double(hit_of(k).t), r);
+            }
+            add_block(sx, sy, 1, acc);
+          }
+      };
       for (int x = 0; x < W; ++x) {
         // Supersamples on a stratified n x n grid over the pixel [x-0.5, x+0.5]^2.
         // A pixel is "pure" when every supersample sees the same lit object: only then does
@@ -926,40 +1053,8 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             const Eigen::Vector3d wi = (ps.projector_center - X).normalized();
             const double radiance = materials::eval(sp.bsdf, sp.frame, wi, -dw) * e;
             s.rate = float(radiance * e_per_radiance_ * cos4 * laser_filter_[c](x, y));
-            if (speckle_.enabled && shade_samples && s.rate > 0) {
-              // The ray's direction at unit camera-frame z and its change per grid cell, from
-              // the neighbouring supersamples of the pixel (the pinhole's with one supersample).
-              const auto unit_z = [&](int i, int j) {
-                const Eigen::Vector3d& q = row_dc[x * nss + j * n + i];
-                return Eigen::Vector3d(q.x() / q.z(), q.y() / q.z(), 1.0);
-              };
-              Eigen::Vector3d ddx(1.0 / K.fx, 0, 0), ddy(0, 1.0 / K.fy, 0);
-              if (n > 1) {
-                ddx = sx + 1 < n ? unit_z(sx + 1, sy) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx - 1, sy);
-                ddy = sy + 1 < n ? unit_z(sx, sy + 1) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx, sy - 1);
-              }
-              std::complex<float> acc[3][3];
-              footprint_field(ps, h.mesh, h.prim, X, origin, double(h.t) * dc.z(), R * unit_z(sx, sy), R * ddx, R * ddy,
-                              nrm, wi, -dw, double(s.rate), acc);
-              // Onto this row's cells that have a hit; the cells of the rows above and below
-              // go to this row's halo, added after every row is done.
-              const int gx = x * n + sx;
-              for (int dy = -1; dy <= 1; ++dy)
-                for (int dx = -1; dx <= 1; ++dx) {
-                  const std::complex<float> a = acc[dy + 1][dx + 1];
-                  const int gxx = gx + dx, syy = sy + dy;
-                  if (a == std::complex<float>(0.f) || gxx < 0 || gxx >= W * n) continue;
-                  if (syy < 0) {
-                    halo[2 * std::size_t(y)][std::size_t(gxx)] += a;
-                  } else if (syy >= n) {
-                    halo[2 * std::size_t(y) + 1][std::size_t(gxx)] += a;
-                  } else {
-                    const int xx = gxx / n, kk = syy * n + gxx % n;
-                    if (row_hit[xx * nss + kk].valid) out.samples[(std::size_t(y) * W + xx) * nss + kk].field += a;
-                  }
-                }
-            }
           }
+        if (deposits) deposit_pixel(x);
         pure_px(x, y) = pure ? 1 : 0;
         mesh_px(x, y) = first_mesh;
         if (!truth) continue;
