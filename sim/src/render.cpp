@@ -154,10 +154,13 @@ void footprint_cells(const FootprintCoef& c, int m, const std::int64_t* __restri
 }
 
 inline float clampf(float v, float lo, float hi) { return std::min(std::max(v, lo), hi); }
+// floor(v) for v in (-8, 2^23): by truncation, which vectorizes (std::floor does not, inside a
+// target_clones function).
+inline float floor_small(float v) { return float(int(v + 8.f)) - 8.f; }
 
 // The second: each scatterer's place in the bordered (bn + 2)^2 block. It falls in cell OWN
 // (whose amplitude it takes) and is spread by bilinear weights onto the 2 x 2 cells o, o + 1,
-// o + stride, o + stride + 1, o = IDX (indices as floats, exact below 2^24); W[0..7] are the real
+// o + stride, o + stride + 1, o = IDX (indices as floats, exact below 2^24); W0..W7 are the real
 // and imaginary parts of the four deposits per unit amplitude. Clamps, not branches: a
 // scatterer outside the block has a zero phasor and lands on the border.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
@@ -165,20 +168,14 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #endif
 void footprint_deposits(int m, int bn, const float* __restrict AR, const float* __restrict AI,
                         const float* __restrict GX, const float* __restrict GY, float* __restrict IDX,
-                        float* __restrict OWN, float* const* W) {
+                        float* __restrict OWN, float* __restrict W0, float* __restrict W1, float* __restrict W2,
+                        float* __restrict W3, float* __restrict W4, float* __restrict W5, float* __restrict W6,
+                        float* __restrict W7) {
   const float centre = 0.5f * float(bn - 1), top = float(bn - 1), fstride = float(bn + 2), fbn = float(bn);
-  float* __restrict W0 = W[0];
-  float* __restrict W1 = W[1];
-  float* __restrict W2 = W[2];
-  float* __restrict W3 = W[3];
-  float* __restrict W4 = W[4];
-  float* __restrict W5 = W[5];
-  float* __restrict W6 = W[6];
-  float* __restrict W7 = W[7];
   for (int t = 0; t < m; ++t) {
     const float px = clampf(centre + GX[t], -0.5f, top + 0.5f), py = clampf(centre + GY[t], -0.5f, top + 0.5f);
-    const float ox = clampf(std::floor(px + 0.5f), 0.f, top), oy = clampf(std::floor(py + 0.5f), 0.f, top);
-    const float bx = clampf(std::floor(px), -1.f, top), by = clampf(std::floor(py), -1.f, top);
+    const float ox = clampf(floor_small(px + 0.5f), 0.f, top), oy = clampf(floor_small(py + 0.5f), 0.f, top);
+    const float bx = clampf(floor_small(px), -1.f, top), by = clampf(floor_small(py), -1.f, top);
     const float fx = px - bx, fy = py - by, re = AR[t], im = AI[t];
     const float w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy), w01 = (1 - fx) * fy, w11 = fx * fy;
     IDX[t] = (by + 1) * fstride + bx + 1;
@@ -687,10 +684,9 @@ bool StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
   // Amplitude sqrt(rate x cell area / footprint area), per grid cell of the block.
   amp.resize(std::size_t(bn) * bn);
   for (int k = 0; k < bn * bn; ++k) amp[std::size_t(k)] = float(std::sqrt(rates[k] * s * s / area));
-  float* const wp[8] = {w[0].data(), w[1].data(), w[2].data(), w[3].data(),
-                        w[4].data(), w[5].data(), w[6].data(), w[7].data()};
   footprint_cells(fc, cells, I.data(), Jc.data(), ar.data(), ai.data(), gxs.data(), gys.data());
-  footprint_deposits(cells, bn, ar.data(), ai.data(), gxs.data(), gys.data(), idx.data(), own.data(), wp);
+  footprint_deposits(cells, bn, ar.data(), ai.data(), gxs.data(), gys.data(), idx.data(), own.data(), w[0].data(),
+                     w[1].data(), w[2].data(), w[3].data(), w[4].data(), w[5].data(), w[6].data(), w[7].data());
   const int stride = bn + 2;
   for (std::size_t t = 0; t < std::size_t(cells); ++t) {  // zero deposits outside the block
     std::complex<float>* q = acc + int(idx[t]);

@@ -88,7 +88,9 @@ TEST_CASE("mems protocol: moves report the measured state, acks lost or late are
   eo.settle_s = 0.001;
   MemsEmulator emu(eo);
   MemsOptions mo;
-  mo.ack_timeout_s = 0.05;
+  // Long enough that a loaded machine (the test suite runs in parallel) answers a resent
+  // command within it: with 0.05 s the retry itself timed out now and then.
+  mo.ack_timeout_s = 0.5;
   mo.retries = 2;
   MemsProjector p("127.0.0.1", emu.port(), mo);
   CHECK(p.device() == "sltwin-mems-emulator");
