@@ -154,6 +154,18 @@ void footprint_cells(const FootprintCoef& c, int m, const std::int64_t* __restri
 }
 
 inline float clampf(float v, float lo, float hi) { return std::min(std::max(v, lo), hi); }
+// A point at (px, py) in cell units spread by bilinear weights: the cell (bx, by) below and left
+// of it and the weights of (bx, by), (bx + 1, by), (bx, by + 1), (bx + 1, by + 1).
+struct Bilinear {
+  int bx, by;
+  float w[4];
+};
+Bilinear bilinear_at(double px, double py) {
+  const double fx0 = std::floor(px), fy0 = std::floor(py);
+  const float fx = float(px - fx0), fy = float(py - fy0);
+  return {int(fx0), int(fy0), {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy}};
+}
+
 // floor(v) for v in (-8, 2^23): by truncation, which vectorizes (std::floor does not, inside a
 // target_clones function).
 inline float floor_small(float v) { return float(int(v + 8.f)) - 8.f; }
@@ -244,6 +256,8 @@ class StackRenderer {
     ImageF sun;                                        // incoherent sunlight (e-/s per pixel)
     // Thin-lens defocus W20 (waves) of each supersample's first hit; empty when all is in focus.
     std::vector<float> defocus;
+    // Speckle on: 1 for the grid cells whose ray hit something (only those take deposits).
+    std::vector<std::uint8_t> hit;
   };
   using RowTime = std::function<double(int)>;
 
@@ -651,8 +665,9 @@ bool StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
   // The paths of a scatterer at plane offset (du, dv) from the hit, to the projector centre and
   // to the camera centre, as a quadratic in the offset about the hit's exact point X0 on the
   // plane: |X0 + D - P| = r + D.e + (|D|^2 - (D.e)^2) / (2 r) + O(|D|^3 / r^2), e = (X0 - P) / r,
-  // D = du T1 + dv T2 (|D|^2 = du^2 + dv^2). The rest is below 1e-11 m for a pixel's footprint
-  // (0.5 mm) at 0.9 m (1e-4 rad of phase).
+  // D = du T1 + dv T2 (|D|^2 = du^2 + dv^2). The rest, about |D|^3 / (2 r^2), is below 1e-11 m
+  // for a pixel's footprint (0.5 mm) at 0.9 m near normal incidence (1e-4 rad of phase), and
+  // about 7e-9 m (0.05 rad) for the largest footprint allowed (64 cells of 50 um).
   const Eigen::Vector3d X0 = wfo * L.point(u, v);
   double c0 = 0, b1 = 0, b2 = 0, q11 = 0, q12 = 0, q22 = 0;
   for (const Eigen::Vector3d* P : {&ps.projector_center, &o}) {
@@ -798,7 +813,8 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
   // cells have a hit (only those take deposits).
   const bool deposits = speckle_.enabled && shade_samples;
   std::vector<std::vector<std::complex<float>>> halo(deposits ? 2 * std::size_t(H) : 0);
-  std::vector<std::uint8_t> hit_cell(deposits ? std::size_t(W) * n * H * n : 0, 0);
+  std::vector<std::uint8_t>& hit_cell = out.hit;
+  hit_cell.assign(deposits ? std::size_t(W) * n * H * n : 0, 0);
   // Per-thread row buffers, reused row after row (each is hundreds of kilobytes: fresh ones
   // would be mapped and faulted in per row).
   struct RowScratch {
@@ -990,11 +1006,19 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             if (!hit_of(k).valid || !(sample(k).rate > 0)) continue;
             const double r = sample(k).rate;
             if (!footprint(sx, sy, 1, &r)) {
+              // The point's own field, at a hashed random place in its cell and spread by
+              // bilinear weights like the lattice's scatterers (the pupil's equaliser expects
+              // that spectrum). It is camera-fixed, as the whole field was before.
               const RowPoint& pt = pts[x * nss + k];
               const Eigen::Vector3d dw = R * row_dc[x * nss + k];
+              const std::complex<float> f = surface_field(scene_.objects[hit_of(k).mesh].id, ps, hit_of(k).mesh, pt.X,
+                                                          pt.nrm, (ps.projector_center - pt.X).normalized(), -dw,
+                                                          double(hit_of(k).t), r);
+              Rng rng(hash_coords({0xfa11'bac4ull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(x), std::uint64_t(k)}));
+              const Eigen::Vector2d off = rng.uniform2();
+              const Bilinear b = bilinear_at(0.5 + off.x(), 0.5 + off.y());  // the cell's centre is at 1
               std::fill_n(acc, 9, std::complex<float>(0.f));
-              acc[4] = surface_field(scene_.objects[hit_of(k).mesh].id, ps, hit_of(k).mesh, pt.X, pt.nrm,
-                                     (ps.projector_center - pt.X).normalized(), -dw, double(hit_of(k).t), r);
+              for (int q = 0; q < 4; ++q) acc[(b.by + q / 2) * 3 + b.bx + q % 2] += b.w[q] * f;
             }
             add_block(sx, sy, 1, acc);
           }
@@ -1193,25 +1217,36 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
               const Sample& sm = inst[c].samples[(std::size_t(y) * W + x) * nss + k];
               if (sm.field != std::complex<float>(0.f)) b.push(sm, std::size_t(y * n + k / n) * gw + (x * n + k % n));
             }
-          for (std::size_t q = 0; q < inst[c].indirect[y].size(); ++q) {
+          const std::vector<IndirectSample>& chains = inst[c].indirect[y];
+          for (std::size_t q = 0, nth = 0; q < chains.size(); ++q) {
             // A chain's end point is one scatterer at a random place in its supersample's
-            // cell (hashed from its place in the row), deposited by bilinear weights as the
-            // surfaces' scatterers are.
-            const IndirectSample& is = inst[c].indirect[y][q];
+            // cell, deposited by bilinear weights as the surfaces' scatterers are; the place
+            // is hashed from the supersample and the chain's rank among its chains (stable when
+            // other supersamples gain or lose chains). A weight that would land on a cell
+            // without a hit stays in the chain's own cell.
+            const IndirectSample& is = chains[q];
+            nth = q > 0 && chains[q - 1].k == is.k ? nth + 1 : 0;
             const int x = int(is.k) / nss, k = int(is.k) % nss;
-            Rng rng(hash_coords({0xc4a1'5ca7ull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(q)}));
+            const int gx0 = x * n + k % n, gy0 = y * n + k / n;
+            Rng rng(hash_coords({0xc4a1'5ca7ull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(is.k), std::uint64_t(nth)}));
             const Eigen::Vector2d off = rng.uniform2();
-            const double gxf = x * n + k % n + off.x() - 0.5, gyf = y * n + k / n + off.y() - 0.5;
-            const int bx = int(std::floor(gxf)), by = int(std::floor(gyf));
-            const double fx = gxf - bx, fy = gyf - by;
-            for (int oy = 0; oy < 2; ++oy)
-              for (int ox = 0; ox < 2; ++ox) {
-                const int gx = bx + ox, gy = by + oy;
-                if (gx < 0 || gx >= gw || gy < 0 || gy >= H * n) continue;
-                Sample part = is.s;
-                part.field *= float((ox ? fx : 1 - fx) * (oy ? fy : 1 - fy));
-                b.push(part, std::size_t(gy) * gw + gx);
+            const Bilinear bw = bilinear_at(gx0 + off.x() - 0.5, gy0 + off.y() - 0.5);
+            float own = 0;
+            for (int qq = 0; qq < 4; ++qq) {
+              const int gx = bw.bx + qq % 2, gy = bw.by + qq / 2;
+              const bool target = gx >= 0 && gx < gw && gy >= 0 && gy < H * n &&
+                                  inst[c].hit[std::size_t(gy) * gw + gx] && (gx != gx0 || gy != gy0);
+              if (!target) {
+                own += bw.w[qq];
+                continue;
               }
+              Sample part = is.s;
+              part.field *= bw.w[qq];
+              b.push(part, std::size_t(gy) * gw + gx);
+            }
+            Sample part = is.s;
+            part.field *= own;
+            b.push(part, std::size_t(gy0) * gw + gx0);
           }
           b.phases(src);
           for (std::size_t i = 0; i < b.g.size(); ++i) {

@@ -316,8 +316,8 @@ TEST_CASE("rendered speckle moves with the surface: it follows a lateral move an
   // the converged left camera) and the speckle moves with it. Seen from the surface, the source
   // and the camera both move by -0.317 mm at about 0.6 m, which shifts the part of the angular
   // spectrum the pupil takes by 2 x 0.317 mm in its plane: the field coherence is the overlap
-  // of two pupil discs (D = f / F# = 2.20 mm) 0.634 mm apart, mu = 0.639, and the intensity
-  // correlation |mu|^2 = 0.41 (uniform mu: pixel integration keeps it).
+  // of two pupil discs (D = f / F# = 2.20 mm) 0.634 mm apart, mu = 0.639; the correlation of
+  // point intensities would be |mu|^2 = 0.41, that of pixel values is computed below.
   const ImageF lateral = ratio("move_lateral", "[0.0003172, 0, 0.6]");
   double best = -1;
   int best_dx = 0, best_dy = 0;

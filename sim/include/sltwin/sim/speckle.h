@@ -51,7 +51,10 @@ double micro_height(const SpeckleParams& p, std::uint64_t object_id, const Eigen
 
 // The scatterer lattice of one facet plane of an object: an orthonormal tangent frame of the
 // plane (object frame) and the hash key of the object and the plane. Coplanar facets (the two
-// triangles of a rectangle, the faces of a mesh on one plane) share one lattice.
+// triangles of a rectangle, the faces of a mesh on one plane) share one lattice when their
+// normals agree after rounding to 2^-24 and their offsets after rounding to 0.1 um; facets of a
+// float mesh that straddle a rounding boundary get two lattices (a seam in the random field,
+// and their pixels deposit supersample by supersample).
 struct FacetLattice {
   Eigen::Vector3d t1 = Eigen::Vector3d::UnitX(), t2 = Eigen::Vector3d::UnitY();
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // the plane's point nearest the object origin
