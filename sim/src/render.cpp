@@ -44,8 +44,9 @@ constexpr int kMaxSupersampling = 16;  // render.supersampling's bound (scenes/s
 struct Sample {
   Eigen::Vector3f xp;
   float rate;
-  // Speckle on: the coherent surface field sqrt(rate) exp(i phase) for the projector centre
-  // as the source (sim/speckle.h); the per-source path differences are applied per frequency.
+  // Speckle on: the coherent field deposited on this grid cell by the scatterers around it
+  // (sim/speckle.h), for the projector centre as the source; the per-source path differences
+  // are applied per frequency at this cell's point xp. Set for every hit, lit or not.
   std::complex<float> field;
 };
 
