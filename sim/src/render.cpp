@@ -458,8 +458,7 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
   speckle_.cell_m = scene.render.speckle_cell_um * 1e-6;
   speckle_.height_range_m = scene.render.speckle_height_range_um * 1e-6;
   if (speckle_.enabled) {
-    pupil_ = std::make_unique<PupilFilter>(W_ * n_, H_ * n_, rig.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig.f_number,
-                                           true);
+    pupil_ = std::make_unique<PupilFilter>(W_ * n_, H_ * n_, rig.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig.f_number);
     for (const auto& o : scene_.objects) {
       std::vector<FacetLattice>& lat = lattices_.emplace_back();
       lat.reserve(o.mesh.triangles.size());
@@ -983,13 +982,12 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
           const RowPoint& pt = pts[x * nss + k];
           const Eigen::Vector3d dc = row_dc[x * nss + k];
           Eigen::Vector3d ddx(1.0 / K.fx, 0, 0), ddy(0, 1.0 / K.fy, 0);
-          if (n > 1) {
-            ddx = sx + 1 < n ? unit_z(sx + 1, sy) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx - 1, sy);
-            ddy = sy + 1 < n ? unit_z(sx, sy + 1) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx, sy - 1);
-          }
           if (bn > 1) {  // centred differences across the pixel
             ddx = (unit_z(n - 1, sy) - unit_z(0, sy)) / double(n - 1);
             ddy = (unit_z(sx, n - 1) - unit_z(sx, 0)) / double(n - 1);
+          } else if (n > 1) {  // to a neighbouring supersample of the pixel
+            ddx = sx + 1 < n ? unit_z(sx + 1, sy) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx - 1, sy);
+            ddy = sy + 1 < n ? unit_z(sx, sy + 1) - unit_z(sx, sy) : unit_z(sx, sy) - unit_z(sx, sy - 1);
           }
           const Eigen::Vector3d wi = (ps.projector_center - pt.X).normalized();
           const int cells = (bn + 2) * (bn + 2);

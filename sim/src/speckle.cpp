@@ -163,7 +163,7 @@ struct PupilFilter::Plans {
   Plan row_fwd, row_inv, col_fwd, col_inv;
 };
 
-PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number, bool bilinear_input)
+PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number)
     : w_(w), h_(h), pw_(padded_size(w, pitch_m, wavelength_m, f_number)), ph_(padded_size(h, pitch_m, wavelength_m, f_number)) {
   // Coherent cutoff NA / lambda = 1 / (2 lambda F#) in the image plane (cycles/m): the amplitude
   // PSF is the jinc with its first zero at 1.22 lambda F#.
@@ -192,14 +192,12 @@ PupilFilter::PupilFilter(int w, int h, double pitch_m, double wavelength_m, doub
     const double fy = (v <= ph_ / 2 ? v : v - ph_) / (ph_ * pitch_m);
     rho2_row_.push_back(fy * fy / (cutoff * cutoff));
   }
-  if (bilinear_input) {
-    const auto gain = [](int u, int n) {
-      const double omega = 2 * M_PI * double(u <= n / 2 ? u : u - n) / n;
-      return float(1.0 / std::sqrt(bilinear_deposit_power(omega)));
-    };
-    for (int u : cols_) gain_col_.push_back(gain(u, pw_));
-    for (int v = 0; v < ph_; ++v) gain_row_.push_back(gain(v, ph_));
-  }
+  const auto gain = [](int u, int n) {
+    const double omega = 2 * M_PI * double(u <= n / 2 ? u : u - n) / n;
+    return float(1.0 / std::sqrt(bilinear_deposit_power(omega)));
+  };
+  for (int u : cols_) gain_col_.push_back(gain(u, pw_));
+  for (int v = 0; v < ph_; ++v) gain_row_.push_back(gain(v, ph_));
   frac_ = double(passed) / (double(pw_) * ph_);
   // Inverse with 1/N, and 1/sqrt(passed fraction) on the amplitude: the mean intensity of a
   // random-phase field is kept.
@@ -230,25 +228,14 @@ void PupilFilter::apply(Field& f, double defocus_waves) const {
     cfloat* c = &band[j * ldb];
     std::fill(c + h_, c + ph_, cfloat(0));
     plans_->col_fwd.c2c(c, col.get());
-    if (!gain_col_.empty()) {
-      const float gc = scale_ * gain_col_[j];
-      const auto pupil = [&](int v) {
-        const float g = gc * gain_row_[std::size_t(v)];
-        return defocus_waves == 0 ? cfloat(g, 0.f)
-                                  : cfloat(std::polar(double(g), 2 * M_PI * defocus_waves * (rho2_col_[j] + rho2_row_[v])));
-      };
-      for (int v = 0; v < lo_[j]; ++v) col[v] *= pupil(v);
-      for (int v = hi_[j]; v < ph_; ++v) col[v] *= pupil(v);
-    } else if (defocus_waves == 0) {
-      for (int v = 0; v < lo_[j]; ++v) col[v] *= scale_;
-      for (int v = hi_[j]; v < ph_; ++v) col[v] *= scale_;
-    } else {
-      const auto defocus = [&](int v) {
-        return std::polar(double(scale_), 2 * M_PI * defocus_waves * (rho2_col_[j] + rho2_row_[v]));
-      };
-      for (int v = 0; v < lo_[j]; ++v) col[v] *= cfloat(defocus(v));
-      for (int v = hi_[j]; v < ph_; ++v) col[v] *= cfloat(defocus(v));
-    }
+    const float gc = scale_ * gain_col_[j];
+    const auto pupil = [&](int v) {
+      const float g = gc * gain_row_[std::size_t(v)];
+      return defocus_waves == 0 ? cfloat(g, 0.f)
+                                : cfloat(std::polar(double(g), 2 * M_PI * defocus_waves * (rho2_col_[j] + rho2_row_[v])));
+    };
+    for (int v = 0; v < lo_[j]; ++v) col[v] *= pupil(v);
+    for (int v = hi_[j]; v < ph_; ++v) col[v] *= pupil(v);
     std::fill(&col[lo_[j]], &col[hi_[j]], cfloat(0));
     plans_->col_inv.c2c(col.get(), c);
   }

@@ -57,7 +57,7 @@ sim::Field plane_field(int w, double pitch, double f_m, double z0, const Eigen::
       f[std::size_t(by + 1) * w + bx] += (1 - fx) * fy * a;
       f[std::size_t(by + 1) * w + bx + 1] += fx * fy * a;
     }
-  const sim::PupilFilter pupil(w, w, pitch, kLambda, f_number, true);
+  const sim::PupilFilter pupil(w, w, pitch, kLambda, f_number);
   pupil.apply(f);
   return f;
 }

@@ -94,10 +94,10 @@ using Field = std::vector<std::complex<float>, HugePageAllocator<std::complex<fl
 // input amplitudes stand for; speckle only redistributes it).
 class PupilFilter {
  public:
-  // bilinear_input: the field was deposited from points at random sub-grid offsets by bilinear
-  // weights; the filter divides its passband by the deposit's mean amplitude response, the
-  // square root of bilinear_deposit_power per axis, so the passed spectrum is flat again.
-  PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number, bool bilinear_input = false);
+  // The field is deposited from points at random sub-grid offsets by bilinear weights (the
+  // renderer's scatterers): the filter divides its passband by the deposit's mean amplitude
+  // response, the square root of bilinear_deposit_power per axis, so the passed spectrum is flat.
+  PupilFilter(int w, int h, double pitch_m, double wavelength_m, double f_number);
   // In place, w x h. defocus_waves W20 adds the thin-lens defocus phase 2 pi W20 (rho/rho_max)^2
   // across the pupil (Goodman, Introduction to Fourier Optics, sec. 6.4).
   void apply(Field& f, double defocus_waves = 0) const;
@@ -113,7 +113,7 @@ class PupilFilter {
   std::vector<int> cols_;            // spectrum columns u the pupil passes in some row
   std::vector<int> lo_, hi_;         // per passed column: rows v < lo or v >= hi are inside the pupil
   std::vector<double> rho2_col_, rho2_row_;  // (nu / cutoff)^2 of each passed column and of each row
-  std::vector<float> gain_col_, gain_row_;   // bilinear_input: the deposit equaliser per passed column and row
+  std::vector<float> gain_col_, gain_row_;   // the deposit equaliser per passed column and row
   std::shared_ptr<const Plans> plans_;
 };
 
