@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -175,6 +176,14 @@ std::string format_number(double v, int prec) {
 }
 
 sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal) {
+  // A study or dataset renders many points from one configuration: each distinct warning once.
+  if (const std::string w = sim::speckle_grid_warning(scene); !w.empty()) {
+    static std::mutex m;
+    static std::set<std::string> said;
+    const std::string key = std::to_string(scene.render.supersampling) + " " + std::to_string(scene.rig.sensor.pitch_um);
+    const std::lock_guard<std::mutex> lock(m);
+    if (said.insert(key).second) std::fprintf(stderr, "%s\n", w.c_str());
+  }
   sim::RenderOptions ro;
   ro.threads = threads;
   ro.keep_signal = keep_signal;

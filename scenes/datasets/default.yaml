@@ -27,8 +27,10 @@ motion:                                  # every object moves in a moving sample
   probability: 0.1
   max_speed_m_s: 0.05                    # uniform direction, speed uniform in [0, max]
   max_angular_deg_s: 20
-render: {supersampling: 2, speckle: true, motion_samples: 2}
+# supersampling 3 is the coarsest grid that resolves the speckle of the prototype's 6.5 um pixel
+# (pitch / n <= lambda F# / 2 = 2.27 um); a coarser one is rendered with a warning.
+render: {supersampling: 3, speckle: true, motion_samples: 2}
 # overrides: {sensor.read_noise_e: 8}    # dotted scene keys on every sample
-quick:                                   # --quick: the CI size
+quick:                                   # --quick: the CI size (speckle not resolved: warned)
   render: {supersampling: 1, speckle: true, motion_samples: 2}
   motion: {probability: 0}

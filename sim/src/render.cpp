@@ -1581,6 +1581,12 @@ RenderResult StackRenderer::run() {
              {"rig", rig.name},
              {"supersampling", n_},
              {"speckle", speckle_.enabled},
+             {"speckle_grid", [&] {
+                const SpeckleGrid g = speckle_grid(scene_);
+                return nlohmann::json{{"supersample_pitch_um", g.supersample_pitch_um},
+                                      {"required_pitch_um", g.required_pitch_um},
+                                      {"resolved", g.resolved}};
+              }()},
              {"lens_psf", lens_psf_},
              {"interreflection_depth", scene_.render.interreflection_depth},
              {"laser_wavelength_nm", lambda_laser_ * 1e9},
@@ -1690,6 +1696,30 @@ void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, c
                                      {"note", "MEMS mirror per frame: commanded (as in stack.json) and true state"}});
   write_text_atomic(truth / "scene.yaml", scenes::resolved_yaml(scene));
   out.commit();
+}
+
+SpeckleGrid speckle_grid(const scenes::Scene& scene) {
+  const calib::RigDefinition& rig = scene.rig;
+  SpeckleGrid g;
+  g.supersample_pitch_um = rig.sensor.pitch_um / scene.render.supersampling;
+  g.required_pitch_um = 0.5 * laser_wavelength_nm(rig) * 1e-3 * rig.f_number;
+  g.min_supersampling = int(std::ceil(rig.sensor.pitch_um / g.required_pitch_um - 1e-9));
+  g.resolved = g.supersample_pitch_um <= g.required_pitch_um * (1 + 1e-9);
+  return g;
+}
+
+std::string speckle_grid_warning(const scenes::Scene& scene) {
+  if (!scene.render.speckle) return {};
+  const SpeckleGrid g = speckle_grid(scene);
+  if (g.resolved) return {};
+  char buf[400];
+  std::snprintf(buf, sizeof buf,
+                "warning: %s: render.supersampling %d with speckle on: the supersample pitch %.2f um exceeds "
+                "lambda F#/2 = %.2f um, so the grid does not resolve the speckle (grain size and contrast are off); "
+                "supersampling >= %d resolves it",
+                scene.file.c_str(), scene.render.supersampling, g.supersample_pitch_um, g.required_pitch_um,
+                g.min_supersampling);
+  return buf;
 }
 
 }  // namespace sltwin::sim

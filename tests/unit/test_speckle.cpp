@@ -14,6 +14,7 @@
 #include "sltwin/calib/camera.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
+#include "sltwin/sim/spectral.h"
 #include "sltwin/sim/speckle.h"
 
 using namespace sltwin;
@@ -212,7 +213,7 @@ TEST_CASE("rendered speckle: contrast 1/sqrt(M) after pixel integration, indepen
   m /= double(v.size());
   for (double x : v) s2 += (x - m) * (x - m);
   const double contrast = std::sqrt(s2 / double(v.size())) / m;
-  // From the rendered scene's own sensor and lens (0.68 for 5.5 um pixels at f/5.6).
+  // From the rendered scene's own sensor and lens (0.62 for 6.5 um pixels at f/5.6).
   const scenes::Scene scene = plane_scene("plane_on_3", 3, "render: {supersampling: 3, speckle: true}\n");
   const double expect = sim::speckle_contrast_integrated(scene.rig.sensor.pitch_um * 1e-6, kLambda, scene.rig.f_number);
   INFO("contrast " << contrast << " expected " << expect);
@@ -246,6 +247,26 @@ TEST_CASE("rendered speckle: contrast 1/sqrt(M) after pixel integration, indepen
   // A different micro-height field (another cell size) is another speckle pattern.
   const SpeckleImages other = render_ratio(3, ", speckle_cell_um: 17");
   CHECK(std::abs(pearson(central(s.ratio[0], 100), central(other.ratio[0], 100))) < 0.1);
+}
+
+// The grid resolves the speckle intensity (band 1/(lambda F#)) when the supersample pitch is at
+// most lambda F# / 2: 2.27 um at 810 nm and f/5.6, so n >= 3 for the prototype's 6.5 um pixel.
+TEST_CASE("speckle grid: a supersampling too coarse for the speckle is reported", "[speckle]") {
+  const scenes::Scene fine = plane_scene("grid_3", 3, "render: {supersampling: 3, speckle: true}\n");
+  const scenes::Scene coarse = plane_scene("grid_2", 3, "render: {supersampling: 2, speckle: true}\n");
+  const scenes::Scene off = plane_scene("grid_off", 3, "render: {supersampling: 1}\n");
+  const sim::SpeckleGrid g = sim::speckle_grid(fine);
+  const double need = 0.5 * sim::laser_wavelength_nm(fine.rig) * 1e-3 * fine.rig.f_number;
+  CHECK(g.required_pitch_um == Approx(need).epsilon(1e-6));
+  CHECK(g.supersample_pitch_um == Approx(fine.rig.sensor.pitch_um / 3).epsilon(1e-12));
+  CHECK(g.min_supersampling == int(std::ceil(fine.rig.sensor.pitch_um / need)));
+  CHECK(g.resolved == (fine.rig.sensor.pitch_um / 3 <= need));
+  CHECK(sim::speckle_grid_warning(fine).empty());
+  CHECK_FALSE(sim::speckle_grid(coarse).resolved);
+  const std::string w = sim::speckle_grid_warning(coarse);
+  CHECK_THAT(w, Catch::Contains("render.supersampling 2") && Catch::Contains("supersampling >= 3") &&
+                    Catch::Contains(coarse.file));
+  CHECK(sim::speckle_grid_warning(off).empty());  // no speckle, nothing to resolve
 }
 
 TEST_CASE("incoherent imaging: a sinusoid through the pupil keeps its mean and loses contrast as the OTF",

@@ -53,6 +53,18 @@ struct RenderResult {
 
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt);
 
+// The speckle intensity's band is 1/(lambda F#), so the supersample grid resolves it when the
+// supersample pitch (pixel pitch / render.supersampling) is at most lambda F# / 2. The two
+// pitches in um and whether they pass; the stack records them (stack.json extra.speckle_grid).
+struct SpeckleGrid {
+  double supersample_pitch_um = 0, required_pitch_um = 0;
+  int min_supersampling = 1;
+  bool resolved = true;
+};
+SpeckleGrid speckle_grid(const scenes::Scene& scene);
+// A one-line warning when speckle is on and the grid does not resolve it; empty otherwise.
+std::string speckle_grid_warning(const scenes::Scene& scene);
+
 // The rendered frames as a Stack for the reconstruction, moved out of the result.
 inline Stack take_stack(RenderResult& r) {
   Stack s;
