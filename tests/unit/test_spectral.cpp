@@ -720,6 +720,72 @@ TEST_CASE("rendered ambient light: a plane returns its directional albedo x frac
                     Catch::Contains("sun.ambient_fraction"));
 }
 
+// Ambient light is not shadowed: a plate outside the view casts the sun's shadow over the
+// image centre; there the sun's share is gone, and the ambient share is what it is in the open.
+TEST_CASE("rendered ambient light is not shadowed; the sun is", "[physics]") {
+  RenderOptions ro;
+  ro.keep_signal = true;
+  ro.progress = false;
+  // Sun from the camera's side, 36.9 deg off axis. The plate (0.1 m, at z = 0.44 m and x = 0.12 m)
+  // is outside both cameras' 15 deg field; its shadow on the back plane (z = 0.6 m) is centred on
+  // x = 0.12 - 0.16 x 0.6 / 0.8 = 0 and spans 0.1 m, the central 0.076 m of the view.
+  // ambient < 0: no sun at all.
+  auto scene = [&](const std::string& name, double ambient, bool plate) {
+    const fs::path dir = tmp_dir();
+    fs::create_directories(dir);
+    const fs::path p = dir / (name + ".yaml");
+    std::ofstream f(p);
+    f << "seed: 2\nrig:\n  camera: " << kProto << "\n"
+      << "sensor: {shot_noise: false, read_noise: false}\n";
+    if (ambient >= 0) f << "sun: {direction_to_sun: [0.6, 0, -0.8], ambient_fraction: " << ambient << "}\n";
+    f << "render: {supersampling: 1}\nobjects:\n"
+      << "  - {name: back, type: plane, size: [0.6, 0.6], pose: {position: [0, 0, 0.6]}, material: white_panel}\n";
+    if (plate)
+      f << "  - {name: plate, type: plane, size: [0.1, 0.1], pose: {position: [0.12, 0, 0.44]}, material: black_paint}\n";
+    f.close();
+    return scenes::load_scene(p.string());
+  };
+  for (const bool plate : {false, true}) {
+    INFO((plate ? "with" : "without") << " the plate");
+    const std::string tag = plate ? "_plate" : "_open";
+    const scenes::Scene lit = scene("shadow_sun" + tag, 0.0, plate);
+    const RenderResult dark = render(scene("shadow_dark" + tag, -1, plate), ro), sun = render(lit, ro),
+                       amb = render(scene("shadow_amb" + tag, 0.3, plate), ro);
+    // Mean sun and ambient shares of the centre (the plate's shadow), and the sun's far from it.
+    double sun_c = 0, amb_c = 0, sun_edge = 0;
+    int n = 0, m = 0;
+    for (int y = 235; y < 265; y += 3) {
+      for (int x = 235; x < 265; x += 3, ++n) {
+        sun_c += sun.signal[0][0](x, y) - dark.signal[0][0](x, y);
+        amb_c += amb.signal[0][0](x, y) - sun.signal[0][0](x, y);
+      }
+      for (int x = 10; x < 40; x += 3, ++m) sun_edge += sun.signal[0][0](x, y) - dark.signal[0][0](x, y);
+    }
+    sun_c /= n;
+    amb_c /= n;
+    sun_edge /= m;
+    // The ambient share: directional albedo (0.70, Lambertian) x fraction x E_in_band / pi.
+    const calib::RigDefinition& rig = lit.rig;
+    const SolarSpectrum sp = load_solar_spectrum(*solar_spectrum_from_name("AM0"));
+    const double e_band = lens_transmission(rig) * cone_averaged_in_band_irradiance(sp, rig.filter, 0.0,
+                                                                                      marginal_half_angle(rig.f_number));
+    const double e_per_l = electrons_per_radiance(rig.sensor, rig.f_number, 1.0, rig.filter.centre_nm * 1e-9);
+    const double amb_expect = 0.70 * 0.3 * e_band / M_PI * e_per_l;  // cos^4 within 1e-4 at the centre
+    const double sun_expect = 0.70 / M_PI * 0.8 * e_band * e_per_l;
+    INFO("centre: sun share " << sun_c << " (open plane: " << sun_expect << "), ambient share " << amb_c << " ("
+                              << amb_expect << "); sun share far from the shadow " << sun_edge);
+    CHECK(amb_c == Approx(amb_expect).epsilon(0.01));  // not shadowed, with or without the plate
+    CHECK(sun_edge > 0.95 * sun_expect);
+    if (plate) {
+      // The shadow takes the whole direct share; what is left (6.6e-4 of it) is the Airy PSF's
+      // tail from the sunlit plane beyond the shadow's edge, 80 px away.
+      CHECK(std::abs(sun_c) < 2e-3 * sun_expect);
+    } else {
+      CHECK(sun_c == Approx(sun_expect).epsilon(0.01));
+    }
+  }
+}
+
 // The laser drift moves the line in every pixel's filter cone: the rendered laser signal scales
 // with the filter factor, and the fringes with the wavenumber.
 TEST_CASE("rendered laser drift: the signal follows the filter factor at the drifted line", "[physics]") {
