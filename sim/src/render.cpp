@@ -173,15 +173,15 @@ inline float floor_small(float v) { return float(int(v + 8.f)) - 8.f; }
 
 // The second: each scatterer's place in the bordered (bn + 2)^2 block. It falls in cell OWN
 // (whose amplitude it takes) and is spread by bilinear weights onto the 2 x 2 cells o, o + 1,
-// o + stride, o + stride + 1, o = IDX (indices as floats, exact below 2^24); W0..W7 are the real
-// and imaginary parts of the four deposits per unit amplitude. Clamps, not branches: a
+// o + stride, o + stride + 1, o = IDX; W0..W7 are the real and imaginary parts of the four
+// deposits, with the amplitude AMP of cell OWN. Clamps, not branches: a
 // scatterer outside the block has a zero phasor and lands on the border.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #endif
 void footprint_deposits(int m, int bn, const float* __restrict AR, const float* __restrict AI,
-                        const float* __restrict GX, const float* __restrict GY, float* __restrict IDX,
-                        float* __restrict OWN, float* __restrict W0, float* __restrict W1, float* __restrict W2,
+                        const float* __restrict GX, const float* __restrict GY, const float* __restrict AMP,
+                        int* __restrict IDX, float* __restrict W0, float* __restrict W1, float* __restrict W2,
                         float* __restrict W3, float* __restrict W4, float* __restrict W5, float* __restrict W6,
                         float* __restrict W7) {
   const float centre = 0.5f * float(bn - 1), top = float(bn - 1), fstride = float(bn + 2), fbn = float(bn);
@@ -191,16 +191,16 @@ void footprint_deposits(int m, int bn, const float* __restrict AR, const float* 
     const float bx = clampf(floor_small(px), -1.f, top), by = clampf(floor_small(py), -1.f, top);
     const float fx = px - bx, fy = py - by, re = AR[t], im = AI[t];
     const float w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy), w01 = (1 - fx) * fy, w11 = fx * fy;
-    IDX[t] = (by + 1) * fstride + bx + 1;
-    OWN[t] = oy * fbn + ox;
-    W0[t] = w00 * re;
-    W1[t] = w00 * im;
-    W2[t] = w10 * re;
-    W3[t] = w10 * im;
-    W4[t] = w01 * re;
-    W5[t] = w01 * im;
-    W6[t] = w11 * re;
-    W7[t] = w11 * im;
+    IDX[t] = int((by + 1) * fstride + bx + 1);
+    const float a = AMP[int(oy * fbn + ox)];
+    W0[t] = a * (w00 * re);
+    W1[t] = a * (w00 * im);
+    W2[t] = a * (w10 * re);
+    W3[t] = a * (w10 * im);
+    W4[t] = a * (w01 * re);
+    W5[t] = a * (w01 * im);
+    W6[t] = a * (w11 * re);
+    W7[t] = a * (w11 * im);
   }
 }
 
@@ -686,10 +686,12 @@ bool StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
                          c0, b1, b2, q11, q12, q22, k_laser_};
   const int ni = int(i1 - i0 + 1), cells = ni * int(j1 - j0 + 1);
   thread_local std::vector<std::int64_t> I, Jc;
-  thread_local std::vector<float> ar, ai, gxs, gys, idx, own, w[8], amp;
+  thread_local std::vector<float> ar, ai, gxs, gys, w[8], amp;
+  thread_local std::vector<int> idx;
   I.resize(std::size_t(cells));
   Jc.resize(std::size_t(cells));
-  for (auto* b : {&ar, &ai, &gxs, &gys, &idx, &own}) b->resize(std::size_t(cells));
+  idx.resize(std::size_t(cells));
+  for (auto* b : {&ar, &ai, &gxs, &gys}) b->resize(std::size_t(cells));
   for (auto& b : w) b.resize(std::size_t(cells));
   for (std::size_t t = 0, jj = 0; jj <= std::size_t(j1 - j0); ++jj)
     for (int ii = 0; ii < ni; ++ii, ++t) {
@@ -700,16 +702,30 @@ bool StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
   amp.resize(std::size_t(bn) * bn);
   for (int k = 0; k < bn * bn; ++k) amp[std::size_t(k)] = float(std::sqrt(rates[k] * s * s / area));
   footprint_cells(fc, cells, I.data(), Jc.data(), ar.data(), ai.data(), gxs.data(), gys.data());
-  footprint_deposits(cells, bn, ar.data(), ai.data(), gxs.data(), gys.data(), idx.data(), own.data(), w[0].data(),
+  footprint_deposits(cells, bn, ar.data(), ai.data(), gxs.data(), gys.data(), amp.data(), idx.data(), w[0].data(),
                      w[1].data(), w[2].data(), w[3].data(), w[4].data(), w[5].data(), w[6].data(), w[7].data());
-  const int stride = bn + 2;
+  // The scatter-add, into four partial blocks in rotation: consecutive scatterers mostly land
+  // in the same cells, and with one block every add would wait for the previous one's store.
+  // The partial blocks are then added in a fixed order.
+  const int stride = bn + 2, nb = stride * stride;
+  thread_local std::vector<float> part;
+  part.assign(std::size_t(8) * nb, 0.f);
   for (std::size_t t = 0; t < std::size_t(cells); ++t) {  // zero deposits outside the block
-    std::complex<float>* q = acc + int(idx[t]);
-    const float a = amp[std::size_t(own[t])];
-    q[0] += std::complex<float>(a * w[0][t], a * w[1][t]);
-    q[1] += std::complex<float>(a * w[2][t], a * w[3][t]);
-    q[stride] += std::complex<float>(a * w[4][t], a * w[5][t]);
-    q[stride + 1] += std::complex<float>(a * w[6][t], a * w[7][t]);
+    float* q = part.data() + 2 * (int(t & 3) * nb + idx[t]);
+    q[0] += w[0][t];
+    q[1] += w[1][t];
+    q[2] += w[2][t];
+    q[3] += w[3][t];
+    q[2 * stride] += w[4][t];
+    q[2 * stride + 1] += w[5][t];
+    q[2 * stride + 2] += w[6][t];
+    q[2 * stride + 3] += w[7][t];
+  }
+  const float* p0 = part.data();
+  for (int i = 0; i < nb; ++i) {
+    const float* q = p0 + 2 * i;
+    const float re = (q[0] + q[2 * nb]) + (q[4 * nb] + q[6 * nb]), im = (q[1] + q[2 * nb + 1]) + (q[4 * nb + 1] + q[6 * nb + 1]);
+    acc[i] += std::complex<float>(re, im);
   }
   return true;
 }
@@ -1043,7 +1059,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             const Eigen::Vector3d& nrm = pt.nrm;
             const materials::SurfacePoint& sp = row_sp[std::size_t(pt.sp)];
             const Eigen::Vector3d& sn = sp.frame.n;
-            const double cos4 = std::pow(dc.z(), 4);
+            const double z2 = dc.z() * dc.z(), cos4 = z2 * z2;
             float* sun_cell = sun ? &sun_grid[std::size_t(y * n + sy) * (W * n) + (x * n + sx)] : nullptr;
             if (pt.sun_ray >= 0 && !sun_blocked[std::size_t(pt.sun_ray)]) {
               // Incoherent sunlight: shadowed, reflected through the BRDF, in-band through

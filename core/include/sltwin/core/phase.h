@@ -3,7 +3,8 @@
 // or a branch, so that loops over many of them vectorize. The phase is reduced to the nearest
 // multiple of pi/2 in double (absolute error about ulp(phase), 2e-9 rad at 10^7 rad) and both
 // Taylor series are summed (the sine's to r^15, the cosine's to r^14) on |r| <= pi/4, where
-// their truncation error is below 2e-15.
+// their truncation error is below 2e-15. Every coefficient is a constant multiplier (a division
+// would cost a divide instruction per call: the compiler may not replace x / c by x * (1 / c)).
 
 #include <cmath>
 
@@ -30,10 +31,10 @@ struct SinCos {
   const double r2 = r * r;
   const double sr =
       r * (1.0 + r2 * (-1.0 / 6 + r2 * (1.0 / 120 + r2 * (-1.0 / 5040 + r2 * (1.0 / 362880 + r2 * (-1.0 / 39916800 +
-                                                                                              r2 * (1.0 / 6227020800.0 - r2 / 1307674368000.0)))))));
+                                                                                              r2 * (1.0 / 6227020800.0 - r2 * (1.0 / 1307674368000.0))))))));
   const double cr =
       1.0 + r2 * (-0.5 + r2 * (1.0 / 24 + r2 * (-1.0 / 720 + r2 * (1.0 / 40320 + r2 * (-1.0 / 3628800 +
-                                                                                      r2 * (1.0 / 479001600.0 - r2 / 87178291200.0))))));
+                                                                                      r2 * (1.0 / 479001600.0 - r2 * (1.0 / 87178291200.0)))))));
   // sin(r + q pi/2), cos(r + q pi/2) for q = 0..3: (s, c), (c, -s), (-s, -c), (-c, s); here
   // q = 3 is -1 and q = 2 is 2 or -2. Bitwise | keeps the selects free of branches.
   const bool swap = std::fabs(q) == 1.0, neg_s = (q < -0.5) | (q > 1.5), neg_c = (q > 0.5) | (q < -1.5);
