@@ -31,10 +31,15 @@ class MotionStudy final : public Study {
     if (!(z0_ >= 0.3 && z0_ <= 3)) cfg.fail("start_distance_m", "must be in [0.3, 3] m");
     if (!(interval_ > 0 && interval_ <= 10)) cfg.fail("capture_interval_s", "must be in (0, 10] s");
     if (!(roi_ > 0 && roi_ <= 1)) cfg.fail("roi_fraction", "must be in (0, 1]");
-    // The approach must stay in front of the working range's near end.
+    if (direction_ != "axial" && direction_ != "lateral") cfg.fail("direction", "must be axial or lateral");
+    // The approach must stay in front of the working range's near end; a lateral pass must keep
+    // the plane (0.4 z0 + 0.2 m wide) filling the 15 deg field.
     const double vmax = *std::max_element(velocities_.begin(), velocities_.end());
-    if (z0_ - vmax * (interval_ * captures_ + 0.5) < 0.45)
+    const double travel = vmax * (interval_ * captures_ + 0.5);
+    if (direction_ == "axial" && z0_ - travel < 0.45)
       cfg.fail("captures_per_velocity", "the fastest approach would come nearer than 0.45 m");
+    if (direction_ == "lateral" && 0.2 * z0_ + 0.1 - travel < z0_ * std::tan(7.5 * M_PI / 180))
+      cfg.fail("captures_per_velocity", "the fastest lateral pass would leave the plane's edge in view");
     std::sort(velocities_.begin(), velocities_.end());
   }
 
@@ -51,13 +56,15 @@ class MotionStudy final : public Study {
     cfg.opt("capture_interval_s", interval_);
     cfg.opt("speckle", speckle_);
     cfg.opt("roi_fraction", roi_);
+    cfg.opt("direction", direction_);
   }
 
   json resolved() const override {
     std::vector<double> cm;
     for (double v : velocities_) cm.push_back(v * 100);
     return {{"velocities_cm_s", cm}, {"captures_per_velocity", captures_}, {"start_distance_m", z0_},
-            {"capture_interval_s", interval_}, {"speckle", speckle_}, {"roi_fraction", roi_}};
+            {"capture_interval_s", interval_}, {"speckle", speckle_}, {"roi_fraction", roi_},
+            {"direction", direction_}};
   }
 
   std::vector<StudyPoint> plan(const BaseScene& base, std::uint64_t seed) const override {
@@ -72,12 +79,14 @@ class MotionStudy final : public Study {
             {"render.speckle", YAML::Node(speckle_)},
             {"capture_start_s", YAML::Node(t)}};
         if (v > 0) {
-          // The rig moves along its optical axis toward the plane; the capture starts t into it.
+          // The rig moves along its optical axis toward the plane, or along its baseline (x) across
+          // the line of sight; the capture starts t into it.
           YAML::Node m(YAML::NodeType::Map);
-          m["velocity_m_s"] = yaml_vec({0, 0, v});
+          m["velocity_m_s"] = direction_ == "axial" ? yaml_vec({0, 0, v}) : yaml_vec({v, 0, 0});
           sets.push_back({"rig.motion", m});
         }
-        const std::string id = point_id("v", v * 100, 1) + "cm_s_capture" + std::to_string(k);
+        const std::string id = point_id("v", v * 100, 1) + "cm_s_capture" + std::to_string(k) +
+                               (direction_ == "axial" ? "" : "_lateral");
         pts.push_back({id, {{"velocity_m_s", v}, {"capture", k}, {"roi_fraction", roi_}}, base.text_with(sets)});
       }
     return pts;
@@ -152,8 +161,10 @@ class MotionStudy final : public Study {
     out.values["deviation_um_at_0"] = at(0);
     out.values["deviation_um_at_4cm_s"] = at(4);
     out.values["deviation_um_at_8cm_s"] = at(8);
+    out.values["direction"] = direction_;
     out.doc = {{"deviation_um_at_0", "RMS deviation of the reconstructed plane from a fitted plane, camera at rest (um; mean over captures)"},
-               {"deviation_um_at_4cm_s", "the same with the camera moving at 4 cm/s toward the plane (um)"},
+               {"deviation_um_at_4cm_s", "the same with the camera moving at 4 cm/s (um), toward the plane (direction axial) or along the baseline (lateral)"},
+               {"direction", "axial: the rig moves along its optical axis toward the plane; lateral: along its baseline"},
                {"deviation_um_at_8cm_s", "the same at 8 cm/s (um)"}};
     Plot p1{"deviation.png", "Deviation from the plane against velocity (paper Fig. 4)", "camera velocity (cm/s)",
             "RMS deviation from the fitted plane (um)", false, false, {}, {}, {}};
@@ -179,7 +190,8 @@ class MotionStudy final : public Study {
     row("plane deviation at 4 cm/s (Fig. 4)", "about 450 um", at(4), 450);
     row("plane deviation at 8 cm/s (Sec. IV.B)", "> 1500 um", at(8), 1500);
     out.notes_md =
-        "- The rig moves along its optical axis toward the plane (the base scene's first object) at each velocity; capture k "
+        "- The rig moves along its optical axis toward the plane (the base scene's first object) at each velocity (direction "
+        "axial), or along its baseline across the line of sight (lateral); capture k "
         "starts k x capture_interval_s into the approach. At 0 cm/s the scene has no motion section (a static render, equal "
         "bit for bit to a zero-velocity one).\n"
         "- Deviation: a plane fitted to the reconstructed points of the central roi_fraction of the rectified grid, gross "
@@ -198,6 +210,7 @@ class MotionStudy final : public Study {
   // plane deviation of the paper's Fig. 4 is made of (docs/studies.md).
   bool speckle_ = true;
   double roi_ = 0.8;
+  std::string direction_ = "axial";
 };
 }  // namespace
 

@@ -6,6 +6,7 @@ captures_per_velocity: 3          # 3D images along each approach
 start_distance_m: 0.6
 capture_interval_s: 0.3           # capture k starts k x this into the approach
 speckle: true                     # surface-attached speckle (docs/studies.md)
+direction: axial                  # axial: toward the plane along the optical axis; lateral: along the baseline
 roi_fraction: 0.8
 quick:                            # the --quick (CI) size
   velocities_cm_s: [0, 8]

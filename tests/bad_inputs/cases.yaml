@@ -199,6 +199,14 @@
   files: {c.yaml: "repeatz: 3\n"}
   command: study precision {dir}/c.yaml --quick --out {out}
   expect: [repeatz]
+- name: study_motion_direction
+  files: {c.yaml: "direction: sideways\n"}
+  command: study motion {dir}/c.yaml --quick --out {out}
+  expect: [direction, axial or lateral]
+- name: study_motion_lateral_too_far
+  files: {c.yaml: "direction: lateral\nvelocities_cm_s: [50]\n"}
+  command: study motion {dir}/c.yaml --quick --out {out}
+  expect: [captures_per_velocity, lateral]
 - name: study_sweep_metric
   files: {c.yaml: "study: precision\nkeys: [{key: sensor.read_noise_e, values: [5]}]\nmetrics: [sigma_mm]\n"}
   command: study sweep {dir}/c.yaml --quick --out {out}
