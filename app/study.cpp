@@ -180,9 +180,8 @@ sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool kee
   if (const std::string w = sim::speckle_grid_warning(scene); !w.empty()) {
     static std::mutex m;
     static std::set<std::string> said;
-    const std::string key = std::to_string(scene.render.supersampling) + " " + std::to_string(scene.rig.sensor.pitch_um);
     const std::lock_guard<std::mutex> lock(m);
-    if (said.insert(key).second) std::fprintf(stderr, "%s\n", w.c_str());
+    if (said.insert(w).second) std::fprintf(stderr, "%s\n", w.c_str());
   }
   sim::RenderOptions ro;
   ro.threads = threads;

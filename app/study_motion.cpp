@@ -1,9 +1,11 @@
-// `sltwin study motion` (paper Fig. 4): the camera moving perpendicular to a plane; mean
-// distance and deviation from planarity per capture, against velocity.
+// `sltwin study motion` (paper Fig. 4): the camera moving toward a plane along its optical axis
+// (or along its baseline, across the line of sight); mean distance and deviation from planarity
+// per capture, against velocity.
 #include <algorithm>
 #include <cmath>
 
 #include "study_core.h"
+#include "sltwin/calib/camera.h"
 #include "sltwin/core/error.h"
 #include "sltwin/sim/render.h"
 
@@ -15,7 +17,7 @@ using nlohmann::json;
 class MotionStudy final : public Study {
  public:
   std::string name() const override { return "motion"; }
-  std::string title() const override { return "plane deviation with the camera moving perpendicular to it (paper Fig. 4)"; }
+  std::string title() const override { return "plane deviation with the camera moving (paper Fig. 4)"; }
   std::string default_scene() const override { return "plane_600mm.yaml"; }
 
   // Config keys (Study::configure).
@@ -32,14 +34,10 @@ class MotionStudy final : public Study {
     if (!(interval_ > 0 && interval_ <= 10)) cfg.fail("capture_interval_s", "must be in (0, 10] s");
     if (!(roi_ > 0 && roi_ <= 1)) cfg.fail("roi_fraction", "must be in (0, 1]");
     if (direction_ != "axial" && direction_ != "lateral") cfg.fail("direction", "must be axial or lateral");
-    // The approach must stay in front of the working range's near end; a lateral pass must keep
-    // the plane (0.4 z0 + 0.2 m wide) filling the 15 deg field.
-    const double vmax = *std::max_element(velocities_.begin(), velocities_.end());
-    const double travel = vmax * (interval_ * captures_ + 0.5);
-    if (direction_ == "axial" && z0_ - travel < 0.45)
+    // The approach must stay in front of the working range's near end (a lateral pass is checked
+    // against the cameras' fields in plan(), where the rig is known).
+    if (direction_ == "axial" && z0_ - travel() < 0.45)
       cfg.fail("captures_per_velocity", "the fastest approach would come nearer than 0.45 m");
-    if (direction_ == "lateral" && 0.2 * z0_ + 0.1 - travel < z0_ * std::tan(7.5 * M_PI / 180))
-      cfg.fail("captures_per_velocity", "the fastest lateral pass would leave the plane's edge in view");
     std::sort(velocities_.begin(), velocities_.end());
   }
 
@@ -89,6 +87,29 @@ class MotionStudy final : public Study {
                                (direction_ == "axial" ? "" : "_lateral");
         pts.push_back({id, {{"velocity_m_s", v}, {"capture", k}, {"roi_fraction", roi_}}, base.text_with(sets)});
       }
+    if (direction_ == "lateral" && !pts.empty()) {
+      // The plane (0.4 z0 + 0.2 m wide) must fill both cameras' fields over the whole pass: the
+      // farthest reach of any image corner's ray on the plane's depth, plus the travel, within
+      // its half width (5 % spare for the plane's tilt).
+      const scenes::Scene sc = base.load(pts.back().scene_text, pts.back().id);
+      double reach = 0;
+      for (int c = 0; c < 2; ++c) {
+        const calib::CameraIntrinsics& K = c == 0 ? sc.rig.left : sc.rig.right;
+        const Pose& P = c == 0 ? sc.rig.device_from_left : sc.rig.device_from_right;
+        for (double u : {-0.5, K.width - 0.5})
+          for (double w : {-0.5, K.height - 0.5}) {
+            const Eigen::Vector3d d = P.linear() * calib::unproject(K, Eigen::Vector2d(u, w));
+            const Eigen::Vector3d o = P.translation();
+            reach = std::max(reach, d.z() > 0 ? std::abs(o.x() + (z0_ - o.z()) / d.z() * d.x()) : 1e9);
+          }
+      }
+      if (1.05 * reach + travel() > 0.2 * z0_ + 0.1)
+        throw_input(base.origin(), "captures_per_velocity",
+                    "the fastest lateral pass would bring the plane's edge into view (the cameras see " +
+                        format_number(reach, 3) + " m to the side at " + format_number(z0_, 3) + " m, the rig travels " +
+                        format_number(travel(), 3) + " m, the plane's half width is " + format_number(0.2 * z0_ + 0.1, 3) +
+                        " m)");
+    }
     return pts;
   }
 
@@ -186,9 +207,10 @@ class MotionStudy final : public Study {
       std::snprintf(b, sizeof b, std::isfinite(twin) ? "%.0f um" : "n/a", twin);
       out.paper.push_back({fig, paper, b, twin / ref});
     };
+    const std::string across = direction_ == "lateral" ? ", twin moving across the line of sight" : "";
     row("plane deviation at rest (Fig. 4, Sec. IV.B)", "about 400 um", at(0), 400);
-    row("plane deviation at 4 cm/s (Fig. 4)", "about 450 um", at(4), 450);
-    row("plane deviation at 8 cm/s (Sec. IV.B)", "> 1500 um", at(8), 1500);
+    row(("plane deviation at 4 cm/s (Fig. 4" + across + ")").c_str(), "about 450 um", at(4), 450);
+    row(("plane deviation at 8 cm/s (Sec. IV.B" + across + ")").c_str(), "> 1500 um", at(8), 1500);
     out.notes_md =
         "- The rig moves along its optical axis toward the plane (the base scene's first object) at each velocity (direction "
         "axial), or along its baseline across the line of sight (lateral); capture k "
@@ -211,6 +233,10 @@ class MotionStudy final : public Study {
   bool speckle_ = true;
   double roi_ = 0.8;
   std::string direction_ = "axial";
+  // The rig's travel from the start of the first capture to the end of the last, with 0.5 s spare.
+  double travel() const {
+    return *std::max_element(velocities_.begin(), velocities_.end()) * (interval_ * captures_ + 0.5);
+  }
 };
 }  // namespace
 

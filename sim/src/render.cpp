@@ -1598,6 +1598,7 @@ RenderResult StackRenderer::run() {
              {"supersampling", n_},
              {"speckle", speckle_.enabled},
              {"speckle_grid", [&] {
+                if (!speckle_.enabled) return nlohmann::json(nullptr);  // nothing to resolve
                 const SpeckleGrid g = speckle_grid(scene_);
                 return nlohmann::json{{"supersample_pitch_um", g.supersample_pitch_um},
                                       {"required_pitch_um", g.required_pitch_um},
@@ -1728,13 +1729,17 @@ std::string speckle_grid_warning(const scenes::Scene& scene) {
   if (!scene.render.speckle) return {};
   const SpeckleGrid g = speckle_grid(scene);
   if (g.resolved) return {};
-  char buf[400];
+  char fix[96];
+  if (g.min_supersampling <= kMaxSupersampling)
+    std::snprintf(fix, sizeof fix, "supersampling >= %d resolves it", g.min_supersampling);
+  else
+    std::snprintf(fix, sizeof fix, "no supersampling up to %d resolves it (%d needed)", kMaxSupersampling,
+                  g.min_supersampling);
+  char buf[512];
   std::snprintf(buf, sizeof buf,
                 "warning: %s: render.supersampling %d with speckle on: the supersample pitch %.2f um exceeds "
-                "lambda F#/2 = %.2f um, so the grid does not resolve the speckle (grain size and contrast are off); "
-                "supersampling >= %d resolves it",
-                scene.file.c_str(), scene.render.supersampling, g.supersample_pitch_um, g.required_pitch_um,
-                g.min_supersampling);
+                "lambda F#/2 = %.2f um, so the grid does not resolve the speckle (grain size and contrast are off); %s",
+                scene.file.c_str(), scene.render.supersampling, g.supersample_pitch_um, g.required_pitch_um, fix);
   return buf;
 }
 

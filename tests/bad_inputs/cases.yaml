@@ -204,8 +204,9 @@
   command: study motion {dir}/c.yaml --quick --out {out}
   expect: [direction, axial or lateral]
 - name: study_motion_lateral_too_far
+  # checked against the rig's fields when the points are planned, before anything is rendered
   files: {c.yaml: "direction: lateral\nvelocities_cm_s: [50]\n"}
-  command: study motion {dir}/c.yaml --quick --out {out}
+  command: study motion {dir}/c.yaml --out {out}
   expect: [captures_per_velocity, lateral]
 - name: study_sweep_metric
   files: {c.yaml: "study: precision\nkeys: [{key: sensor.read_noise_e, values: [5]}]\nmetrics: [sigma_mm]\n"}

@@ -727,8 +727,9 @@ TEST_CASE("rendered ambient light is not shadowed; the sun is", "[physics]") {
   ro.keep_signal = true;
   ro.progress = false;
   // Sun from the camera's side, 36.9 deg off axis. The plate (0.1 m, at z = 0.44 m and x = 0.12 m)
-  // is outside both cameras' 15 deg field; its shadow on the back plane (z = 0.6 m) is centred on
-  // x = 0.12 - 0.16 x 0.6 / 0.8 = 0 and spans 0.1 m, the central 0.076 m of the view.
+  // is outside the left camera's view (the right one sees its edge, in columns 455-499); its
+  // shadow on the back plane (z = 0.6 m) is centred on x = 0.12 - 0.16 x 0.6 / 0.8 = 0 and spans
+  // 0.1 m, columns 131-445 of the left image. Only the left image is read.
   // ambient < 0: no sun at all.
   auto scene = [&](const std::string& name, double ambient, bool plate) {
     const fs::path dir = tmp_dir();
@@ -778,7 +779,7 @@ TEST_CASE("rendered ambient light is not shadowed; the sun is", "[physics]") {
     CHECK(sun_edge > 0.95 * sun_expect);
     if (plate) {
       // The shadow takes the whole direct share; what is left (6.6e-4 of it) is the Airy PSF's
-      // tail from the sunlit plane beyond the shadow's edge, 80 px away.
+      // tail from the sunlit plane beyond the shadow's edge, 104 px from the sampled box.
       CHECK(std::abs(sun_c) < 2e-3 * sun_expect);
     } else {
       CHECK(sun_c == Approx(sun_expect).epsilon(0.01));

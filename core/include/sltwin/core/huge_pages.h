@@ -5,8 +5,10 @@
 // about 50 page faults instead of 26 000. Where the advice is not taken the pages are ordinary.
 // Freed blocks are kept for reuse, up to 1 GiB in all: a process that renders stack after stack
 // (a study, a dataset, the benchmark) asks for the same sizes again, and a fresh block costs a
-// fault and the kernel's zeroing of every 2 MiB page on first touch. The allocator does not
-// clear a block it hands out again; its users fill what they read (std::vector does).
+// fault and the kernel's zeroing of every 2 MiB page on first touch. When a new size does not
+// fit, the oldest kept blocks go first. The allocator does not clear a block it hands out again:
+// its users must fill what they read (assign(n, value) does; resize() leaves the members of a
+// type such as Eigen::Vector3f uninitialised).
 
 #include <sys/mman.h>
 
@@ -34,10 +36,23 @@ class HugeBlockPool {
       }
     return nullptr;
   }
-  // Keeps the block unless that would hold more than kMaxHeld; false: the caller frees it.
-  bool keep(void* p, std::size_t bytes) {
+  // Keeps the block, freeing the oldest kept ones while more than kMaxHeld would be held; false
+  // (the caller frees it): a block larger than kMaxHeld, or no memory for the list.
+  bool keep(void* p, std::size_t bytes, void (*release)(void*)) {
+    if (bytes == 0 || bytes > kMaxHeld) return false;
     const std::lock_guard<std::mutex> lock(m_);
-    if (held_ + bytes > kMaxHeld) return false;
+    try {
+      free_.reserve(free_.size() + 1);
+    } catch (const std::bad_alloc&) {
+      return false;
+    }
+    std::size_t drop = 0;
+    while (held_ + bytes > kMaxHeld) {
+      release(free_[drop].second);
+      held_ -= free_[drop].first;
+      ++drop;
+    }
+    free_.erase(free_.begin(), free_.begin() + std::ptrdiff_t(drop));
     free_.emplace_back(bytes, p);
     held_ += bytes;
     return true;
@@ -74,8 +89,9 @@ struct HugePageAllocator {
     return static_cast<T*>(p);
   }
   void deallocate(T* p, std::size_t n) {
-    if (!detail::huge_block_pool().keep(p, block_bytes(n))) ::operator delete(p, std::align_val_t(kHuge));
+    if (!detail::huge_block_pool().keep(p, block_bytes(n), &release)) release(p);
   }
+  static void release(void* p) { ::operator delete(p, std::align_val_t(kHuge)); }
   static std::size_t block_bytes(std::size_t n) { return (n * sizeof(T) + kHuge - 1) / kHuge * kHuge; }
   template <class U>
   bool operator==(const HugePageAllocator<U>&) const {
