@@ -2,7 +2,8 @@
 # that three faces are seen (every pose axis constrained). The study places the cube and moves
 # the rig; the rig has no pose here, so the study's waypoints can set it.
 #   Interreflection is off: the cube alone is convex, so a reflected ray never meets the scene
-# again (exact, not an approximation). Speckle is off to keep the study's run time (docs/studies.md).
+# again (exact, not an approximation). Speckle is on (surface-attached; about a second more per
+# capture at 1.3 m, docs/studies.md).
 seed: 11
 rig:
   camera: ../calib/prototype.yaml
@@ -14,5 +15,5 @@ objects:
     material: brushed_aluminium
 render:
   supersampling: 3
-  speckle: false
+  speckle: true
   interreflection_depth: 0
