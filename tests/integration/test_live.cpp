@@ -15,6 +15,7 @@
 
 #include <atomic>
 #include <functional>
+#include <optional>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -269,19 +270,29 @@ GenicamOptions fake_options(const calib::RigDefinition& rig) {
 }
 
 // A projector whose k-th move runs a hook first (to inject a fault mid-stack).
+// Runs a hook before the move with index `at` (counting every move, retries included), or before
+// the first move to the command `when` (whatever retries came before it).
 class HookedProjector final : public Projector {
  public:
   HookedProjector(Projector& inner, int at, std::function<void()> hook) : inner_(inner), at_(at), hook_(std::move(hook)) {}
+  HookedProjector(Projector& inner, MirrorCommand when, std::function<void()> hook)
+      : inner_(inner), when_(when), hook_(std::move(hook)) {}
   std::string describe() const override { return inner_.describe(); }
   void laser(bool on) override { inner_.laser(on); }
   MirrorReport move(const MirrorCommand& c) override {
-    if (moves_++ == at_ && hook_) hook_();
+    const bool now = when_ ? c.tilt_rad == when_->tilt_rad && c.piston_m == when_->piston_m : moves_ == at_;
+    ++moves_;
+    if (now && hook_) {
+      hook_();
+      hook_ = nullptr;
+    }
     return inner_.move(c);
   }
 
  private:
   Projector& inner_;
-  int at_, moves_ = 0;
+  int at_ = -1, moves_ = 0;
+  std::optional<MirrorCommand> when_;
   std::function<void()> hook_;
 };
 
@@ -443,7 +454,12 @@ TEST_CASE("genicam: a 15-pair stack through GigE Vision fake cameras and the mem
   SECTION("a camera stops streaming mid-stack: a clear error and nothing written; it comes back and the source reconnects") {
     g.frame_retries = 1;
     g.frame_timeout_s = 0.5;
-    HookedProjector hooked(mems, 5, [&] { pair.stop(1); });
+    // On frame 5's own command: a retried frame before it (on a loaded machine) must not move the
+    // stop to an earlier frame.
+    for (int k = 0; k < 5; ++k)
+      REQUIRE((g.patterns[std::size_t(k)].tilt_rad != g.patterns[5].tilt_rad ||
+               g.patterns[std::size_t(k)].piston_m != g.patterns[5].piston_m));
+    HookedProjector hooked(mems, MirrorCommand{g.patterns[5].tilt_rad, g.patterns[5].piston_m}, [&] { pair.stop(1); });
     GenicamSource src2(g, hooked);
     const fs::path out = kTmp / "genicam_cut";
     fs::remove_all(out);
