@@ -20,6 +20,7 @@
 #include "dataset.h"
 #include "fidelity.h"
 #include "study.h"
+#include "study_core.h"
 #endif
 #include "track.h"
 #include "live.h"
@@ -408,7 +409,7 @@ int main(int argc, char** argv) {
       scenes::Scene scene = scenes::load_scene(scene_file);
       if (*seed_opt) scene.seed = seed;
       const auto t0 = std::chrono::steady_clock::now();
-      if (const std::string w = sim::speckle_grid_warning(scene); !w.empty()) std::fprintf(stderr, "%s\n", w.c_str());
+      app::warn_speckle_grid(scene);
       sim::RenderOptions ro;
       ro.threads = render_threads;
       const sim::RenderResult r = sim::render(scene, ro);
@@ -464,7 +465,7 @@ int main(int argc, char** argv) {
       const scenes::Scene scene = scenes::load_scene(demo_scene);
       OutputDir out(demo_out);
       auto t0 = std::chrono::steady_clock::now();
-      if (const std::string w = sim::speckle_grid_warning(scene); !w.empty()) std::fprintf(stderr, "%s\n", w.c_str());
+      app::warn_speckle_grid(scene);
       sim::RenderOptions ro;
       ro.threads = da.threads;
       const sim::RenderResult r = sim::render(scene, ro);

@@ -175,14 +175,17 @@ std::string format_number(double v, int prec) {
   return buf;
 }
 
+void warn_speckle_grid(const scenes::Scene& scene) {
+  const std::string w = sim::speckle_grid_warning(scene);
+  if (w.empty()) return;
+  static std::mutex m;
+  static std::set<std::string> said;
+  const std::lock_guard<std::mutex> lock(m);
+  if (said.insert(w).second) std::fprintf(stderr, "%s\n", w.c_str());
+}
+
 sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal) {
-  // A study or dataset renders many points from one configuration: each distinct warning once.
-  if (const std::string w = sim::speckle_grid_warning(scene); !w.empty()) {
-    static std::mutex m;
-    static std::set<std::string> said;
-    const std::lock_guard<std::mutex> lock(m);
-    if (said.insert(w).second) std::fprintf(stderr, "%s\n", w.c_str());
-  }
+  warn_speckle_grid(scene);
   sim::RenderOptions ro;
   ro.threads = threads;
   ro.keep_signal = keep_signal;

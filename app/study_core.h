@@ -172,6 +172,9 @@ std::string format_number(double v, int prec = 3);
 // A point's render (no progress bar) and the reconstruction options for its scene (the
 // scene's working range sets the disparity window).
 sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal = false);
+// sim::speckle_grid_warning on stderr, each distinct message once per process (a study or a
+// dataset renders many points from one configuration). render_point calls it.
+void warn_speckle_grid(const scenes::Scene& scene);
 recon::ReconOptions recon_options(const scenes::Scene& scene, int threads);
 // Pixels of the central `roi` fraction of the raw left image whose surface point both cameras
 // see (from the left truth depth, 8 px inside the right image), as a row-major mask; `count`

@@ -19,8 +19,8 @@ materials::Material board_material(const calib::Board& board) {
 }
 
 void RenderSettings::check() const {
-  if (supersampling < 1 || supersampling > 16)
-    throw std::invalid_argument("render.supersampling: must be 1..16");
+  if (supersampling < 1 || supersampling > kMaxSupersampling)
+    throw std::invalid_argument("render.supersampling: must be 1.." + std::to_string(kMaxSupersampling));
   if (!(speckle_cell_um > 0 && speckle_cell_um <= 1000))
     throw std::invalid_argument("render.speckle_cell_um: must be in (0, 1000]");
   if (!(speckle_height_range_um > 0 && speckle_height_range_um <= 1000))

@@ -37,7 +37,7 @@ double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-constexpr int kMaxSupersampling = 16;  // render.supersampling's bound (scenes/scene.cpp)
+using scenes::kMaxSupersampling;
 
 // One supersample of one pixel: the hit point in the projector frame and its signal rate
 // (e-/s) for a fringe factor of 1. rate == 0 means no light from the projector.

@@ -28,8 +28,10 @@ struct SceneObject {
   std::string description;  // resolved parameters, for reports
 };
 
+constexpr int kMaxSupersampling = 16;  // render.supersampling's upper bound
+
 struct RenderSettings {
-  int supersampling = 3;  // n x n stratified samples per pixel
+  int supersampling = 3;  // n x n stratified samples per pixel, 1..kMaxSupersampling
   // Laser speckle by coherent summation (sim/speckle.h). The supersample grid must resolve the
   // speckle intensity: pixel pitch / n below lambda F# / 2 (n >= 3 for the prototype).
   bool speckle = false;
