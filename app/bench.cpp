@@ -341,7 +341,9 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
                     {"sun", v.sun},
                     {"interreflection_depth", v.interreflection_depth},
                     {"motion_blur", v.motion},
-                    {"motion_samples", v.motion ? sc.render.motion_samples : 1},
+                    // the instants per frame the render used (auto resolved), and the blur it resolved
+                    {"motion_samples", last.meta.extra.value("motion_samples", 1)},
+                    {"max_blur_px", last.meta.extra.value("max_blur_px", 0.0)},
                     {"render_stack_ms_median", med},
                     {"relative_to_first", med / base_ms},
                     {"rays", last.rays},

@@ -5,8 +5,12 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/core/persistence.hpp>
 
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
 #include <fstream>
 #include <iterator>
+#include <set>
 #include <sstream>
 
 #include "sltwin/core/error.h"
@@ -70,98 +74,169 @@ void write_calibration(const std::filesystem::path& path, const StereoCalibratio
 }
 
 namespace {
-// An !!opencv-matrix node is checked before OpenCV reads it: OpenCV allocates rows x cols
-// first and reads the data after, so a node claiming 10^9 rows would take the memory.
-void check_matrix_node(const cv::FileNode& n, const std::string& file, const char* name) {
-  constexpr int kMax = 16;  // no matrix of a calibration is larger than 4 x 4
-  if (!n.isMap()) throw_input(file, name, "is not an OpenCV matrix (!!opencv-matrix with rows, cols, dt, data)");
-  const cv::FileNode rows = n["rows"], cols = n["cols"], dt = n["dt"], data = n["data"];
-  if (!rows.isInt() || !cols.isInt() || !dt.isString() || !data.isSeq())
-    throw_input(file, name, "is not an OpenCV matrix (!!opencv-matrix with rows, cols, dt, data)");
-  const int r = int(rows), c = int(cols);
-  if (r < 1 || c < 1 || r > kMax || c > kMax) throw_input(file, name, "has an impossible size");
-  if (std::string(dt) != "d" && std::string(dt) != "f") throw_input(file, name, "dt must be d or f");
-  if (int(data.size()) != r * c)
-    throw_input(file, name, "holds " + std::to_string(data.size()) + " values for " + std::to_string(r) + "x" +
-                                std::to_string(c));
+// The calibration is OpenCV FileStorage YAML, written by OpenCV and readable by any OpenCV
+// tool. It is read here with yaml-cpp rather than cv::FileStorage: OpenCV 4.6's YAML reader
+// loops forever on some malformed inputs (a lone tag line under an indented root, stray
+// directive or document-marker lines; found by fuzz_calibration), and allocates a matrix's
+// rows x cols before it has read the data. The subset OpenCV writes is plain YAML: a mapping
+// of named nodes, sizes as [w, h] sequences, and !!opencv-matrix mappings {rows, cols, dt, data}.
+struct Doc {
+  YAML::Node root;
+  std::string file;
+  int line(const YAML::Node& n) const { return n.Mark().line >= 0 ? n.Mark().line + 1 : -1; }
+  [[noreturn]] void fail(const char* name, const YAML::Node& n, const std::string& message) const {
+    throw_input(file, name, message, line(n));
+  }
+  YAML::Node get(const char* name) const { return root[name]; }
+};
+
+int as_int(const Doc& d, const char* name, const YAML::Node& n, const std::string& what) {
+  int v = 0;
+  if (!n.IsScalar() || !YAML::convert<int>::decode(n, v)) d.fail(name, n, what);
+  return v;
 }
 
-cv::Mat read_mat(const cv::FileStorage& fs, const std::string& file, const char* name, int rows,
-                 int cols) {
-  cv::FileNode n = fs[name];
-  if (n.empty()) throw_input(file, name, "required matrix is missing");
-  check_matrix_node(n, file, name);
-  cv::Mat m;
-  try {
-    n >> m;
-  } catch (const cv::Exception&) {
-    throw_input(file, name, "is not an OpenCV matrix");
-  }
-  if (m.rows * m.cols == rows * cols && (m.rows == 1 || m.cols == 1) && (rows == 1 || cols == 1))
-    m = m.reshape(1, rows);
-  if (m.rows != rows || m.cols != cols)
-    throw_input(file, name,
-                "expected a " + std::to_string(rows) + "x" + std::to_string(cols) + " matrix");
-  m.convertTo(m, CV_64F);
-  for (int i = 0; i < m.rows; ++i)
-    for (int j = 0; j < m.cols; ++j)
-      if (!std::isfinite(m.at<double>(i, j))) throw_input(file, name, "contains a non-finite value");
+double as_number(const Doc& d, const char* name, const YAML::Node& n, const std::string& what) {
+  double v = 0;
+  if (!n.IsScalar() || !YAML::convert<double>::decode(n, v)) d.fail(name, n, what);
+  return v;
+}
+
+// An !!opencv-matrix node, as a rows x cols matrix of finite values.
+Eigen::MatrixXd read_matrix_node(const Doc& d, const char* name) {
+  const YAML::Node n = d.get(name);
+  if (!n) throw_input(d.file, name, "required matrix is missing");
+  const std::string shape = "is not an OpenCV matrix (!!opencv-matrix with rows, cols, dt, data)";
+  if (!n.IsMap()) d.fail(name, n, shape);
+  const YAML::Node rows = n["rows"], cols = n["cols"], dt = n["dt"], data = n["data"];
+  if (!rows || !cols || !dt || !data || !dt.IsScalar() || !data.IsSequence()) d.fail(name, n, shape);
+  const int r = as_int(d, name, rows, shape), c = as_int(d, name, cols, shape);
+  constexpr int kMax = 16;  // no matrix of a calibration is larger than 4 x 4
+  if (r < 1 || c < 1 || r > kMax || c > kMax) d.fail(name, n, "has an impossible size");
+  if (dt.Scalar() != "d" && dt.Scalar() != "f") d.fail(name, dt, "dt must be d or f");
+  if (data.size() != std::size_t(r) * std::size_t(c))
+    d.fail(name, data,
+           "holds " + std::to_string(data.size()) + " values for " + std::to_string(r) + "x" + std::to_string(c));
+  Eigen::MatrixXd m(r, c);
+  for (int i = 0; i < r; ++i)
+    for (int j = 0; j < c; ++j) {
+      const YAML::Node v = data[std::size_t(i * c + j)];
+      m(i, j) = as_number(d, name, v, "holds a value that is not a number");
+      if (!std::isfinite(m(i, j))) d.fail(name, v, "contains a non-finite value");
+    }
   return m;
 }
 
-CameraIntrinsics read_camera(const cv::FileStorage& fs, const std::string& file, const char* K,
-                             const char* D, cv::Size size) {
-  const cv::Mat k = read_mat(fs, file, K, 3, 3);
+Eigen::MatrixXd read_mat(const Doc& d, const char* name, int rows, int cols) {
+  Eigen::MatrixXd m = read_matrix_node(d, name);
+  // A vector may be written as a row or as a column.
+  if (m.size() == rows * cols && (m.rows() == 1 || m.cols() == 1) && (rows == 1 || cols == 1))
+    m = Eigen::Map<Eigen::MatrixXd>(m.data(), rows, cols).eval();
+  if (m.rows() != rows || m.cols() != cols)
+    d.fail(name, d.get(name), "expected a " + std::to_string(rows) + "x" + std::to_string(cols) + " matrix");
+  return m;
+}
+
+cv::Size read_size(const Doc& d, const char* name) {
+  const YAML::Node n = d.get(name);
+  if (!n) throw_input(d.file, name, "required field is missing");
+  const std::string what = "expected [width, height] in whole pixels";
+  if (!n.IsSequence() || n.size() != 2) d.fail(name, n, what);
+  const int w = as_int(d, name, n[0], what), h = as_int(d, name, n[1], what);
+  const std::string problem = limits::image_size_problem(double(w), double(h));
+  if (!problem.empty()) d.fail(name, n, problem);
+  return {w, h};
+}
+
+CameraIntrinsics read_camera(const Doc& d, const char* K, const char* D, cv::Size size) {
+  const Eigen::MatrixXd k = read_mat(d, K, 3, 3);
   // A pinhole camera matrix [fx 0 cx; 0 fy cy; 0 0 1]: anything else (a skew, which the
   // camera model leaves out, or a singular third row) is refused rather than ignored.
-  if (k.at<double>(1, 0) != 0 || k.at<double>(2, 0) != 0 || k.at<double>(2, 1) != 0 || k.at<double>(2, 2) != 1)
-    throw_input(file, K, "is not a camera matrix [fx 0 cx; 0 fy cy; 0 0 1]");
-  if (k.at<double>(0, 1) != 0) throw_input(file, K, "has a skew (K[0][1] != 0), which the camera model does not have");
-  cv::FileNode dn = fs[D];
-  if (dn.empty()) throw_input(file, D, "required matrix is missing");
-  check_matrix_node(dn, file, D);
-  cv::Mat d;
-  try {
-    dn >> d;
-  } catch (const cv::Exception&) {
-    throw_input(file, D, "is not an OpenCV matrix");
-  }
-  if (d.total() != 5 && d.total() != 4)
-    throw_input(file, D, "expected 4 or 5 distortion coefficients (k1 k2 p1 p2 [k3])");
-  d.convertTo(d, CV_64F);
-  for (std::size_t i = 0; i < d.total(); ++i)
-    if (!std::isfinite(d.ptr<double>()[i])) throw_input(file, D, "contains a non-finite value");
+  if (k(1, 0) != 0 || k(2, 0) != 0 || k(2, 1) != 0 || k(2, 2) != 1)
+    d.fail(K, d.get(K), "is not a camera matrix [fx 0 cx; 0 fy cy; 0 0 1]");
+  if (k(0, 1) != 0) d.fail(K, d.get(K), "has a skew (K[0][1] != 0), which the camera model does not have");
+  const Eigen::MatrixXd dist = read_matrix_node(d, D);
+  if ((dist.size() != 5 && dist.size() != 4) || (dist.rows() != 1 && dist.cols() != 1))
+    d.fail(D, d.get(D), "expected 4 or 5 distortion coefficients (k1 k2 p1 p2 [k3])");
   CameraIntrinsics c;
   c.width = size.width;
   c.height = size.height;
-  c.fx = k.at<double>(0, 0);
-  c.fy = k.at<double>(1, 1);
-  c.cx = k.at<double>(0, 2);
-  c.cy = k.at<double>(1, 2);
-  if (!(c.fx > 0 && c.fy > 0)) throw_input(file, K, "focal lengths must be positive");
-  for (std::size_t i = 0; i < d.total(); ++i) c.dist[i] = d.ptr<double>()[i];
+  c.fx = k(0, 0);
+  c.fy = k(1, 1);
+  c.cx = k(0, 2);
+  c.cy = k(1, 2);
+  if (!(c.fx > 0 && c.fy > 0)) d.fail(K, d.get(K), "focal lengths must be positive");
+  for (Eigen::Index i = 0; i < dist.size(); ++i) c.dist[std::size_t(i)] = dist.data()[i];
   return c;
 }
 
-StereoCalibration parse_calibration(const cv::FileStorage& fs, const std::string& file);
+void check_rotation(const Eigen::Matrix3d& R, const Doc& d, const char* name) {
+  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0)
+    d.fail(name, d.get(name), "is not a rotation (R^T R must be the identity to 1e-6, det R = +1)");
+}
+
+StereoCalibration parse_calibration(const Doc& d) {
+  if (!d.root || d.root.IsNull()) throw_input(d.file, "", "holds no nodes after the --- line");
+  if (!d.root.IsMap()) throw_input(d.file, "", "expected a mapping of named nodes (image_size, K1, D1, ...)", d.line(d.root));
+  {
+    std::set<std::string> seen;
+    for (const auto& kv : d.root) {
+      if (!kv.first.IsScalar()) throw_input(d.file, "", "a key is not a name", d.line(kv.first));
+      if (!seen.insert(kv.first.Scalar()).second)
+        throw_input(d.file, kv.first.Scalar(), "appears more than once", d.line(kv.first));
+    }
+  }
+  const cv::Size size = read_size(d, "image_size");
+  StereoCalibration c;
+  c.left = read_camera(d, "K1", "D1", size);
+  c.right = read_camera(d, "K2", "D2", size);
+  c.R = read_mat(d, "R", 3, 3);
+  c.T = read_mat(d, "T", 3, 1);
+  check_rotation(c.R, d, "R");
+  if (!(c.T.norm() > 0)) d.fail("T", d.get("T"), "baseline is zero");
+  if (d.get("R1")) {
+    Rectification r;
+    const cv::Size rs = d.get("rectified_size") ? read_size(d, "rectified_size") : size;
+    r.width = rs.width;
+    r.height = rs.height;
+    r.R1 = read_mat(d, "R1", 3, 3);
+    r.R2 = read_mat(d, "R2", 3, 3);
+    check_rotation(r.R1, d, "R1");
+    check_rotation(r.R2, d, "R2");
+    r.P1 = read_mat(d, "P1", 3, 4);
+    r.P2 = read_mat(d, "P2", 3, 4);
+    for (const auto& [P, name] : {std::pair{&r.P1, "P1"}, std::pair{&r.P2, "P2"}})
+      if (!((*P)(0, 0) > 0 && (*P)(1, 1) > 0) || (*P)(2, 2) != 1)
+        d.fail(name, d.get(name), "is not a rectified projection matrix (positive focal lengths, P[2][2] = 1)");
+    r.Q = read_mat(d, "Q", 4, 4);
+    if (const YAML::Node a = d.get("rectify_alpha")) {
+      r.alpha = as_number(d, "rectify_alpha", a, "must be a number");
+      if (!std::isfinite(r.alpha)) d.fail("rectify_alpha", a, "must be finite");
+    }
+    int zd = 0;
+    if (const YAML::Node z = d.get("rectify_zero_disparity")) zd = as_int(d, "rectify_zero_disparity", z, "must be 0 or 1");
+    if (zd != 0 && zd != 1) d.fail("rectify_zero_disparity", d.get("rectify_zero_disparity"), "must be 0 or 1");
+    r.zero_disparity = zd != 0;
+    c.rect = r;
+  }
+  return c;
+}
 }  // namespace
 
 StereoCalibration read_calibration(const std::filesystem::path& path) {
   const std::string file = path.string();
   if (!path_exists(path)) throw_input(file, "", "calibration file is missing");
-  // The text is checked before OpenCV parses it: OpenCV 4.6's YAML reader loops forever on some
-  // malformed directive and document-marker sequences (found by fuzz_calibration). What it
-  // writes itself, and what sltwin accepts, is one document: a %YAML:1.0 line, a --- line,
-  // then the nodes.
   std::string text;
   {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw_input(file, "", "calibration file is unreadable");
-    constexpr std::streamsize kMaxBytes = 1 << 20;  // a calibration is a few kB
+    constexpr std::size_t kMaxBytes = 1 << 20;  // a calibration is a few kB
     text.assign(std::istreambuf_iterator<char>(in), {});
-    if (std::streamsize(text.size()) > kMaxBytes)
-      throw_input(file, "", "is larger than 1 MiB: not a calibration");
+    if (text.size() > kMaxBytes) throw_input(file, "", "is larger than 1 MiB: not a calibration");
   }
+  // What OpenCV writes, and what sltwin accepts, is one document: a %YAML:1.0 line, a ---
+  // line, then the nodes. The %YAML:1.0 directive is OpenCV's spelling, not YAML's, so the
+  // parser sees an empty first line instead (line numbers stay those of the file).
   {
     std::istringstream lines(text);
     std::string line;
@@ -178,85 +253,24 @@ StereoCalibration read_calibration(const std::filesystem::path& path) {
         throw_input(file, "", "holds more than one YAML document or directive", n);
       if (line.find('\0') != std::string::npos) throw_input(file, "", "holds a NUL byte", n);
     }
+    if (n < 2) throw_input(file, "", "expected --- after the %YAML line", n + 1);
   }
-  cv::FileStorage fs;
+  text.erase(0, text.find('\n'));
+  Doc d;
+  d.file = file;
   try {
-    fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
-  } catch (const cv::Exception& e) {
-    throw_input(file, "", "not a readable OpenCV FileStorage file: " + e.msg);
-  } catch (const std::exception& e) {  // OpenCV's parser lets some of its own failures through
-    throw_input(file, "", std::string("not a readable OpenCV FileStorage file: ") + e.what());
+    d.root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw_input(file, "", "not readable as FileStorage YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
   }
-  if (!fs.isOpened()) throw_input(file, "", "not a readable OpenCV FileStorage file");
   try {
-    return parse_calibration(fs, file);
-  } catch (const cv::Exception& e) {
-    throw_input(file, "", "not a valid calibration: " + e.msg);
+    return parse_calibration(d);
   } catch (const InputError&) {
     throw;
-  } catch (const std::exception& e) {
-    throw_input(file, "", std::string("not a valid calibration: ") + e.what());
+  } catch (const YAML::Exception& e) {
+    throw_input(file, "", "not a valid calibration: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
   }
 }
-
-namespace {
-cv::Size read_size(const cv::FileStorage& fs, const std::string& file, const char* name) {
-  const cv::FileNode n = fs[name];
-  if (n.empty()) throw_input(file, name, "required field is missing");
-  if (!n.isSeq() || n.size() != 2 || !n[0].isInt() || !n[1].isInt())
-    throw_input(file, name, "expected [width, height] in whole pixels");
-  const std::string problem = limits::image_size_problem(double(int(n[0])), double(int(n[1])));
-  if (!problem.empty()) throw_input(file, name, problem);
-  return {int(n[0]), int(n[1])};
-}
-
-void check_rotation(const Eigen::Matrix3d& R, const std::string& file, const char* name) {
-  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0)
-    throw_input(file, name, "is not a rotation (R^T R must be the identity to 1e-6, det R = +1)");
-}
-
-StereoCalibration parse_calibration(const cv::FileStorage& fs, const std::string& file) {
-  const cv::Size size = read_size(fs, file, "image_size");
-  StereoCalibration c;
-  c.left = read_camera(fs, file, "K1", "D1", size);
-  c.right = read_camera(fs, file, "K2", "D2", size);
-  cv::cv2eigen(read_mat(fs, file, "R", 3, 3), c.R);
-  cv::cv2eigen(read_mat(fs, file, "T", 3, 1), c.T);
-  check_rotation(c.R, file, "R");
-  if (!(c.T.norm() > 0)) throw_input(file, "T", "baseline is zero");
-  if (!fs["R1"].empty()) {
-    Rectification r;
-    const cv::Size rs = fs["rectified_size"].empty() ? size : read_size(fs, file, "rectified_size");
-    r.width = rs.width;
-    r.height = rs.height;
-    cv::cv2eigen(read_mat(fs, file, "R1", 3, 3), r.R1);
-    cv::cv2eigen(read_mat(fs, file, "R2", 3, 3), r.R2);
-    check_rotation(r.R1, file, "R1");
-    check_rotation(r.R2, file, "R2");
-    cv::cv2eigen(read_mat(fs, file, "P1", 3, 4), r.P1);
-    cv::cv2eigen(read_mat(fs, file, "P2", 3, 4), r.P2);
-    for (const auto& [P, name] : {std::pair{&r.P1, "P1"}, std::pair{&r.P2, "P2"}})
-      if (!((*P)(0, 0) > 0 && (*P)(1, 1) > 0) || (*P)(2, 2) != 1)
-        throw_input(file, name, "is not a rectified projection matrix (positive focal lengths, P[2][2] = 1)");
-    cv::cv2eigen(read_mat(fs, file, "Q", 4, 4), r.Q);
-    if (!fs["rectify_alpha"].empty()) {
-      if (!fs["rectify_alpha"].isReal() && !fs["rectify_alpha"].isInt())
-        throw_input(file, "rectify_alpha", "must be a number");
-      fs["rectify_alpha"] >> r.alpha;
-      if (!std::isfinite(r.alpha)) throw_input(file, "rectify_alpha", "must be finite");
-    }
-    int zd = 0;
-    if (!fs["rectify_zero_disparity"].empty()) {
-      if (!fs["rectify_zero_disparity"].isInt()) throw_input(file, "rectify_zero_disparity", "must be 0 or 1");
-      fs["rectify_zero_disparity"] >> zd;
-    }
-    r.zero_disparity = zd != 0;
-    c.rect = r;
-  }
-  return c;
-}
-
-}  // namespace
 
 Rectification rectify(const StereoCalibration& c, const RectifyOptions& opt) {
   cv::Mat R, T;

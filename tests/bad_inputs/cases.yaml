@@ -408,6 +408,20 @@
   stack: true
   command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
   expect: [D1, size]
+- name: fuzz_calib_tag_line_hang
+  # found by fuzz_calibration: OpenCV's FileStorage YAML reader looped forever on a lone tag
+  # line under an indented root sequence; the calibration is now read with yaml-cpp
+  files:
+    calib.yaml: "%YAML:1.0\n---\n [ 500, 500 ]\n!10\n--dt: d, 94 [ 500, 500 ]\n!10\n-K1: [broken\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [mapping]
+- name: calib_key_twice
+  files:
+    calib.yaml: "%YAML:1.0\n---\nimage_size: [ 500, 500 ]\nimage_size: [ 640, 480 ]\n"
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [image_size, more than once]
 - name: fuzz_gltf_buffer_index
   files:
     m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\"}], \"bufferViews\": [{\"buffer\": 7, \"byteLength\": 36}], \"buffers\": [{\"byteLength\": 36, \"uri\": \"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}"

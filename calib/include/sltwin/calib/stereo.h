@@ -34,7 +34,7 @@ struct StereoCalibration {
 
 StereoCalibration calibration_from_rig(const RigDefinition& rig);
 void write_calibration(const std::filesystem::path& path, const StereoCalibration& c);
-// Reads and validates; errors name the file and the FileStorage node.
+// Reads and validates; errors name the file, the node and its line.
 StereoCalibration read_calibration(const std::filesystem::path& path);
 
 struct RectifyOptions {
