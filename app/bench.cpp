@@ -362,7 +362,8 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
   j["targets_ms"] = {{"static speckle sun shadows", 1000}, {"motion blur + interreflection 3", 4000}};
   j["note"] = "render_stack_ms: render() of the whole stack (both cameras, all frames, truth), not writing it; "
               "mrays_per_s_trace: camera, shadow, visibility and interreflection rays over the geometry passes' wall time "
-              "(metering and motion instants together)";
+              "(metering and motion instants together); motion_samples: the instants per frame the render used "
+              "(auto resolved), max_blur_px: the largest image motion during one exposure";
   return j;
 }
 #endif
