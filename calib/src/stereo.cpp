@@ -15,6 +15,7 @@
 
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/yaml.h"
 
 namespace sltwin::calib {
 
@@ -90,15 +91,11 @@ struct Doc {
   YAML::Node get(const char* name) const { return root[name]; }
 };
 
-int as_int(const Doc& d, const char* name, const YAML::Node& n, const std::string& what) {
-  int v = 0;
-  if (!n.IsScalar() || !YAML::convert<int>::decode(n, v)) d.fail(name, n, what);
-  return v;
-}
-
-double as_number(const Doc& d, const char* name, const YAML::Node& n, const std::string& what) {
-  double v = 0;
-  if (!n.IsScalar() || !YAML::convert<double>::decode(n, v)) d.fail(name, n, what);
+// A scalar of type T (int or double), or the message.
+template <class T>
+T scalar(const Doc& d, const char* name, const YAML::Node& n, const std::string& what) {
+  T v{};
+  if (!n.IsScalar() || !YAML::convert<T>::decode(n, v)) d.fail(name, n, what);
   return v;
 }
 
@@ -110,7 +107,7 @@ Eigen::MatrixXd read_matrix_node(const Doc& d, const char* name) {
   if (!n.IsMap()) d.fail(name, n, shape);
   const YAML::Node rows = n["rows"], cols = n["cols"], dt = n["dt"], data = n["data"];
   if (!rows || !cols || !dt || !data || !dt.IsScalar() || !data.IsSequence()) d.fail(name, n, shape);
-  const int r = as_int(d, name, rows, shape), c = as_int(d, name, cols, shape);
+  const int r = scalar<int>(d, name, rows, shape), c = scalar<int>(d, name, cols, shape);
   constexpr int kMax = 16;  // no matrix of a calibration is larger than 4 x 4
   if (r < 1 || c < 1 || r > kMax || c > kMax) d.fail(name, n, "has an impossible size");
   if (dt.Scalar() != "d" && dt.Scalar() != "f") d.fail(name, dt, "dt must be d or f");
@@ -121,7 +118,7 @@ Eigen::MatrixXd read_matrix_node(const Doc& d, const char* name) {
   for (int i = 0; i < r; ++i)
     for (int j = 0; j < c; ++j) {
       const YAML::Node v = data[std::size_t(i * c + j)];
-      m(i, j) = as_number(d, name, v, "holds a value that is not a number");
+      m(i, j) = scalar<double>(d, name, v, "holds a value that is not a number");
       if (!std::isfinite(m(i, j))) d.fail(name, v, "contains a non-finite value");
     }
   return m;
@@ -142,7 +139,7 @@ cv::Size read_size(const Doc& d, const char* name) {
   if (!n) throw_input(d.file, name, "required field is missing");
   const std::string what = "expected [width, height] in whole pixels";
   if (!n.IsSequence() || n.size() != 2) d.fail(name, n, what);
-  const int w = as_int(d, name, n[0], what), h = as_int(d, name, n[1], what);
+  const int w = scalar<int>(d, name, n[0], what), h = scalar<int>(d, name, n[1], what);
   const std::string problem = limits::image_size_problem(double(w), double(h));
   if (!problem.empty()) d.fail(name, n, problem);
   return {w, h};
@@ -176,8 +173,6 @@ void check_rotation(const Eigen::Matrix3d& R, const Doc& d, const char* name) {
 }
 
 StereoCalibration parse_calibration(const Doc& d) {
-  if (!d.root || d.root.IsNull()) throw_input(d.file, "", "holds no nodes after the --- line");
-  if (!d.root.IsMap()) throw_input(d.file, "", "expected a mapping of named nodes (image_size, K1, D1, ...)", d.line(d.root));
   {
     std::set<std::string> seen;
     for (const auto& kv : d.root) {
@@ -210,11 +205,11 @@ StereoCalibration parse_calibration(const Doc& d) {
         d.fail(name, d.get(name), "is not a rectified projection matrix (positive focal lengths, P[2][2] = 1)");
     r.Q = read_mat(d, "Q", 4, 4);
     if (const YAML::Node a = d.get("rectify_alpha")) {
-      r.alpha = as_number(d, "rectify_alpha", a, "must be a number");
+      r.alpha = scalar<double>(d, "rectify_alpha", a, "must be a number");
       if (!std::isfinite(r.alpha)) d.fail("rectify_alpha", a, "must be finite");
     }
     int zd = 0;
-    if (const YAML::Node z = d.get("rectify_zero_disparity")) zd = as_int(d, "rectify_zero_disparity", z, "must be 0 or 1");
+    if (const YAML::Node z = d.get("rectify_zero_disparity")) zd = scalar<int>(d, "rectify_zero_disparity", z, "must be 0 or 1");
     if (zd != 0 && zd != 1) d.fail("rectify_zero_disparity", d.get("rectify_zero_disparity"), "must be 0 or 1");
     r.zero_disparity = zd != 0;
     c.rect = r;
@@ -256,13 +251,9 @@ StereoCalibration read_calibration(const std::filesystem::path& path) {
     if (n < 2) throw_input(file, "", "expected --- after the %YAML line", n + 1);
   }
   text.erase(0, text.find('\n'));
-  Doc d;
-  d.file = file;
-  try {
-    d.root = YAML::Load(text);
-  } catch (const YAML::Exception& e) {
-    throw_input(file, "", "not readable as FileStorage YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
-  }
+  // The project's YAML loading: a syntax error, an empty document or a root that is not a
+  // mapping is an InputError with the line.
+  const Doc d{YamlReader::load_string(text, file).node(), file};
   try {
     return parse_calibration(d);
   } catch (const InputError&) {

@@ -1735,12 +1735,13 @@ std::string speckle_grid_warning(const scenes::Scene& scene) {
   else
     std::snprintf(fix, sizeof fix, "no supersampling up to %d resolves it (%d needed)", kMaxSupersampling,
                   g.min_supersampling);
-  char buf[512];
+  // The scene's path goes in as a string: a fixed buffer would cut a long one short.
+  char buf[400];
   std::snprintf(buf, sizeof buf,
-                "warning: %s: render.supersampling %d with speckle on: the supersample pitch %.2f um exceeds "
+                ": render.supersampling %d with speckle on: the supersample pitch %.2f um exceeds "
                 "lambda F#/2 = %.2f um, so the grid does not resolve the speckle (grain size and contrast are off); %s",
-                scene.file.c_str(), scene.render.supersampling, g.supersample_pitch_um, g.required_pitch_um, fix);
-  return buf;
+                scene.render.supersampling, g.supersample_pitch_um, g.required_pitch_um, fix);
+  return "warning: " + scene.file + buf;
 }
 
 }  // namespace sltwin::sim
