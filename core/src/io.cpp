@@ -8,14 +8,11 @@
 #include <ImfOutputFile.h>
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <random>
 #include <sstream>
 #include <unistd.h>
 
@@ -23,16 +20,6 @@
 
 namespace sltwin {
 
-namespace {
-std::string unique_suffix() {
-  static std::atomic<unsigned> counter{0};
-  const auto t = std::chrono::steady_clock::now().time_since_epoch().count();
-  std::ostringstream s;
-  s << ".tmp-" << ::getpid() << "-" << std::hex << (std::uint64_t(t) & 0xffffff) << "-"
-    << counter++;
-  return s.str();
-}
-}  // namespace
 
 void write_png16(const fs::path& path, const ImageU16& img) {
   cv::Mat m(img.height, img.width, CV_16UC1, const_cast<unsigned short*>(img.data.data()));
@@ -229,47 +216,6 @@ nlohmann::json read_json(const fs::path& path) {
   } catch (const nlohmann::json::exception& e) {  // a syntax error, or a number out of range
     throw_input(path.string(), "", std::string("malformed JSON: ") + e.what());
   }
-}
-
-void write_text_atomic(const fs::path& path, const std::string& text) {
-  fs::path tmp = path;
-  tmp += unique_suffix();
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw std::runtime_error("cannot write " + tmp.string());
-    out << text;
-    if (!out) throw std::runtime_error("cannot write " + tmp.string());
-  }
-  fs::rename(tmp, path);
-}
-
-OutputDir::OutputDir(fs::path final_path) : final_(std::move(final_path)) {
-  if (final_.has_filename() == false) final_ = final_.parent_path();
-  if (!final_.parent_path().empty()) fs::create_directories(final_.parent_path());
-  tmp_ = final_;
-  tmp_ += unique_suffix();
-  fs::create_directories(tmp_);
-}
-
-OutputDir::~OutputDir() {
-  if (!committed_) {
-    std::error_code ec;
-    fs::remove_all(tmp_, ec);
-  }
-}
-
-void OutputDir::commit() {
-  // Move an existing result aside first, so the final name only ever holds a complete
-  // directory; the old one is removed afterwards.
-  fs::path old;
-  if (fs::exists(final_)) {
-    old = final_;
-    old += unique_suffix();
-    fs::rename(final_, old);
-  }
-  fs::rename(tmp_, final_);
-  committed_ = true;
-  if (!old.empty()) fs::remove_all(old);
 }
 
 bool path_exists(const fs::path& p) noexcept {

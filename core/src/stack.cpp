@@ -22,6 +22,7 @@ nlohmann::json to_json(const StackMeta& m) {
   j["format"] = "sltwin-stack";
   j["format_version"] = StackMeta::kFormatVersion;
   j["source"] = m.source;
+  if (!m.written_by.empty()) j["written_by"] = m.written_by;
   j["seed"] = m.seed;
   j["image_size"] = {m.width, m.height};
   j["bit_depth"] = m.bit_depth;
@@ -87,6 +88,7 @@ StackMeta stack_meta_from_json(const nlohmann::json& j, const std::string& file)
   if (version != StackMeta::kFormatVersion)
     throw_input(file, "format_version", "unsupported version " + std::to_string(version));
   m.source = field<std::string>(j, "source", file, "");
+  if (j.contains("written_by")) m.written_by = field<std::string>(j, "written_by", file, "");
   m.seed = field<std::uint64_t>(j, "seed", file, "");
   const auto size = field<std::vector<double>>(j, "image_size", file, "");
   if (size.size() != 2) throw_input(file, "image_size", "expected [width, height]");

@@ -113,7 +113,9 @@ std::optional<Stack> ReplaySource::next() {
 
 void write_stack_dir(const fs::path& dir, const Stack& s, const calib::StereoCalibration* calib) {
   OutputDir out(dir);
-  write_stack_frames(out.tmp(), s.meta, s.left, s.right);
+  StackMeta meta = s.meta;
+  meta.written_by = "capture";
+  write_stack_frames(out.tmp(), meta, s.left, s.right);
   if (calib) calib::write_calibration(out / "calib.yaml", *calib);
   out.commit();
 }

@@ -1654,7 +1654,9 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
 
 void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r) {
   OutputDir out(dir);
-  write_stack_frames(out.tmp(), r.meta, r.left, r.right);
+  StackMeta meta = r.meta;
+  meta.written_by = "render";
+  write_stack_frames(out.tmp(), meta, r.left, r.right);
   calib::write_calibration(out / "calib.yaml", r.calib);
   const std::filesystem::path truth = out / "truth";
   std::filesystem::create_directories(truth);

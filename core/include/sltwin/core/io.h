@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "sltwin/core/image.h"
+#include "sltwin/core/output.h"
 
 namespace sltwin {
 
@@ -52,30 +53,9 @@ void write_colormap_png(const fs::path& path, const ImageF& img, float lo, float
 void write_preview_png(const fs::path& path, const ImageU16& img, int max_value);
 
 nlohmann::json read_json(const fs::path& path);
-// Write text to path atomically (temporary name in the same directory, then rename).
-void write_text_atomic(const fs::path& path, const std::string& text);
 inline void write_json(const fs::path& path, const nlohmann::json& j) {
   write_text_atomic(path, j.dump(2) + "\n");
 }
-
-// A directory written under a temporary name and renamed into place by commit().
-// If commit() is never called (an exception), the temporary directory is removed, so
-// no partial output is ever left behind.
-class OutputDir {
- public:
-  explicit OutputDir(fs::path final_path);
-  ~OutputDir();
-  OutputDir(const OutputDir&) = delete;
-  OutputDir& operator=(const OutputDir&) = delete;
-  const fs::path& tmp() const { return tmp_; }
-  const fs::path& final_path() const { return final_; }
-  fs::path operator/(const std::string& rel) const { return tmp_ / rel; }
-  void commit();
-
- private:
-  fs::path final_, tmp_;
-  bool committed_ = false;
-};
 
 // Resolves a path given in a file relative to that file's directory.
 fs::path resolve_relative(const fs::path& base_file, const std::string& rel);

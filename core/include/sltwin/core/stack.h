@@ -29,6 +29,9 @@ struct FrameInfo {
 struct StackMeta {
   static constexpr int kFormatVersion = 1;
   std::string source = "sim";  // sim | live | replay
+  // The command that wrote the directory: "render" (regenerable, so a later render may replace
+  // it) or "capture" (never replaced); empty in a Stack written before the field existed.
+  std::string written_by;
   std::uint64_t seed = 0;
   int width = 0, height = 0, bit_depth = 12;
   std::vector<std::string> camera_names{"left", "right"};
