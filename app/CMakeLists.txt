@@ -1,4 +1,4 @@
-set(SLTWIN_APP_SOURCES main.cpp bench.cpp bench_icp.cpp calibrate.cpp localize.cpp track.cpp live.cpp)
+set(SLTWIN_APP_SOURCES main.cpp signals.cpp bench.cpp bench_icp.cpp calibrate.cpp localize.cpp track.cpp live.cpp)
 if(SLTWIN_WITH_SIM)
   list(APPEND SLTWIN_APP_SOURCES study.cpp study_precision.cpp study_motion.cpp study_materials.cpp study_trajectory.cpp study_mockup.cpp study_sweep.cpp
     study_patterns.cpp dataset.cpp fidelity.cpp executor.cpp)

@@ -15,11 +15,14 @@
 #include <filesystem>
 #include <fstream>
 #include <thread>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "sltwin/calib/stereo.h"
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/eval/eval.h"
 #include "sltwin/recon/zncc.h"
 #ifdef SLTWIN_HAVE_SIM
@@ -364,6 +367,129 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
               "mrays_per_s_trace: camera, shadow, visibility and interreflection rays over the geometry passes' wall time "
               "(metering and motion instants together); motion_samples: the instants per frame the render used "
               "(auto resolved), max_blur_px: the largest image motion during one exposure";
+  return j;
+}
+
+namespace {
+// A scene of n small planes in a grid at 1 m, each with its own name and pose, over four
+// library materials.
+std::string many_planes_scene(int n) {
+  static const char* const mats[] = {"white_plastic", "black_paint", "grey_plastic", "composite"};
+  std::string s = "seed: 1\nrig: {camera: " + std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml}\nobjects:\n";
+  s.reserve(std::size_t(n) * 140 + s.size());
+  const int side = int(std::ceil(std::sqrt(double(n))));
+  char line[256];
+  for (int i = 0; i < n; ++i) {
+    std::snprintf(line, sizeof line,
+                  "  - {name: p%07d, type: plane, size: [0.002, 0.002], pose: {position: [%.4f, %.4f, 1.0]}, "
+                  "material: %s}\n",
+                  i, 0.003 * (i % side - side / 2), 0.003 * (i / side - side / 2), mats[i % 4]);
+    s += line;
+  }
+  return s;
+}
+
+// Loads the scene in a child process, so that each measurement has its own peak resident set;
+// load_scene's InputError comes back as one.
+nlohmann::json time_scene_load(const std::string& file) {
+  int fds[2];
+  if (::pipe(fds) != 0) throw std::runtime_error("bench scene: pipe failed");
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("bench scene: fork failed");
+  if (pid == 0) {
+    ::close(fds[0]);
+    nlohmann::json r;
+    try {
+      { std::ofstream("/proc/self/clear_refs") << "5"; }  // the peak from here on
+      const double rss0 = status_kb("VmRSS:");
+      const auto t0 = std::chrono::steady_clock::now();
+      const scenes::Scene scene = scenes::load_scene(file);
+      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      r = {{"objects", scene.objects.size()},
+           {"materials", scene.materials.size()},
+           {"load_s", sec},
+           {"objects_per_s", double(scene.objects.size()) / sec},
+           {"peak_rss_mb", status_kb("VmHWM:") / 1024.0},
+           {"rss_before_mb", rss0 / 1024.0}};
+    } catch (const InputError& e) {
+      // The message without the "file:line: field 'x': " that InputError puts before it.
+      const std::string prefix = InputError(e.file(), e.field(), "", e.line()).what();
+      r = {{"input_error", std::string(e.what()).substr(prefix.size())}, {"file", e.file()}, {"field", e.field()},
+           {"line", e.line()}};
+    } catch (const std::exception& e) {
+      r = {{"error", e.what()}};
+    }
+    const std::string t = r.dump();
+    for (std::size_t at = 0; at < t.size();) {
+      const ssize_t k = ::write(fds[1], t.data() + at, t.size() - at);
+      if (k <= 0) break;
+      at += std::size_t(k);
+    }
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string text;
+  char buf[4096];
+  for (ssize_t k; (k = ::read(fds[0], buf, sizeof buf)) > 0;) text.append(buf, std::size_t(k));
+  ::close(fds[0]);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  if (text.empty()) throw std::runtime_error("bench scene: the loading process died (status " + std::to_string(status) + ")");
+  nlohmann::json r = nlohmann::json::parse(text);
+  if (r.contains("input_error"))
+    throw InputError(r["file"].get<std::string>(), r["field"].get<std::string>(), r["input_error"].get<std::string>(),
+                     r["line"].get<int>());
+  if (r.contains("error")) throw std::runtime_error(r["error"].get<std::string>());
+  return r;
+}
+}  // namespace
+
+nlohmann::json bench_scene(int objects) {
+  namespace fs = std::filesystem;
+  if (objects < 10 || objects > limits::kMaxSceneObjects)
+    throw InputError("<options>", "objects",
+                     "must be 10.." + std::to_string(limits::kMaxSceneObjects) + " (the scene object limit, docs/limits.md)");
+  const fs::path tmp = fs::temp_directory_path() / ("sltwin-bench-scene-" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+  nlohmann::json j;
+  try {
+    // Both files first: one beyond the scene file limit is refused before any is loaded.
+    auto write = [&](int n) {
+      const fs::path f = tmp / ("planes_" + std::to_string(n) + ".yaml");
+      const std::string text = many_planes_scene(n);
+      if (std::int64_t(text.size()) > file_size_limit(FileKind::yaml))
+        throw InputError("<options>", "objects",
+                         std::to_string(n) + " generated objects take " + std::to_string(text.size() >> 20) +
+                             " MiB of YAML, beyond the scene file limit of " +
+                             std::to_string(file_size_limit(FileKind::yaml) >> 20) + " MiB (docs/limits.md); about " +
+                             std::to_string(std::int64_t(double(n) * double(file_size_limit(FileKind::yaml)) / double(text.size()))) +
+                             " fit");
+      std::ofstream(f, std::ios::binary) << text;
+      return std::pair<fs::path, double>{f, double(text.size()) / (1 << 20)};
+    };
+    const auto full_file = write(objects), base_file = write(objects / 10);
+    auto run = [&](const std::pair<fs::path, double>& f) {
+      nlohmann::json r = time_scene_load(f.first.string());
+      r["file_mb"] = f.second;
+      return r;
+    };
+    const nlohmann::json base = run(base_file), full = run(full_file);
+    j["benchmark"] = "scene";
+    j["objects"] = objects;
+    j["load"] = full;
+    j["baseline"] = base;
+    // 1 for a loader linear in the object count, 10 for a quadratic one.
+    j["time_per_object_ratio"] = (full["load_s"].get<double>() / objects) / (base["load_s"].get<double>() / (objects / 10));
+    j["targets"] = {{"objects", 100000}, {"load_s", 10}, {"peak_rss_mb", 1024}};
+    j["note"] = "load_scene() of a generated scene of small planes (unique names and poses, four library materials) in a "
+                "fresh process each; baseline: the same at a tenth of the objects; time_per_object_ratio: load time per "
+                "object against the baseline's (1 when loading is linear in the object count)";
+  } catch (...) {
+    fs::remove_all(tmp);
+    throw;
+  }
+  fs::remove_all(tmp);
   return j;
 }
 #endif

@@ -23,5 +23,8 @@ nlohmann::json bench_subpixel();
 // variants: indices into the variant table (empty: all of them); an index out of range throws
 // InputError.
 nlohmann::json bench_render(const std::string& scene_file, int threads, int repeats, const std::vector<int>& variants = {});
+// Loading time and peak resident set of a generated scene of `objects` small planes, and of one
+// of a tenth of them, each in its own process, so that the scaling with the object count shows.
+nlohmann::json bench_scene(int objects);
 #endif
 }

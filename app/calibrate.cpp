@@ -136,6 +136,12 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
   auto board = std::make_shared<calib::Board>(calib::load_board(a.board));
   const fs::path out = fs::absolute(a.out);
   const fs::path out_dir = out.parent_path();
+  // All three outputs are checked before any work (core/output.h).
+  if (out.filename() == "calib_report.json") throw InputError(a.out, "--out", "calib_report.json is the report's name: name the calibration otherwise");
+  const std::vector<fs::path> inputs = {a.images, a.board, a.render_rig, a.truth};
+  check_output(a.out, output_kinds::calibration(), inputs);
+  check_output(out_dir / "calib_report.json", output_kinds::calib_report(), inputs, "--out (calib_report.json beside it)");
+  if (render) check_output(out_dir / "calib_images", output_kinds::calib_images(), inputs, "--out (calib_images/ beside it)");
   CalibrateResult res;
   nlohmann::json rep;
   rep["board"] = fs::absolute(a.board).string();
@@ -170,7 +176,7 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
     // The images go through the same loader as real ones.
     fs::create_directories(out_dir);
     images = out_dir / "calib_images";
-    OutputDir img(images);
+    OutputDir img(images, output_kinds::calib_images());
     fs::create_directories(img / "left");
     fs::create_directories(img / "right");
     nlohmann::json pj = nlohmann::json::array();
@@ -246,12 +252,12 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
         "estimated and with the true calibration; bias = mean (z_rec - z_true) / z_true over pixels with one true depth";
   }
 #endif
+  rep["written_by"] = written_by("calibrate");
   res.report = rep;
   fs::create_directories(out_dir);
-  const fs::path tmp = out_dir / (".tmp-" + out.filename().string());
-  calib::write_calibration(tmp, c);
-  write_json(out_dir / "calib_report.json", rep);
-  fs::rename(tmp, out);
+  const OutputKind report_kind = output_kinds::calib_report(), calib_kind = output_kinds::calibration();
+  write_text_atomic(out_dir / "calib_report.json", rep.dump(2) + "\n", &report_kind);
+  calib::write_calibration(out, c, kCalibrationMark, &calib_kind);
   return res;
 }
 

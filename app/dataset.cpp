@@ -289,10 +289,9 @@ std::string sample_hash(const Sample& s, const std::string& resolved) {
 }
 
 json read_record(const fs::path& file, const std::string& hash) {
-  std::ifstream in(file);
-  if (!in) return nullptr;
+  const json j = read_result_file(file);
+  if (!j.is_object()) return nullptr;
   try {
-    const json j = json::parse(in);
     if (j.value("hash", "") == hash && j.value("status", "") == "done" && j.contains("manifest")) return j["manifest"];
   } catch (const std::exception&) {
   }
@@ -450,10 +449,14 @@ std::vector<long> not_done(const fs::path& dir, const json& plan) { return datas
 
 json run_dataset(const DatasetArgs& a) {
   a.exec.check();
+  // A planned directory's own stale temporaries (a worker or merge killed on this host) go first.
+  if (a.mode == WorkMode::run_point || a.mode == WorkMode::merge || a.mode == WorkMode::resubmit)
+    if (path_exists(fs::path(a.dir) / "plan.json")) sweep_stale_temporaries(a.dir, true);
   switch (a.mode) {
     case WorkMode::plan: {
       if (a.dir.empty()) throw_input("<args>", "--plan", "a plan directory is required");
       const PreparedDataset p = prepare(a);
+      check_output(a.dir, output_kinds::dataset(), {a.config, p.c.camera}, "--plan");
       write_plan(p, a, a.dir);
       std::fprintf(stderr, "dataset: %zu samples planned in %s\n", p.samples.size(), a.dir.c_str());
       return {{"points", p.samples.size()}};
@@ -509,6 +512,7 @@ json run_dataset(const DatasetArgs& a) {
   }
   if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
   const PreparedDataset p = prepare(a);
+  check_output(a.out, output_kinds::dataset(), {a.config, p.c.camera});
   const fs::path out(a.out);
   write_plan(p, a, out);
   std::vector<long> todo;

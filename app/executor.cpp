@@ -15,7 +15,9 @@
 #include <thread>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
+#include "signals.h"
 
 extern char** environ;
 
@@ -108,18 +110,26 @@ json read_plan(const fs::path& dir) {
   return p;
 }
 
+json read_result_file(const fs::path& file) {
+  if (!path_exists(file)) return nullptr;
+  try {
+    return json::parse(read_input_file(file, FileKind::json));
+  } catch (const std::exception&) {  // InputError (not a regular file, too large) or a parse error
+    return nullptr;
+  }
+}
+
 PlanStatus plan_status(const fs::path& dir, const json& plan, const std::string& results) {
   PlanStatus s;
   for (const json& q : plan["points"]) {
     const long k = q["index"].get<long>();
     const fs::path f = dir / results / (q["id"].get<std::string>() + ".json");
-    std::ifstream in(f);
-    if (!in) {
+    const json j = read_result_file(f);
+    if (j.is_null()) {
       s.pending.push_back(k);
       continue;
     }
-    try {
-      const json j = json::parse(in);
+    try {  // a result that is not an object is pending
       if (j.value("hash", "") != q["hash"].get<std::string>()) {
         s.pending.push_back(k);
       } else if (j.value("status", "") == "done") {
@@ -190,16 +200,26 @@ std::string self_exe() {
 std::vector<long> run_local_pool(const std::vector<std::string>& command, const fs::path& dir, const std::vector<long>& indices, int jobs,
                                  int threads) {
   const std::string exe = self_exe();
+  // Each worker dies with this process (app/signals.h): it is told our pid.
+  std::vector<std::string> env_strings;
+  for (char** e = environ; *e; ++e)
+    if (std::string(*e).rfind(std::string(kParentPidVar) + "=", 0) != 0) env_strings.emplace_back(*e);
+  env_strings.push_back(std::string(kParentPidVar) + "=" + std::to_string(::getpid()));
+  std::vector<char*> envp;
+  for (std::string& e : env_strings) envp.push_back(e.data());
+  envp.push_back(nullptr);
   std::map<pid_t, long> running;
   std::vector<long> failed;
   std::size_t next = 0;
   auto reap = [&] {
     int st = 0;
     const pid_t pid = waitpid(-1, &st, 0);
+    hold_if_stopping();  // a worker stopped by a signal to this process is not a failed point
     if (pid <= 0) return;
     const auto it = running.find(pid);
     if (it == running.end()) return;
     if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) failed.push_back(it->second);
+    remove_worker(pid);
     running.erase(it);
   };
   while (next < indices.size() || !running.empty()) {
@@ -213,7 +233,7 @@ std::vector<long> run_local_pool(const std::vector<std::string>& command, const 
       for (std::string& a : args) argv.push_back(a.data());
       argv.push_back(nullptr);
       pid_t pid = 0;
-      if (posix_spawn(&pid, exe.c_str(), nullptr, nullptr, argv.data(), environ) != 0) {
+      if ((pid = spawn_worker(exe.c_str(), argv.data(), envp.data())) < 0) {
         while (!running.empty()) reap();  // the workers already started finish first
         throw std::runtime_error("cannot start a worker process (" + exe + ")");
       }

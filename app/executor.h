@@ -46,6 +46,10 @@ std::string array_job_ids(const nlohmann::json& submission);
 nlohmann::json read_plan(const std::filesystem::path& dir);
 // The status of every point of a plan from its result files, DIR/<results>/<id>.json: "done"
 // with the plan's hash, "failed" with it, or pending (absent, stale or unreadable).
+// A point's or sample's result file as JSON, or null when it is absent or not whole JSON (a
+// run still writing it, or killed); read through the bounded reader (core/input_file.h).
+nlohmann::json read_result_file(const std::filesystem::path& file);
+
 PlanStatus plan_status(const std::filesystem::path& dir, const nlohmann::json& plan, const std::string& results);
 // Writes a point's result file for a failure (atomically).
 void write_failed(const std::filesystem::path& file, const std::string& id, const std::string& hash, const std::string& error);

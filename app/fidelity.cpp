@@ -85,8 +85,12 @@ json run_fidelity(const FidelityArgs& a) {
       {"speckle_height_range_um", rs.speckle_height_range_um}};
   const json out_json = {{"version", SLTWIN_PROJECT_VERSION}, {"studies", studies}, {"rows", rows}, {"twin_calibration", calib}};
 
-  const fs::path out(a.out);
-  fs::create_directories(out);
+  // Written under a temporary name: a study directory or anything else at --out is refused.
+  std::vector<fs::path> inputs(a.studies.begin(), a.studies.end());
+  inputs.push_back(cam);
+  check_output(a.out, output_kinds::fidelity(), inputs);
+  OutputDir dir(a.out, output_kinds::fidelity());
+  const fs::path out = dir.tmp();
   write_json(out / "fidelity.json", out_json);
   // twin / paper of the numeric rows against their row number in the table.
   Plot p{"ratios.png", "Twin against paper, per figure (row numbers as in the table)", "row", "twin / paper", false, true, {}, {{1.0, "paper"}}, {}};
@@ -158,6 +162,7 @@ json run_fidelity(const FidelityArgs& a) {
   html << "</table>\n</body></html>\n";
   write_text_atomic(out / "report.md", md.str());
   write_text_atomic(out / "report.html", html.str());
+  dir.commit();
   return out_json;
 }
 

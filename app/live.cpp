@@ -1,7 +1,7 @@
 #include "live.h"
 
 #include <chrono>
-#include <csignal>
+#include <atomic>
 #include <cstdio>
 #include <filesystem>
 #include <thread>
@@ -14,6 +14,7 @@
 #include "sltwin/mesh/mesh.h"
 #include "sltwin/pose/model.h"
 #include "localize.h"
+#include "signals.h"
 
 #ifdef SLTWIN_HAVE_SIM
 #include "sltwin/scenes/scene.h"
@@ -29,8 +30,21 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
-volatile std::sig_atomic_t g_stop = 0;
-void on_signal(int) { g_stop = 1; }
+std::atomic<bool> g_stop{false};
+
+// The first SIGINT or SIGTERM ends the loop after the current stack; a second one ends the
+// process (app/signals.h).
+struct GracefulStop {
+  GracefulStop() {
+    g_stop = false;
+    set_interrupt_handler([] { g_stop = true; });
+  }
+  ~GracefulStop() { set_interrupt_handler(nullptr); }
+};
+
+// What a source spec reads: the replayed directories, the rendered scene (its other files are
+// noted by the loaders) or nothing for cameras.
+std::vector<fs::path> source_inputs(const std::string& spec);
 
 std::vector<std::string> split(const std::string& s, char sep) {
   std::vector<std::string> out;
@@ -67,6 +81,17 @@ class SimSource final : public live::FrameSource {
 };
 #endif
 
+}  // namespace
+
+namespace {
+std::vector<fs::path> source_inputs(const std::string& spec) {
+  const auto [kind, rest] = source_kind(spec);
+  std::vector<fs::path> v;
+  if (kind == "replay")
+    for (const auto& d : split(rest, ',')) v.emplace_back(d);
+  if (kind == "sim") v.emplace_back(rest);
+  return v;
+}
 }  // namespace
 
 // The kind of a source spec (genicam, replay or sim) and what follows it; InputError otherwise.
@@ -130,6 +155,9 @@ nlohmann::json run_capture(SourceArgs& a, const std::string& out, const std::str
   if (!calib.empty()) given = calib::read_calibration(calib);
   std::unique_ptr<live::Projector> projector;
   std::unique_ptr<live::FrameSource> src = make_source(a, projector);
+  std::vector<fs::path> ins = source_inputs(a.source);
+  ins.insert(ins.end(), {calib, a.rig});
+  check_output(out, output_kinds::capture(), ins);
   const auto t0 = Clock::now();
   std::optional<Stack> s = src->next();
   if (!s) throw InputError("<options>", "source", src->describe() + " has no stack to give");
@@ -162,8 +190,10 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
   std::unique_ptr<pose::Tracker> tracker;
   if (!l.model.empty()) {
     if (!path_exists(l.model)) throw InputError(l.model, "model", "file does not exist");
-    tracker = std::make_unique<pose::Tracker>(pose::sample_mesh(mesh::load_gltf(l.model), track.spacing_mm * 1e-3, 1),
-                                              read_initial_pose(l.init), track_options(track));
+    const mesh::TriangleMesh model = mesh::load_gltf(l.model);
+    check_model_samples(model, track.spacing_mm, l.model);
+    tracker = std::make_unique<pose::Tracker>(pose::sample_mesh(model, track.spacing_mm * 1e-3, 1), read_initial_pose(l.init),
+                                              track_options(track));
   }
   std::unique_ptr<live::Projector> projector;
   std::unique_ptr<live::FrameSource> src = make_source(a, projector);
@@ -171,14 +201,17 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
   if (const auto* rs = dynamic_cast<const live::ReplaySource*>(src.get()); rs && !fixed)
     for (const auto& d : rs->inputs())
       if (!path_exists(d / "calib.yaml")) throw InputError((d / "calib.yaml").string(), "calib", "missing: give --calib");
-  g_stop = 0;
-  auto old_int = std::signal(SIGINT, on_signal);
-  auto old_term = std::signal(SIGTERM, on_signal);
+  if (!l.out.empty()) {
+    std::vector<fs::path> ins = source_inputs(a.source);
+    ins.insert(ins.end(), {l.calib, a.rig, l.model, l.init});
+    check_output(l.out, output_kinds::live(), ins);
+  }
+  const GracefulStop graceful;
   long n = 0, written = 0;
   double sum_capture = 0, sum_recon = 0, sum_localize = 0;
   long tracked = 0, lost = 0;
   const auto t_start = Clock::now();
-  try {
+  {
     while (!g_stop && (l.count == 0 || n < l.count)) {
       auto t0 = Clock::now();
       std::optional<Stack> s = src->next();
@@ -227,18 +260,12 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
         const nlohmann::json prov = {{"stack", s->dir.empty() ? src->describe() : fs::absolute(s->dir).string()},
                                      {"calib", cal_file.empty() ? "" : (fixed ? cal_file : fs::absolute(cal_file).string())}};
         recon::write_recon(fs::path(l.out) / name, r, cal, opt, prov);
-        if (tracker) write_json(fs::path(l.out) / (std::string(name) + "_pose.json"), pose_json);
+        if (tracker) write_json(fs::path(l.out) / (std::string(name) + "_pose.json"), pose_json);  // into our own directory
         ++written;
       }
       ++n;
     }
-  } catch (...) {
-    std::signal(SIGINT, old_int);
-    std::signal(SIGTERM, old_term);
-    throw;
   }
-  std::signal(SIGINT, old_int);
-  std::signal(SIGTERM, old_term);
   return {{"source", src->describe()},
           {"stacks", n},
           {"written", written},
@@ -262,9 +289,7 @@ int run_mems_emulator(int port, double settle_ms) {
   o.port = port;
   o.settle_s = settle_ms * 1e-3;
   live::MemsEmulator emu(o);
-  g_stop = 0;
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
+  const GracefulStop graceful;
   std::printf("mems emulator on 127.0.0.1:%d (protocol 1, docs/hardware.md); Ctrl-C stops it\n", emu.port());
   std::fflush(stdout);
   while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(50));

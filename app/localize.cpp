@@ -3,6 +3,7 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <thread>
 
@@ -21,10 +22,50 @@ Pose read_initial_pose(const std::string& file) {
   const nlohmann::json ij = read_json(file);
   const nlohmann::json& m = ij.is_object() ? ij.value("scene_from_model", nlohmann::json()) : ij;
   if (!m.is_array() || m.size() != 4) throw InputError(file, "scene_from_model", "expected a 4x4 matrix (rows)");
-  try {
-    return pose_from_json(m);
-  } catch (const std::exception& e) {
-    throw InputError(file, "scene_from_model", std::string("not a 4x4 matrix of numbers: ") + e.what());
+  Eigen::Matrix4d M;
+  for (int r = 0; r < 4; ++r) {
+    if (!m[r].is_array() || m[r].size() != 4)
+      throw InputError(file, "scene_from_model[" + std::to_string(r) + "]", "expected a row of 4 numbers");
+    for (int c = 0; c < 4; ++c) {
+      if (!m[r][c].is_number())
+        throw InputError(file, "scene_from_model[" + std::to_string(r) + "][" + std::to_string(c) + "]", "is not a number");
+      M(r, c) = m[r][c].get<double>();
+      if (!std::isfinite(M(r, c)))
+        throw InputError(file, "scene_from_model[" + std::to_string(r) + "][" + std::to_string(c) + "]", "must be finite");
+    }
+  }
+  // A pose is a rigid transform: anything else (a scale, a shear, a mirror, a projective row)
+  // would be taken as a pose by ICP and give a wrong fit without a word.
+  constexpr double kTol = 1e-6;
+  if ((M.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > kTol)
+    throw InputError(file, "scene_from_model[3]", "the last row of a rigid transform is [0, 0, 0, 1] (to 1e-6)");
+  const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
+  const double ortho = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+  const double det = R.determinant();
+  if (ortho > kTol || std::abs(det - 1) > kTol) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "max |R^T R - I| = %.3g, det R = %.9g", ortho, det);
+    throw InputError(file, "scene_from_model",
+                     std::string("the upper-left 3x3 is not a rotation (R^T R = I and det R = +1, each to 1e-6; here ") +
+                         buf + "): a pose is a rigid transform");
+  }
+  const double t = M.topRightCorner<3, 1>().norm();
+  if (!(t <= kMaxInitDistanceM))
+    throw InputError(file, "scene_from_model",
+                     "the translation is " + std::to_string(t) + " m from the camera: at most " +
+                         std::to_string(int(kMaxInitDistanceM)) + " m (docs/limits.md, \"Parameter ranges\")");
+  Pose p = Pose::Identity();
+  p.matrix() = M;
+  return p;
+}
+
+void check_model_samples(const mesh::TriangleMesh& model, double spacing_mm, const std::string& model_file) {
+  const double n = model.area() / (spacing_mm * 1e-3 * spacing_mm * 1e-3);
+  if (!(n <= kMaxModelSamples)) {
+    char b[200];
+    std::snprintf(b, sizeof b, "the model's %.4g m^2 at %.4g mm spacing would be %.3g points, more than %.0e: use a coarser spacing",
+                  model.area(), spacing_mm, n, kMaxModelSamples);
+    throw InputError(model_file, "--spacing-mm", std::string(b) + " (docs/limits.md, \"Parameter ranges\")");
   }
 }
 
@@ -96,10 +137,13 @@ nlohmann::json run_localize(const LocalizeArgs& a) {
   if (!path_exists(a.model)) throw InputError(a.model, "model", "file does not exist");
   const Pose init = read_initial_pose(a.init);
   parse_kernel(a.kernel);  // a bad kernel name fails before any work
+  check_output(a.out, output_kinds::pose(), {a.recon, a.model, a.init});
   std::unique_ptr<tbb::global_control> limit;
   if (a.threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, a.threads);
   const SceneCloud cloud = read_recon_cloud(a.recon);
-  const pose::PointModel full = pose::sample_mesh(mesh::load_gltf(a.model), a.spacing_mm * 1e-3, 1);
+  const mesh::TriangleMesh model = mesh::load_gltf(a.model);
+  check_model_samples(model, a.spacing_mm, a.model);
+  const pose::PointModel full = pose::sample_mesh(model, a.spacing_mm * 1e-3, 1);
   const ObjectFit of = fit_object(cloud, full, init, a);
   const pose::IcpResult& r = of.fit;
   nlohmann::json out = {
@@ -117,7 +161,9 @@ nlohmann::json run_localize(const LocalizeArgs& a) {
                   {"crop_margin_mm", a.crop_margin_mm}, {"max_distance_mm", a.max_distance_mm},
                   {"min_score", a.min_score}, {"kernel", a.kernel}}}};
   out.update(covariance_json(r));
-  write_json(a.out, out);
+  out["written_by"] = written_by("localize");
+  const OutputKind kind = output_kinds::pose();
+  write_text_atomic(a.out, out.dump(2) + "\n", &kind);
   return out;
 }
 

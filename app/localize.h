@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "sltwin/core/transform.h"
+#include "sltwin/mesh/mesh.h"
 #include "sltwin/pose/icp.h"
 #include "sltwin/pose/model.h"
 #include "sltwin/recon/recon.h"
@@ -13,7 +14,13 @@
 namespace sltwin::app {
 
 // Shared by `localize` and `track`; each throws InputError naming the file or field.
+// The initial pose must be rigid (orthonormal rotation, det +1, last row 0 0 0 1, each to 1e-6)
+// and lie within kMaxInitDistanceM of the camera.
+inline constexpr double kMaxInitDistanceM = 1000;
 Pose read_initial_pose(const std::string& file);  // {"scene_from_model": 4x4} or a bare 4x4
+// The model's sample count (area / spacing^2) before it is sampled: at most kMaxModelSamples.
+inline constexpr double kMaxModelSamples = 1e7;
+void check_model_samples(const mesh::TriangleMesh& model, double spacing_mm, const std::string& model_file);
 pose::RobustKernel parse_kernel(const std::string& name);
 struct SceneCloud {
   std::vector<Eigen::Vector3d> points;

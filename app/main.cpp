@@ -24,6 +24,8 @@
 #endif
 #include "track.h"
 #include "live.h"
+#include "cli_values.h"
+#include "signals.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
@@ -56,19 +58,28 @@ struct ReconArgs {
 
 void add_recon_options(CLI::App* c, ReconArgs& a) {
   c->add_option("--range", a.range, "working range NEAR FAR in metres (sets the disparity window)")
-      ->expected(2);
-  c->add_option("--min-score", a.opt.min_score, "reject matches with a lower ZNCC")->capture_default_str();
+      ->expected(2)
+      ->check(app::cli::number(0, 1e6, true, false));
+  c->add_option("--min-score", a.opt.min_score, "reject matches with a lower ZNCC")
+      ->capture_default_str()
+      ->check(app::cli::number(-1, 1, true, true));
   c->add_option("--min-modulation", a.opt.min_modulation_dn, "temporal std (DN) below which a pixel is invalid")
-      ->capture_default_str();
-  c->add_option("--median", a.opt.median_taps, "1D median taps (odd; 1 disables)")->capture_default_str();
-  c->add_option("--lr-tolerance", a.opt.lr_max_diff_px, "left-right check tolerance (px)")->capture_default_str();
+      ->capture_default_str()
+      ->check(app::cli::number(0, 65535));
+  c->add_option("--median", a.opt.median_taps, "1D median taps (odd; 1 disables)")
+      ->capture_default_str()
+      ->transform(app::cli::integer(1, 63, "odd"));
+  c->add_option("--lr-tolerance", a.opt.lr_max_diff_px, "left-right check tolerance (px)")
+      ->capture_default_str()
+      ->transform(app::cli::integer(0, 16384));
   c->add_option("--subpixel", a.subpixel, "peak refinement: parabola | equiangular | cosine")->capture_default_str();
   c->add_option("--engine", a.opt.engine, "ZNCC engine: fast | reference")->capture_default_str();
   c->add_option("--isa", a.opt.isa, "fast engine ISA: auto | avx512 | avx2 | portable")->capture_default_str();
   c->add_flag("--no-fuse{false}", a.opt.fuse,
               "fast engine: rectify into a full normalised stack first instead of row by row inside the search");
-  c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1)")
-      ->capture_default_str();
+  c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1; -1: OpenCV's default)")
+      ->capture_default_str()
+      ->check(app::cli::rectify_alpha());
 }
 
 #ifdef SLTWIN_HAVE_SIM
@@ -82,9 +93,15 @@ std::string materials_line(const scenes::Scene& scene) {
 
 void finish_recon_options(ReconArgs& a) {
   if (!a.range.empty()) {
+    if (!(a.range[1] > a.range[0]))
+      throw InputError("<options>", "--range", "expected NEAR FAR with 0 < NEAR < FAR (metres)");
     a.opt.z_min_m = a.range[0];
     a.opt.z_max_m = a.range[1];
   }
+  // What the window check names: the range option and the calibration file.
+  a.opt.range_file = "<options>";
+  a.opt.range_field = "--range";
+  a.opt.calib_file = !a.calib.empty() ? a.calib : !a.stack.empty() ? (fs::path(a.stack) / "calib.yaml").string() : "calib.yaml";
   a.opt.threads = a.threads;
   a.opt.subpixel = recon::parse_subpixel(a.subpixel);
   a.opt.check();
@@ -179,7 +196,7 @@ struct WorkFlags {
 };
 #endif
 
-int main(int argc, char** argv) {
+int run_cli(int argc, char** argv) {
   // Keep freed buffers in the heap instead of returning them to the kernel: the pipeline
   // reallocates the same sizes for every stack, and first-touch page faults of fresh memory
   // cost more than the reconstruction itself on some virtual machines (45 ms per 16 MB seen).
@@ -198,16 +215,17 @@ int main(int argc, char** argv) {
   auto* render = app.add_subcommand("render", "render a scene into a Stack directory");
   render->add_option("scene", scene_file, "scene YAML")->required();
   render->add_option("--out", render_out, "output Stack directory")->required();
-  auto* seed_opt = render->add_option("--seed", seed, "capture seed (overrides the scene's)");
-  render->add_option("--threads", render_threads, "worker threads (0 = all); output does not depend on it");
+  auto* seed_opt = render->add_option("--seed", seed, "capture seed (overrides the scene's)")->transform(app::cli::seed());
+  render->add_option("--threads", render_threads, "worker threads (0 = all); output does not depend on it")
+      ->transform(app::cli::threads());
 #endif
 
   ReconArgs ra;
   auto* rec = app.add_subcommand("reconstruct", "reconstruct a Stack into a point cloud and depth map");
   rec->add_option("stack", ra.stack, "Stack directory")->required();
   rec->add_option("--out", ra.out, "output directory")->required();
-  rec->add_option("--calib", ra.calib, "calibration (OpenCV YAML); default STACK/calib.yaml");
-  rec->add_option("--threads", ra.threads, "worker threads (0 = all)");
+  rec->add_option("--calib", ra.calib, "calibration (OpenCV YAML); default STACK/calib.yaml")->check(app::cli::input_file(FileKind::calibration));
+  rec->add_option("--threads", ra.threads, "worker threads (0 = all)")->transform(app::cli::threads());
   add_recon_options(rec, ra);
 
   std::string eval_recon, eval_truth;
@@ -223,52 +241,69 @@ int main(int argc, char** argv) {
   app::CalibrateArgs ca;
   auto* calib_cmd = app.add_subcommand("calibrate", "Zhang stereo calibration from board images (real or rendered)");
   calib_cmd->add_option("images", ca.images, "IMAGES_DIR with left/*.png and right/*.png (same names)");
-  calib_cmd->add_option("--board", ca.board, "board YAML (calib/boards/)")->required();
+  calib_cmd->add_option("--board", ca.board, "board YAML (calib/boards/)")->check(app::cli::input_file(FileKind::yaml))->required();
   calib_cmd->add_option("--out", ca.out, "calibration to write (OpenCV YAML); calib_report.json goes beside it")->required();
   calib_cmd->add_option("--render", ca.render_rig, "render the views from this camera definition first");
-  calib_cmd->add_option("--truth", ca.truth, "true calibration to compare with (default with --render: the rig's)");
-  calib_cmd->add_option("--views", ca.views, "rendered views")->capture_default_str();
-  calib_cmd->add_option("--seed", ca.seed, "pose set and capture seed")->capture_default_str();
-  calib_cmd->add_option("--range", ca.range, "board depths NEAR FAR for rendered views (m)")->expected(2);
-  calib_cmd->add_option("--max-tilt", ca.max_tilt_deg, "largest board tilt of rendered views (deg)")->capture_default_str();
+  calib_cmd->add_option("--truth", ca.truth, "true calibration to compare with (default with --render: the rig's)")->check(app::cli::input_file(FileKind::calibration));
+  calib_cmd->add_option("--views", ca.views, "rendered views")->capture_default_str()->transform(app::cli::integer(5, 500));
+  calib_cmd->add_option("--seed", ca.seed, "pose set and capture seed")->capture_default_str()->transform(app::cli::seed());
+  calib_cmd->add_option("--range", ca.range, "board depths NEAR FAR for rendered views (m)")
+      ->expected(2)
+      ->check(app::cli::number(0, 1e3, true, false));
+  calib_cmd->add_option("--max-tilt", ca.max_tilt_deg, "largest board tilt of rendered views (deg)")
+      ->capture_default_str()
+      ->check(app::cli::number(0, 80, false, true));
   calib_cmd->add_flag("--zero-k3", ca.zero_k3, "hold k3 at 0");
   calib_cmd->add_flag("--zero-tangential", ca.zero_tangential, "hold p1, p2 at 0");
-  calib_cmd->add_option("--threads", ca.threads, "worker threads (0 = all)");
+  calib_cmd->add_option("--threads", ca.threads, "worker threads (0 = all)")->transform(app::cli::threads());
 
+  // The ICP options localize and track share.
+  auto add_icp_options = [](CLI::App* c, auto& a) {
+    c->add_option("--spacing-mm", a.spacing_mm, "model sampling spacing")->capture_default_str()->check(app::cli::number(0.1, 100));
+    c->add_option("--voxel-mm", a.voxel_mm, "scene voxel size (0 keeps every point)")->capture_default_str()->check(app::cli::number(0, 1000));
+    c->add_option("--margin-mm", a.crop_margin_mm, "crop margin beyond the model's bounding sphere")
+        ->capture_default_str()
+        ->check(app::cli::number(0, 1e4));
+    c->add_option("--max-distance-mm", a.max_distance_mm, "largest correspondence distance")
+        ->capture_default_str()
+        ->check(app::cli::number(0, 1000, true, false));
+  };
   app::LocalizeArgs la;
   auto* loc = app.add_subcommand("localize", "6DOF pose of a known object in a reconstruction (point-to-plane ICP)");
   loc->add_option("recon", la.recon, "reconstruction directory (cloud.ply)")->required();
-  loc->add_option("--model", la.model, "object mesh, glTF 2.0 in metres")->required();
-  loc->add_option("--init", la.init, "initial scene_from_model (JSON 4x4, left-camera frame)")->required();
+  loc->add_option("--model", la.model, "object mesh, glTF 2.0 in metres")->check(app::cli::input_file(FileKind::gltf))->required();
+  loc->add_option("--init", la.init, "initial scene_from_model (JSON 4x4, left-camera frame)")->check(app::cli::input_file(FileKind::json))->required();
   loc->add_option("--out", la.out, "pose.json to write")->required();
-  loc->add_option("--spacing-mm", la.spacing_mm, "model sampling spacing")->capture_default_str();
-  loc->add_option("--voxel-mm", la.voxel_mm, "scene voxel size (0 keeps every point)")->capture_default_str();
-  loc->add_option("--margin-mm", la.crop_margin_mm, "crop margin beyond the model's bounding sphere")->capture_default_str();
-  loc->add_option("--max-distance-mm", la.max_distance_mm, "largest correspondence distance")->capture_default_str();
-  loc->add_option("--min-score", la.min_score, "drop points with a lower ZNCC score")->capture_default_str();
+  add_icp_options(loc, la);
+  loc->add_option("--min-score", la.min_score, "drop points with a lower ZNCC score")->capture_default_str()->check(app::cli::number(-1, 1));
   loc->add_option("--kernel", la.kernel, "robust kernel: tukey | huber | none")->capture_default_str();
-  loc->add_option("--threads", la.threads, "worker threads (0 = all); the result does not depend on it");
+  loc->add_option("--threads", la.threads, "worker threads (0 = all); the result does not depend on it")
+      ->transform(app::cli::threads());
 
   app::TrackArgs ta;
   auto* trk = app.add_subcommand("track", "follow a known object through a sequence of stacks or reconstructions");
   trk->add_option("inputs", ta.inputs, "Stack directories (reconstructed on the fly) or reconstruction directories, in time order")
       ->required();
-  trk->add_option("--model", ta.model, "object mesh, glTF 2.0 in metres")->required();
-  trk->add_option("--init", ta.init, "initial scene_from_model of the first frame (JSON 4x4, left-camera frame)")->required();
+  trk->add_option("--model", ta.model, "object mesh, glTF 2.0 in metres")->check(app::cli::input_file(FileKind::gltf))->required();
+  trk->add_option("--init", ta.init, "initial scene_from_model of the first frame (JSON 4x4, left-camera frame)")->check(app::cli::input_file(FileKind::json))->required();
   trk->add_option("--out", ta.out, "track.csv to write (track.json, the summary, goes beside it)")->required();
-  trk->add_option("--calib", ta.calib, "calibration for stacks (default STACK/calib.yaml)");
+  trk->add_option("--calib", ta.calib, "calibration for stacks (default STACK/calib.yaml)")->check(app::cli::input_file(FileKind::calibration));
   trk->add_option("--truth-object", ta.truth_object, "object name in rendered truth to compare with (default: the first)");
   trk->add_flag("--constant-velocity,!--hold", ta.constant_velocity, "predict with the last velocity (default) or hold the last pose");
-  trk->add_option("--spacing-mm", ta.spacing_mm, "model sampling spacing")->capture_default_str();
-  trk->add_option("--voxel-mm", ta.voxel_mm, "scene voxel size (0 keeps every point)")->capture_default_str();
-  trk->add_option("--margin-mm", ta.crop_margin_mm, "crop margin beyond the model's bounding sphere")->capture_default_str();
-  trk->add_option("--max-distance-mm", ta.max_distance_mm, "largest correspondence distance")->capture_default_str();
-  trk->add_option("--max-rmse-mm", ta.max_rmse_mm, "gate: largest accepted point-to-plane RMSE")->capture_default_str();
-  trk->add_option("--min-inliers", ta.min_inliers, "gate: fewest accepted inliers")->capture_default_str();
-  trk->add_option("--min-inlier-fraction", ta.min_inlier_fraction, "gate: fewest inliers per cropped scene point")->capture_default_str();
-  trk->add_option("--min-score", ta.min_score, "drop points with a lower ZNCC score")->capture_default_str();
+  add_icp_options(trk, ta);
+  trk->add_option("--max-rmse-mm", ta.max_rmse_mm, "gate: largest accepted point-to-plane RMSE")
+      ->capture_default_str()
+      ->check(app::cli::number(0, 1000, true, false));
+  trk->add_option("--min-inliers", ta.min_inliers, "gate: fewest accepted inliers")
+      ->capture_default_str()
+      ->transform(app::cli::integer(6, 100000000));
+  trk->add_option("--min-inlier-fraction", ta.min_inlier_fraction, "gate: fewest inliers per cropped scene point")
+      ->capture_default_str()
+      ->check(app::cli::number(0, 1));
+  trk->add_option("--min-score", ta.min_score, "drop points with a lower ZNCC score")->capture_default_str()->check(app::cli::number(-1, 1));
   trk->add_option("--kernel", ta.kernel, "robust kernel: tukey | huber | none")->capture_default_str();
-  trk->add_option("--threads", ta.threads, "worker threads (0 = all); the result does not depend on it");
+  trk->add_option("--threads", ta.threads, "worker threads (0 = all); the result does not depend on it")
+      ->transform(app::cli::threads());
 
   // The hardware path: capture one stack, or capture and reconstruct continuously.
   app::SourceArgs src_args;
@@ -277,57 +312,75 @@ int main(int argc, char** argv) {
     c->add_option("--projector", src_args.projector, "sim | mems:HOST:PORT (genicam only)")->capture_default_str();
     c->add_option("--rig", src_args.rig, "rig file with the pattern sequence and wavelength (default calib/prototype.yaml)");
     c->add_option("--pixel-format", src_args.genicam.pixel_format, "Mono8 | Mono12 | Mono16")->capture_default_str();
-    c->add_option("--exposure-us", src_args.exposure_us, "exposure per frame (us)")->capture_default_str();
-    c->add_option("--gain", src_args.genicam.gain, "camera gain feature value")->capture_default_str();
+    c->add_option("--exposure-us", src_args.exposure_us, "exposure per frame (us)")->capture_default_str()->check(app::cli::number(1, 1e6));
+    c->add_option("--gain", src_args.genicam.gain, "camera gain feature value")->capture_default_str()->check(app::cli::number(0, 48));
     c->add_option("--trigger", src_args.genicam.trigger, "software | line (the projector drives Line0)")->capture_default_str();
-    c->add_option("--frame-timeout-ms", src_args.frame_timeout_ms, "wait for a frame after its trigger")->capture_default_str();
-    c->add_option("--pair-tolerance-ms", src_args.pair_tolerance_ms, "largest arrival difference within a pair")->capture_default_str();
-    c->add_option("--frame-retries", src_args.genicam.frame_retries, "re-triggers of a failed frame")->capture_default_str();
-    c->add_option("--reconnect-tries", src_args.genicam.reconnect_tries, "reopenings of a camera that stopped answering")->capture_default_str();
-    c->add_option("--packet-size", src_args.genicam.packet_size, "GVSP packet size in bytes (0: negotiated)")->capture_default_str();
-    c->add_option("--threads", src_args.threads, "worker threads for sim (0 = all)");
+    c->add_option("--frame-timeout-ms", src_args.frame_timeout_ms, "wait for a frame after its trigger")
+        ->capture_default_str()
+        ->check(app::cli::number(0, 60000, true, false));
+    c->add_option("--pair-tolerance-ms", src_args.pair_tolerance_ms, "largest arrival difference within a pair")
+        ->capture_default_str()
+        ->check(app::cli::number(0, 1000, true, false));
+    c->add_option("--frame-retries", src_args.genicam.frame_retries, "re-triggers of a failed frame")
+        ->capture_default_str()
+        ->transform(app::cli::integer(0, 10));
+    c->add_option("--reconnect-tries", src_args.genicam.reconnect_tries, "reopenings of a camera that stopped answering")
+        ->capture_default_str()
+        ->transform(app::cli::integer(0, 10));
+    c->add_option("--packet-size", src_args.genicam.packet_size, "GVSP packet size in bytes (0: negotiated)")
+        ->capture_default_str()
+        ->transform(app::cli::integer(0, 9000, "0: negotiated, else at least 576"));
+    c->add_option("--threads", src_args.threads, "worker threads for sim (0 = all)")->transform(app::cli::threads());
   };
   std::string capture_out, capture_calib;
   auto* cap = app.add_subcommand("capture", "capture one Stack from cameras (or replay, or the renderer), written as the renderer writes one");
   add_source_options(cap);
   cap->add_option("--out", capture_out, "Stack directory to write (atomically)")->required();
-  cap->add_option("--calib", capture_calib, "calibration to store with the stack as calib.yaml");
+  cap->add_option("--calib", capture_calib, "calibration to store with the stack as calib.yaml")->check(app::cli::input_file(FileKind::calibration));
   app::LiveArgs live_args;
   ReconArgs lra;
   auto* live_cmd = app.add_subcommand("live", "capture and reconstruct continuously; prints each stage's rate and latency");
   add_source_options(live_cmd);
-  live_cmd->add_option("--calib", live_args.calib, "calibration (default: each replayed stack's calib.yaml)");
+  live_cmd->add_option("--calib", live_args.calib, "calibration (default: each replayed stack's calib.yaml)")->check(app::cli::input_file(FileKind::calibration));
   live_cmd->add_option("--out", live_args.out, "directory for the written results (OUT/NNNNNN/)");
-  live_cmd->add_option("--every", live_args.every, "write every Nth reconstruction (0: none)")->capture_default_str();
-  live_cmd->add_option("--count", live_args.count, "stop after this many stacks (0: until the source ends or Ctrl-C)")->capture_default_str();
-  live_cmd->add_option("--model", live_args.model, "localize and track this object (glTF 2.0, metres), with `sltwin track`'s defaults");
-  live_cmd->add_option("--init", live_args.init, "its initial scene_from_model (JSON 4x4, left-camera frame)");
+  live_cmd->add_option("--every", live_args.every, "write every Nth reconstruction (0: none)")
+      ->capture_default_str()
+      ->transform(app::cli::integer(0, std::numeric_limits<int>::max()));
+  live_cmd->add_option("--count", live_args.count, "stop after this many stacks (0: until the source ends or Ctrl-C)")
+      ->capture_default_str()
+      ->transform(app::cli::integer(0, std::numeric_limits<int>::max()));
+  live_cmd->add_option("--model", live_args.model, "localize and track this object (glTF 2.0, metres), with `sltwin track`'s defaults")->check(app::cli::input_file(FileKind::gltf));
+  live_cmd->add_option("--init", live_args.init, "its initial scene_from_model (JSON 4x4, left-camera frame)")->check(app::cli::input_file(FileKind::json));
   add_recon_options(live_cmd, lra);
   int emu_port = 0;
   double emu_settle_ms = 2;
   auto* emu = app.add_subcommand("mems-emulator", "serve the mems projector protocol on 127.0.0.1 (for trying capture without hardware)");
-  emu->add_option("--port", emu_port, "TCP port (0: any free one, printed)")->capture_default_str();
-  emu->add_option("--settle-ms", emu_settle_ms, "the mirror's settle time per move")->capture_default_str();
+  emu->add_option("--port", emu_port, "TCP port (0: any free one, printed)")->capture_default_str()->transform(app::cli::integer(0, 65535));
+  emu->add_option("--settle-ms", emu_settle_ms, "the mirror's settle time per move")->capture_default_str()->check(app::cli::number(0, 1000));
 
   auto* bench = app.add_subcommand("bench", "benchmarks (JSON output)");
   auto* bench_recon = bench->add_subcommand("recon", "time the reconstruction pipeline on a stack");
   bench->require_subcommand(1);
   bench_recon->add_option("--stack", ba.stack, "Stack directory (default: render scenes/plane_600mm.yaml)");
-  bench_recon->add_option("--repeats", bench_repeats, "timed runs after 2 warm-up runs")->capture_default_str();
-  bench_recon->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_recon->add_option("--repeats", bench_repeats, "timed runs after 2 warm-up runs")
+      ->capture_default_str()
+      ->transform(app::cli::integer(1, 10000));
+  bench_recon->add_option("--threads", ba.threads, "worker threads (0 = all)")->transform(app::cli::threads());
   bench_recon->add_option("--isa", ba.opt.isa, "auto | avx512 | avx2 | portable")->capture_default_str();
   bench_recon->add_flag("--json", bench_json, "print JSON only");
   auto* bench_scale = bench->add_subcommand("scaling", "ZNCC time against resolution, disparities and frames");
   bench_scale->add_option("--isa", ba.opt.isa, "auto | avx512 | avx2 | portable")->capture_default_str();
-  bench_scale->add_option("--threads", ba.threads, "worker threads (0 = all)");
-  bench_scale->add_option("--repeats", bench_repeats, "timed runs per case")->capture_default_str();
+  bench_scale->add_option("--threads", ba.threads, "worker threads (0 = all)")->transform(app::cli::threads());
+  bench_scale->add_option("--repeats", bench_repeats, "timed runs per case")->capture_default_str()->transform(app::cli::integer(1, 10000));
   bench_scale->add_flag("--json", bench_json, "print JSON only");
   auto* bench_sub = bench->add_subcommand("subpixel", "compare subpixel methods on rendered ground truth");
   bench_sub->add_flag("--json", bench_json, "print JSON only");
   int icp_repeats = 21;
   auto* bench_icp_cmd = bench->add_subcommand("icp", "point-to-plane ICP against PCL on 20k points");
-  bench_icp_cmd->add_option("--repeats", icp_repeats, "random starts timed per method")->capture_default_str();
-  bench_icp_cmd->add_option("--threads", ba.threads, "worker threads (0 = all)");
+  bench_icp_cmd->add_option("--repeats", icp_repeats, "random starts timed per method")
+      ->capture_default_str()
+      ->transform(app::cli::integer(1, 10000));
+  bench_icp_cmd->add_option("--threads", ba.threads, "worker threads (0 = all)")->transform(app::cli::threads());
   bench_icp_cmd->add_flag("--json", bench_json, "print JSON only");
 #ifdef SLTWIN_HAVE_SIM
   std::string bench_scene;
@@ -335,9 +388,17 @@ int main(int argc, char** argv) {
   std::vector<int> render_variants;
   auto* bench_rend = bench->add_subcommand("render", "render time of a stack with each effect switched on");
   bench_rend->add_option("--scene", bench_scene, "scene (default: scenes/satellite_mockup.yaml)");
-  bench_rend->add_option("--repeats", render_repeats, "renders per variant")->capture_default_str();
-  bench_rend->add_option("--threads", ba.threads, "worker threads (0 = all)");
-  bench_rend->add_option("--variants", render_variants, "variant indices to run, 0-4 (default: all)")->delimiter(',');
+  bench_rend->add_option("--repeats", render_repeats, "renders per variant")->capture_default_str()->transform(app::cli::integer(1, 1000));
+  bench_rend->add_option("--threads", ba.threads, "worker threads (0 = all)")->transform(app::cli::threads());
+  bench_rend->add_option("--variants", render_variants, "variant indices to run, 0-4 (default: all)")
+      ->delimiter(',')
+      ->transform(app::cli::integer(0, 4));
+  int scene_objects = 100000;
+  auto* bench_scn = bench->add_subcommand("scene", "scene loading time and peak memory against the object count");
+  bench_scn->add_option("--objects", scene_objects, "objects in the generated scene (the baseline has a tenth)")
+      ->transform(app::cli::integer(10, 1000000))
+      ->capture_default_str();
+  bench_scn->add_flag("--json", bench_json, "print JSON only");
   bench_rend->add_flag("--json", bench_json, "print JSON only");
 #endif
 
@@ -353,27 +414,30 @@ int main(int argc, char** argv) {
   study_cmd->add_flag("--quick", sa.quick, "the small CI size (about a minute)");
   study_cmd->add_flag("--full", sa.full, "the full size where a study has one (trajectory: every capture, not one per 20 mm)");
   study_cmd->add_flag("--plots,!--no-plots", sa.plots, "draw the plots with /usr/bin/python3 and matplotlib (default on)");
-  study_cmd->add_option("--threads", sa.threads, "worker threads (0 = all)");
+  study_cmd->add_option("--threads", sa.threads, "worker threads (0 = all)")->transform(app::cli::threads());
   WorkFlags study_work;
   study_work.add(study_cmd, "point", "summary.json, the plots and the reports");
   study_cmd->add_flag("--allow-partial", sa.allow_partial, "--merge with points missing or failed");
   auto add_executor = [](CLI::App* c, app::ExecutorOptions& e) {
     c->add_option("--executor", e.kind, "local (a process pool here) | slurm (an sbatch array and a merge job)")->capture_default_str();
-    c->add_option("--jobs", e.jobs, "local: worker processes (1: in this process)")->capture_default_str();
+    c->add_option("--jobs", e.jobs, "local: worker processes (1: in this process)")->capture_default_str()->transform(app::cli::integer(1, 256));
     c->add_option("--partition", e.slurm.partition, "slurm: partition");
     c->add_option("--time", e.slurm.time, "slurm: time limit per task (sbatch --time)");
     c->add_option("--mem", e.slurm.mem, "slurm: memory per task (sbatch --mem)");
-    c->add_option("--cpus-per-task", e.slurm.cpus_per_task, "slurm: CPUs per task (and its --threads)")->capture_default_str();
-    c->add_option("--max-parallel", e.slurm.max_parallel, "slurm: at most this many tasks at once (the %P of --array; 0: no limit)");
+    c->add_option("--cpus-per-task", e.slurm.cpus_per_task, "slurm: CPUs per task (and its --threads)")
+        ->capture_default_str()
+        ->transform(app::cli::integer(1, 256));
+    c->add_option("--max-parallel", e.slurm.max_parallel, "slurm: at most this many tasks at once (the %P of --array; 0: no limit)")
+        ->transform(app::cli::integer(0, 1000000));
   };
   add_executor(study_cmd, sa.exec);
   app::DatasetArgs dsa;
   auto* dataset_cmd = app.add_subcommand("dataset", "render randomized scenes into Stack directories with truth and a manifest.jsonl");
   dataset_cmd->add_option("CONFIG", dsa.config, "dataset config YAML (scenes/datasets/default.yaml)");
   dataset_cmd->add_option("--out", dsa.out, "output directory (finished samples in it are kept)");
-  dataset_cmd->add_option("--count", dsa.count, "number of samples");
+  dataset_cmd->add_option("--count", dsa.count, "number of samples")->transform(app::cli::integer(1, 1000000));
   dataset_cmd->add_flag("--quick", dsa.quick, "apply the config's quick: section (the CI size)");
-  dataset_cmd->add_option("--threads", dsa.threads, "worker threads (0 = all)");
+  dataset_cmd->add_option("--threads", dsa.threads, "worker threads (0 = all)")->transform(app::cli::threads());
   WorkFlags dataset_work;
   dataset_work.add(dataset_cmd, "sample", "manifest.jsonl");
   add_executor(dataset_cmd, dsa.exec);
@@ -385,7 +449,7 @@ int main(int argc, char** argv) {
   auto* demo = app.add_subcommand("demo", "render the default scene, reconstruct, evaluate, report");
   demo->add_option("--out", demo_out, "output directory")->capture_default_str();
   demo->add_option("--scene", demo_scene, "scene (default: scenes/satellite_mockup.yaml)");
-  demo->add_option("--threads", da.threads, "worker threads (0 = all)");
+  demo->add_option("--threads", da.threads, "worker threads (0 = all)")->transform(app::cli::threads());
   bool demo_calibrate = true;
   demo->add_flag("--calibrate,!--no-calibrate", demo_calibrate,
                  "calibrate from rendered boards and reconstruct with the estimate (default on)");
@@ -408,6 +472,9 @@ int main(int argc, char** argv) {
     if (render->parsed()) {
       scenes::Scene scene = scenes::load_scene(scene_file);
       if (*seed_opt) scene.seed = seed;
+      // A stack this build's reconstruction could not read is refused before it is rendered.
+      recon::check_scene_window(calib::calibration_from_rig(scene.rig), scene.rig.z_min_m, scene.rig.z_max_m, scene_file);
+      check_output(render_out, output_kinds::stack(), {scene_file});
       const auto t0 = std::chrono::steady_clock::now();
       app::warn_speckle_grid(scene);
       sim::RenderOptions ro;
@@ -463,7 +530,11 @@ int main(int argc, char** argv) {
       if (demo_scene.empty()) demo_scene = scenes::scenes_dir() + "/satellite_mockup.yaml";
       finish_recon_options(da);
       const scenes::Scene scene = scenes::load_scene(demo_scene);
-      OutputDir out(demo_out);
+      recon::check_scene_window(calib::calibration_from_rig(scene.rig), scene.rig.z_min_m, scene.rig.z_max_m, demo_scene);
+      recon::check_window(calib::calibration_from_rig(scene.rig), da.opt, demo_scene);
+      const std::string demo_board = std::string(SLTWIN_DATA_DIR) + "/calib/boards/checker_9x7_10mm.yaml";
+      check_output(demo_out, output_kinds::demo(), {demo_scene, demo_board});
+      OutputDir out(demo_out, output_kinds::demo());
       auto t0 = std::chrono::steady_clock::now();
       app::warn_speckle_grid(scene);
       sim::RenderOptions ro;
@@ -479,7 +550,7 @@ int main(int argc, char** argv) {
       if (demo_calibrate) {
         const auto tc = std::chrono::steady_clock::now();
         app::CalibrateArgs ca_demo;
-        ca_demo.board = std::string(SLTWIN_DATA_DIR) + "/calib/boards/checker_9x7_10mm.yaml";
+        ca_demo.board = demo_board;
         ca_demo.out = (out / "calibration/calib.yaml").string();
         ca_demo.rig = &scene.rig;
         ca_demo.views = 32;
@@ -701,6 +772,7 @@ int main(int argc, char** argv) {
     if (emu->parsed()) return app::run_mems_emulator(emu_port, emu_settle_ms);
     if (rec->parsed()) {
       finish_recon_options(ra);
+      check_output(ra.out, output_kinds::recon(), {ra.stack, ra.calib});
       const ReconRun r = run_recon(ra.stack, ra.calib, ra.opt);
       recon::write_recon(ra.out, r.result, r.calib, ra.opt, provenance(ra.stack, ra.calib));
       std::fprintf(stderr, "reconstructed %ld points in %.2f s -> %s\n", r.result.counts["points"].get<long>(),
@@ -751,6 +823,10 @@ int main(int argc, char** argv) {
       std::printf("%s\n", app::bench_render(bench_scene, ba.threads, render_repeats, render_variants).dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
+    if (bench_scn->parsed()) {
+      std::printf("%s\n", app::bench_scene(scene_objects).dump(bench_json ? -1 : 2).c_str());
+      return 0;
+    }
 #endif
     if (bench_sub->parsed()) {
       std::printf("%s\n", app::bench_subpixel().dump(bench_json ? -1 : 2).c_str());
@@ -768,14 +844,27 @@ int main(int argc, char** argv) {
       return 0;
     }
   } catch (const InputError& e) {
+    app::hold_if_stopping();
     std::fprintf(stderr, "sltwin: error: %s\n", e.what());
     return 2;
   } catch (const live::HardwareError& e) {
+    app::hold_if_stopping();
     std::fprintf(stderr, "sltwin: hardware error: %s\n", e.what());
     return 1;
   } catch (const std::exception& e) {
+    app::hold_if_stopping();
     std::fprintf(stderr, "sltwin: internal error: %s\n", e.what());
     return 1;
   }
   return 2;
+}
+
+int main(int argc, char** argv) {
+  // A worker of a study or dataset dies with its parent; every process removes its own
+  // temporaries on SIGINT, SIGTERM and SIGHUP (app/signals.h).
+  app::follow_parent();
+  app::install_signal_watcher();
+  const int rc = run_cli(argc, argv);
+  app::hold_if_stopping();  // a signal being handled decides the exit status
+  return rc;
 }

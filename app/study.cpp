@@ -18,6 +18,7 @@
 #include "study_core.h"
 #include "sltwin/calib/camera.h"
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/progress.h"
 
@@ -190,6 +191,7 @@ sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool kee
   ro.threads = threads;
   ro.keep_signal = keep_signal;
   ro.progress = false;
+  recon::check_scene_window(calib::calibration_from_rig(scene.rig), scene.rig.z_min_m, scene.rig.z_max_m, scene.file);
   return sim::render(scene, ro);
 }
 
@@ -198,6 +200,8 @@ recon::ReconOptions recon_options(const scenes::Scene& scene, int threads) {
   opt.threads = threads;
   opt.z_min_m = scene.rig.z_min_m;
   opt.z_max_m = scene.rig.z_max_m;
+  opt.range_file = scene.file;
+  opt.range_field = "working_range_m";
   return opt;
 }
 
@@ -332,10 +336,9 @@ std::string point_hash(const Study& s, const StudyPoint& p, const std::string& r
 
 // A finished point's rows, or null when it must be computed.
 json cached_rows(const fs::path& file, const std::string& hash) {
-  std::ifstream in(file);
-  if (!in) return nullptr;
+  const json j = read_result_file(file);
+  if (!j.is_object()) return nullptr;
   try {
-    const json j = json::parse(in);
     if (j.value("hash", "") == hash && j.value("status", "") == "done" && j.contains("rows") && j["rows"].is_array())
       return j["rows"];
   } catch (const std::exception&) {
@@ -419,12 +422,7 @@ std::string base64(const std::string& in) {
 }
 
 
-std::string read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+std::string read_file(const fs::path& p) { return read_input_file(p, FileKind::png); }
 
 
 std::string summary_value(const json& v) {
@@ -610,7 +608,7 @@ Prepared prepare(const StudyArgs& args, long only = -1) {
   }
   YAML::Node root;
   try {
-    root = YAML::LoadFile(scene_path);
+    root = YamlReader::load_file(scene_path).node();  // duplicate keys, a second document: refused
   } catch (const YAML::Exception& e) {
     throw_input(scene_path, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
   }
@@ -700,14 +698,8 @@ json merge(const Prepared& p, const StudyArgs& a, const fs::path& out, bool allo
     results.push_back(cached_rows(file, p.hashes[k]));
     if (results.back().is_null()) {
       std::string why = "pending";
-      try {
-        std::ifstream in(file);
-        if (in) {
-          const json j = json::parse(in);
-          if (j.value("hash", "") == p.hashes[k] && j.value("status", "") == "failed") why = "failed: " + j.value("error", "");
-        }
-      } catch (const std::exception&) {
-      }
+      const json j = read_result_file(file);
+      if (j.is_object() && j.value("hash", "") == p.hashes[k] && j.value("status", "") == "failed") why = "failed: " + j.value("error", "");
       missing.push_back(p.points[k].id + " (" + why + ")");
     }
   }
@@ -786,10 +778,14 @@ json submit(const StudyArgs& a, const fs::path& dir, const std::vector<long>& in
 
 json run_study(const StudyArgs& a) {
   a.exec.check();
+  // A planned directory's own stale temporaries (a worker or merge killed on this host) go first.
+  if (a.mode == StudyMode::run_point || a.mode == StudyMode::merge || a.mode == StudyMode::resubmit)
+    if (path_exists(fs::path(a.dir) / "plan.json")) sweep_stale_temporaries(a.dir, true);
   switch (a.mode) {
     case StudyMode::plan: {
       if (a.dir.empty()) throw_input("<args>", "--plan", "a plan directory is required");
       const Prepared p = prepare(a);
+      check_output(a.dir, output_kinds::study(a.name), {a.config, p.resolved["scene"].get<std::string>()}, "--plan");
       write_plan(p, a, a.dir);
       std::fprintf(stderr, "study %s: %zu points planned in %s\n", a.name.c_str(), p.points.size(), a.dir.c_str());
       return {{"points", p.points.size()}};
@@ -849,6 +845,7 @@ json run_study(const StudyArgs& a) {
   }
   if (a.out.empty()) throw_input("<args>", "--out", "an output directory is required");
   const Prepared p = prepare(a);
+  check_output(a.out, output_kinds::study(a.name), {a.config, p.resolved["scene"].get<std::string>()});
   const fs::path out(a.out);
   write_plan(p, a, out);
   // Finished points first, so that the progress bar and its ETA count only the work left.

@@ -108,11 +108,21 @@ nlohmann::json run_track(const TrackArgs& a) {
     }
     inputs.push_back(in);
   }
+  // The two outputs, before any work: the csv and the summary beside it.
+  const fs::path summary_file = fs::path(a.out).replace_extension(".json");
+  if (fs::path(a.out).extension() == ".json")
+    throw InputError(a.out, "--out", "the summary goes beside the csv as NAME.json: name the csv NAME.csv");
+  std::vector<fs::path> ins = {a.model, a.init, a.calib};
+  for (const Input& in : inputs) ins.insert(ins.end(), {in.dir, in.stack_dir});
+  check_output(a.out, output_kinds::track_csv(), ins);
+  check_output(summary_file, output_kinds::track_json(), ins, "--out (the summary beside it)");
 
   std::unique_ptr<tbb::global_control> limit;
   if (a.threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, a.threads);
 
-  pose::Tracker tracker(pose::sample_mesh(mesh::load_gltf(a.model), a.spacing_mm * 1e-3, 1), init, to);
+  const mesh::TriangleMesh model = mesh::load_gltf(a.model);
+  check_model_samples(model, a.spacing_mm, a.model);
+  pose::Tracker tracker(pose::sample_mesh(model, a.spacing_mm * 1e-3, 1), init, to);
   recon::ReconOptions ro;
   ro.threads = a.threads;
   std::ostringstream csv;
@@ -190,8 +200,10 @@ nlohmann::json run_track(const TrackArgs& a) {
                                  {"max_translation_um", max_et * 1e6},
                                  {"rms_rotation_mrad", std::sqrt(sum_er2 / with_truth) * 1e3},
                                  {"max_rotation_mrad", max_er * 1e3}};
-  write_text_atomic(a.out, csv.str());
-  write_json(fs::path(a.out).replace_extension(".json"), summary);
+  summary["written_by"] = written_by("track");
+  const OutputKind csv_kind = output_kinds::track_csv(), json_kind = output_kinds::track_json();
+  write_text_atomic(a.out, csv.str(), &csv_kind);
+  write_text_atomic(summary_file, summary.dump(2) + "\n", &json_kind);
   return summary;
 }
 

@@ -11,6 +11,7 @@ function(sltwin_test name)
 endfunction()
 
 sltwin_test(test_core LABEL unit SOURCES unit/test_core.cpp LIBS sltwin::core)
+sltwin_test(test_output LABEL unit SOURCES unit/test_output.cpp LIBS sltwin::core)
 sltwin_test(test_calib LABEL unit SOURCES unit/test_calib.cpp LIBS sltwin::calib opencv_core)
 sltwin_test(test_calibrate LABEL unit SOURCES unit/test_calibrate.cpp LIBS sltwin::calib sltwin::core)
 sltwin_test(test_mesh LABEL unit SOURCES unit/test_mesh.cpp LIBS sltwin::mesh sltwin::scenes)

@@ -4,7 +4,11 @@
 # output exists under its final name must be complete (outputs are written under a temporary
 # name and renamed): a Stack directory reads back whole, a study point or a dataset record
 # parses. A rerun of the same command must then finish and give byte for byte what an
-# uninterrupted run gives, reusing the points and samples that were complete.
+# uninterrupted run gives, reusing the points and samples that were complete. Each run has a
+# directory of its own, compared whole with `diff -r`: a temporary left beside the output or
+# inside it (a SIGKILL leaves them; the rerun must sweep them) is a difference. A study's point
+# files and reports carry their compute times, so for a study the tree's entries are compared,
+# and data.csv and summary.json byte for byte.
 # Usage: kill_check.sh SLTWIN_EXE SOURCE_DIR WORK_DIR
 set -euo pipefail
 exe="$1"; src="$2"; work="$3"
@@ -32,12 +36,17 @@ cmd() {
 }
 run_to_end() { $(cmd "$1" "$2") > /dev/null; }
 
-# What must be identical to the uninterrupted run.
-outputs() {
-  case "$1" in
-    render) (cd "$2" && find . -type f | sort) ;;
-    study) echo data.csv; echo summary.json ;;
-    dataset) (cd "$2" && find samples -type f | sort; echo manifest.jsonl) ;;
+# The rerun's directory (the output and whatever lies beside it) against the uninterrupted one.
+same_tree() {
+  local tool="$1" ref="$2" got="$3"
+  case "$tool" in
+    study)
+      diff <(cd "$ref" && find . | sort) <(cd "$got" && find . | sort) >&2 ||
+        fail "study: the entries after a kill and a rerun differ from the uninterrupted run's"
+      for f in out/data.csv out/summary.json; do
+        cmp -s "$ref/$f" "$got/$f" || fail "study: $f after a kill and a rerun differs from the uninterrupted run"
+      done ;;
+    *) diff -r "$ref" "$got" >&2 || fail "$tool: the tree after a kill and a rerun differs from the uninterrupted run's (diff -r above)" ;;
   esac
 }
 # Whatever is under a final name after a kill must be whole.
@@ -72,16 +81,33 @@ for line in open(sys.argv[1]):
   esac
 }
 
+# Temporaries as sltwin names them (NAME.tmp-HOST-PID-STAMP-N): this host's, of a process
+# that has ended, are stale and swept by the next run; another host's stay.
+host=$(hostname | tr -c 'A-Za-z0-9._\n' '_' | cut -c1-64)
+dead=$(sh -c 'echo $$')
+plant_stale() {
+  local tool="$1" d="$2"
+  mkdir -p "$d.tmp-$host-$dead-0-0" && echo partial > "$d.tmp-$host-$dead-0-0/stack.json"
+  case "$tool" in
+    study) [ -d "$d/points" ] && echo '{' > "$d/points/x.json.tmp-$host-$dead-0-1" ;;
+    dataset) [ -d "$d/samples" ] && mkdir -p "$d/samples/000000.tmp-$host-$dead-0-2" ;;
+  esac
+  return 0
+}
+
 kills=0
 for tool in render study dataset; do
   landed=0
   ref="$work/$tool-ref"
+  mkdir -p "$ref"
   start=$(date +%s%N)
-  run_to_end "$tool" "$ref"
+  run_to_end "$tool" "$ref/out"
   ms=$(( ($(date +%s%N) - start) / 1000000 ))
   echo "kill_check: $tool uninterrupted in $ms ms"
   for sig in INT KILL; do
-    d="$work/$tool-$sig-$kills"
+    top="$work/$tool-$sig-$kills"
+    mkdir -p "$top"
+    d="$top/out"
     # Two kills into the same output directory, then the rerun.
     for round in 1 2; do
       # The first kill comes within the first half of the uninterrupted time, the second within
@@ -106,14 +132,43 @@ for tool in render study dataset; do
       for i in $(seq 50); do kill -0 -- "-$pid" 2> /dev/null || break; sleep 0.1; done
       ! kill -0 -- "-$pid" 2> /dev/null || fail "$tool: a process of the killed command is still running"
       check_partial "$tool" "$d"
+      [ "$sig" != KILL ] || plant_stale "$tool" "$d"
       kills=$((kills + 1))
     done
     run_to_end "$tool" "$d" || fail "$tool: the rerun after SIG$sig failed"
-    for f in $(outputs "$tool" "$ref"); do
-      cmp -s "$ref/$f" "$d/$f" || fail "$tool: $f after SIG$sig and a rerun differs from the uninterrupted run"
-    done
+    same_tree "$tool" "$ref" "$top"
   done
+  # Another machine's temporary beside the output (a shared file system) is left alone.
+  foreign="$work/$tool-INT-$((kills - 4))/out.tmp-elsewhere.example-$dead-0-0"
+  mkdir -p "$foreign"
+  run_to_end "$tool" "$work/$tool-INT-$((kills - 4))/out" || fail "$tool: the run beside a foreign temporary failed"
+  [ -d "$foreign" ] || fail "$tool: another host's temporary $foreign was removed"
   [ "$landed" -ge 2 ] || fail "$tool: only $landed of 4 signals arrived before the command finished"
   echo "kill_check: $tool: $landed of 4 signals (SIGINT, SIGKILL) interrupted it; 2 reruns, each equal to the uninterrupted run"
 done
+# Workers of --jobs die with their parent: a SIGTERM to the parent alone stops them before it
+# exits (with 143), and a SIGKILL to the parent alone reaches them through PR_SET_PDEATHSIG.
+for sig in TERM KILL; do
+  d="$work/jobs-$sig/out"
+  mkdir -p "$(dirname "$d")"
+  set -m
+  "$exe" -q study precision "$work/study.yaml" --no-plots --jobs 2 --out "$d" > /dev/null 2>&1 &
+  pid=$!
+  set +m
+  for i in $(seq 100); do [ "$(pgrep -g "$pid" | wc -l)" -ge 3 ] && break; sleep 0.05; done
+  [ "$(pgrep -g "$pid" | wc -l)" -ge 3 ] || fail "jobs: the workers did not start"
+  kill -s "$sig" "$pid"
+  rc=0
+  wait "$pid" 2> /dev/null || rc=$?
+  case "$sig:$rc" in
+    TERM:143|KILL:137) ;;
+    *) fail "jobs: exit status $rc after SIG$sig to the parent (expected $([ $sig = TERM ] && echo 143 || echo 137))" ;;
+  esac
+  # SIGTERM: the parent waited for its workers; SIGKILL: they get SIGTERM when it dies.
+  wait_s=$([ "$sig" = TERM ] && echo 1 || echo 50)
+  for i in $(seq "$wait_s"); do pgrep -g "$pid" > /dev/null || break; sleep 0.1; done
+  ! pgrep -g "$pid" > /dev/null || fail "jobs: a worker outlived its parent after SIG$sig ($(pgrep -g "$pid" | tr '\n' ' '))"
+  [ "$sig" = KILL ] || [ -z "$(find "$(dirname "$d")" -name '*.tmp-*')" ] || fail "jobs: temporaries left after SIGTERM"
+done
+echo "kill_check: --jobs workers died with their parent (SIGTERM: exit 143, no temporaries; SIGKILL: within 5 s)"
 echo "kill_check: $kills kills, all outputs whole, all reruns equal"

@@ -1,7 +1,9 @@
 #include "sltwin/calib/rig.h"
 #include "sltwin/core/limits.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 
 #include "sltwin/core/io.h"
@@ -27,18 +29,25 @@ void SensorParams::check() const {
   auto bad = [](const char* f, const char* m) {
     throw std::invalid_argument(std::string("sensor.") + f + ": " + m);
   };
-  if (!(pitch_um > 0)) bad("pitch_um", "must be positive");
+  // Ranges: docs/limits.md, "Parameter ranges".
+  if (!(pitch_um >= 0.5 && pitch_um <= 100)) bad("pitch_um", "must be in [0.5, 100] um");
   if (!(qe > 0 && qe <= 1)) bad("qe", "must be in (0, 1]");
-  if (!(full_well_e > 0)) bad("full_well_e", "must be positive");
-  if (!(read_noise_e >= 0)) bad("read_noise_e", "must be >= 0");
-  if (!(dark_current_e_per_s >= 0)) bad("dark_current_e_per_s", "must be >= 0");
-  if (!(gain_dn_per_e > 0)) bad("gain_dn_per_e", "must be positive");
+  if (!(full_well_e >= 100 && full_well_e <= 1e7)) bad("full_well_e", "must be in [100, 1e7] e-");
+  if (!(read_noise_e >= 0 && read_noise_e <= 1000)) bad("read_noise_e", "must be in [0, 1000] e-");
+  if (!(dark_current_e_per_s >= 0 && dark_current_e_per_s <= 1e7)) bad("dark_current_e_per_s", "must be in [0, 1e7] e-/s");
+  if (!(gain_dn_per_e >= 1e-4 && gain_dn_per_e <= 100)) bad("gain_dn_per_e", "must be in [1e-4, 100] DN/e-");
   if (bit_depth < 8 || bit_depth > 16) bad("bit_depth", "must be 8..16");
   if (!(black_level_dn >= 0 && black_level_dn < max_dn())) bad("black_level_dn", "out of range");
-  if (!(min_exposure_s > 0 && max_exposure_s >= min_exposure_s)) bad("max_exposure_s", "must be >= min_exposure_s > 0");
+  if (!(min_exposure_s >= 1e-6 && min_exposure_s <= 1)) bad("min_exposure_s", "must be in [1e-6, 1] s");
+  if (!(max_exposure_s >= min_exposure_s && max_exposure_s <= 1)) bad("max_exposure_s", "must be in [min_exposure_s, 1] s");
   if (!(autoexposure_fraction > 0 && autoexposure_fraction <= 1)) bad("autoexposure_fraction", "must be in (0, 1]");
   if (!(autoexposure_percentile > 50 && autoexposure_percentile <= 100)) bad("autoexposure_percentile", "must be in (50, 100]");
-  if (!(fixed_exposure_s >= 0)) bad("fixed_exposure_s", "must be >= 0");
+  // A fixed exposure is one the camera can take: within the exposure limits the auto-exposure
+  // is held to (a 1e9 s exposure would give a 3e7-year capture of saturated frames).
+  if (!(fixed_exposure_s == 0 || (fixed_exposure_s >= min_exposure_s && fixed_exposure_s <= max_exposure_s)))
+    bad("fixed_exposure_s", ("must be 0 (auto-exposure) or in [min_exposure_s, max_exposure_s] = [" +
+                             std::to_string(min_exposure_s) + ", " + std::to_string(max_exposure_s) + "] s")
+                                .c_str());
   if (!(rolling_shutter_readout_s >= 0 && rolling_shutter_readout_s <= 0.1))
     bad("rolling_shutter_readout_s", "must be in [0, 0.1] s");
   if (!(prnu_percent >= 0 && prnu_percent <= 20)) bad("prnu_percent", "must be in [0, 20]");
@@ -65,7 +74,7 @@ void LaserParams::check() const {
     throw std::invalid_argument(std::string("laser.") + f + ": " + m);
   };
   if (!(std::fabs(wavelength_drift_nm) <= 50)) bad("wavelength_drift_nm", "must be in [-50, 50]");
-  if (!(coherence_length_m > 0)) bad("coherence_length_m", "must be positive");
+  if (!(coherence_length_m >= 1e-4 && coherence_length_m <= 1e6)) bad("coherence_length_m", "must be in [1e-4, 1e6] m");
 }
 
 void read_sensor(const YamlReader& s, SensorParams& o) {
@@ -180,6 +189,59 @@ void read_projector(const YamlReader& s, ProjectorParams& o) {
   } catch (const std::invalid_argument& e) {
     rethrow_check(s, e);
   }
+  // Beyond ProjectorParams::check: the ranges where the radiometry stays finite and the mirror
+  // physical (docs/limits.md, "Parameter ranges").
+  if (!(o.power_w <= 100)) s.fail("power_w", "must be in (0, 100] W (the paper's laser has 0.8 W)");
+  if (!(o.beam_half_angle_deg >= 0.5)) s.fail("beam_half_angle_deg", "must be in [0.5, 60) deg");
+  if (!(o.separation_per_tilt_m <= 0.1)) s.fail("separation_per_tilt_mm", "must be in (0, 100] mm");
+  if (!(o.max_tilt_mrad > 0 && o.max_tilt_mrad <= 200)) s.fail("max_tilt_mrad", "must be in (0, 200] mrad");
+}
+
+std::string lens_model_problem(const CameraIntrinsics& c, bool* in_distortion) {
+  if (in_distortion) *in_distortion = false;
+  auto num = [](double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.4g", v);
+    return std::string(b);
+  };
+  if (!(c.fx >= 1 && c.fx <= 1e7 && c.fy >= 1 && c.fy <= 1e7)) return "focal lengths must be in [1, 1e7] px";
+  if (!(c.fx / c.fy >= 0.5 && c.fx / c.fy <= 2)) return "the pixel aspect ratio fx / fy must be in [0.5, 2]";
+  if (!(c.cx >= -c.width && c.cx <= 2.0 * c.width && c.cy >= -c.height && c.cy <= 2.0 * c.height))
+    return "the principal point must lie within one image size of the image";
+  if (in_distortion) *in_distortion = true;
+  for (double d : c.dist)
+    if (!std::isfinite(d)) return "the distortion coefficients must be finite";
+  // The distorted normalised radius of the farthest image corner (pixel edges).
+  double rc = 0;
+  for (double u : {-0.5, c.width - 0.5})
+    for (double v : {-0.5, c.height - 0.5}) rc = std::max(rc, std::hypot((u - c.cx) / c.fx, (v - c.cy) / c.fy));
+  const double k1 = c.dist[0], k2 = c.dist[1], p1 = c.dist[2], p2 = c.dist[3], k3 = c.dist[4];
+  // Walk the undistorted radius out from the centre until the model reaches the corner: the
+  // radial map r (1 + k1 r^2 + k2 r^4 + k3 r^6) must rise all the way (else two radii share a
+  // pixel and undistortion is ambiguous) and arrive between rc / 4 and 4 rc.
+  constexpr int kSteps = 4000;
+  const double h = 4 * rc / kSteps;
+  double ru = -1;
+  for (int i = 1; i <= kSteps; ++i) {
+    const double r = i * h, r2 = r * r;
+    const double slope = 1 + r2 * (3 * k1 + r2 * (5 * k2 + r2 * 7 * k3));
+    const double g = r * (1 + r2 * (k1 + r2 * (k2 + r2 * k3)));
+    if (!(slope > 0))
+      return "the radial distortion (k1 k2 k3 = " + num(k1) + " " + num(k2) + " " + num(k3) +
+             ") folds back at the normalised radius " + num(r) + ", inside the image (its corner is at " + num(rc) +
+             "): the model must be monotonic over the image (docs/limits.md)";
+    if (g >= rc) {
+      ru = r;
+      break;
+    }
+  }
+  if (ru < 0 || ru < 0.25 * rc)
+    return "the radial distortion (k1 k2 k3 = " + num(k1) + " " + num(k2) + " " + num(k3) +
+           ") scales the image corner's radius by more than a factor of 4 (docs/limits.md)";
+  if (!(3 * (std::abs(p1) + std::abs(p2)) * ru <= 0.1))
+    return "the tangential distortion (p1 p2 = " + num(p1) + " " + num(p2) +
+           ") moves the image corner by more than 10 % of its radius (docs/limits.md)";
+  return "";
 }
 
 namespace {
@@ -192,6 +254,8 @@ CameraIntrinsics read_camera(const YamlReader& s, int w, int h, double f_nominal
   if (!(scale > 0.5 && scale < 2)) s.fail("focal_scale", "must be in (0.5, 2)");
   Eigen::Vector2d off(0, 0);
   if (s.has("principal_offset_px")) off = s.vec2("principal_offset_px");
+  if (!(std::abs(off.x()) <= 0.5 * w && std::abs(off.y()) <= 0.5 * h))
+    s.fail("principal_offset_px", "must keep the principal point inside the image (|offset| <= half the image size)");
   c.fx = c.fy = f_nominal * scale;
   // Pixel centres at integers: the optical centre of a perfect sensor is at (w-1)/2.
   c.cx = 0.5 * (w - 1) + off.x();
@@ -201,6 +265,9 @@ CameraIntrinsics read_camera(const YamlReader& s, int w, int h, double f_nominal
     if (d.size() != 5) s.fail("distortion", "expected [k1, k2, p1, p2, k3]");
     for (int i = 0; i < 5; ++i) c.dist[i] = d[i];
   }
+  bool in_distortion = false;
+  if (const std::string p = lens_model_problem(c, &in_distortion); !p.empty())
+    s.fail(in_distortion ? "distortion" : "focal_scale", p);
   s.finish();
   return c;
 }
@@ -259,7 +326,7 @@ RigDefinition load_rig_from(const YamlReader& r, const std::string& path) {
   const double fov_deg = lens.get<double>("fov_deg");
   if (!(fov_deg > 1 && fov_deg < 120)) lens.fail("fov_deg", "must be in (1, 120)");
   rig.f_number = lens.get<double>("f_number");
-  if (!(rig.f_number >= 1)) lens.fail("f_number", "must be >= 1");
+  if (!(rig.f_number >= 1 && rig.f_number <= 64)) lens.fail("f_number", "must be in [1, 64]");
   rig.transmission = lens.get<double>("transmission");
   if (!(rig.transmission > 0 && rig.transmission <= 1)) lens.fail("transmission", "must be in (0, 1]");
   read_lens_options(lens, rig);
@@ -280,10 +347,13 @@ RigDefinition load_rig_from(const YamlReader& r, const std::string& path) {
   const YamlReader g = r.child("geometry");
   rig.baseline_m = g.get<double>("baseline_m");
   rig.convergence_m = g.get<double>("convergence_m");
-  if (!(rig.baseline_m > 0)) g.fail("baseline_m", "must be positive");
-  if (!(rig.convergence_m > 0)) g.fail("convergence_m", "must be positive");
+  if (!(rig.baseline_m >= kMinBaselineM && rig.baseline_m <= kMaxBaselineM))
+    g.fail("baseline_m", "must be in [0.001, 10] m");
+  if (!(rig.convergence_m >= 0.05 && rig.convergence_m <= 1e4)) g.fail("convergence_m", "must be in [0.05, 10000] m");
   Eigen::Vector3d right_rot_err(0, 0, 0);
   if (g.has("right_rotation_error_mrad")) right_rot_err = g.vec3("right_rotation_error_mrad");
+  if (!(right_rot_err.cwiseAbs().maxCoeff() <= 100))
+    g.fail("right_rotation_error_mrad", "each angle must be in [-100, 100] mrad (a mounting error)");
   g.finish();
   // Both cameras toe in so their axes cross at convergence_m on the bisector.
   const double toe = std::atan2(0.5 * rig.baseline_m, rig.convergence_m);
@@ -302,7 +372,8 @@ RigDefinition load_rig_from(const YamlReader& r, const std::string& path) {
   const Eigen::Vector2d wr = r.vec2("working_range_m");
   rig.z_min_m = wr.x();
   rig.z_max_m = wr.y();
-  if (!(wr.x() > 0 && wr.y() > wr.x())) r.fail("working_range_m", "expected [near, far] with 0 < near < far");
+  if (!(wr.x() >= 1e-3 && wr.y() > wr.x() && wr.y() <= 1e4))
+    r.fail("working_range_m", "expected [near, far] with 0.001 <= near < far <= 10000 m");
   r.finish();
   return rig;
 }

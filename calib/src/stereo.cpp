@@ -8,10 +8,12 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iterator>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
@@ -46,32 +48,31 @@ cv::Mat k_mat(const CameraIntrinsics& c) {
 }
 }  // namespace
 
-void write_calibration(const std::filesystem::path& path, const StereoCalibration& c) {
-  const std::string tmp = path.string() + ".tmp.yaml";
-  {
-    cv::FileStorage fs(tmp, cv::FileStorage::WRITE);
-    if (!fs.isOpened()) throw std::runtime_error("cannot write " + tmp);
-    fs << "image_size" << cv::Size(c.left.width, c.left.height);
-    fs << "K1" << k_mat(c.left) << "D1" << dist_mat(c.left);
-    fs << "K2" << k_mat(c.right) << "D2" << dist_mat(c.right);
-    cv::Mat R, T;
-    cv::eigen2cv(c.R, R);
-    cv::eigen2cv(c.T, T);
-    fs << "R" << R << "T" << T;
-    if (c.rect) {
-      cv::Mat R1, R2, P1, P2, Q;
-      cv::eigen2cv(c.rect->R1, R1);
-      cv::eigen2cv(c.rect->R2, R2);
-      cv::eigen2cv(c.rect->P1, P1);
-      cv::eigen2cv(c.rect->P2, P2);
-      cv::eigen2cv(c.rect->Q, Q);
-      fs << "rectified_size" << cv::Size(c.rect->width, c.rect->height);
-      fs << "R1" << R1 << "R2" << R2 << "P1" << P1 << "P2" << P2 << "Q" << Q;
-      fs << "rectify_alpha" << c.rect->alpha;
-      fs << "rectify_zero_disparity" << int(c.rect->zero_disparity);
-    }
+void write_calibration(const std::filesystem::path& path, const StereoCalibration& c, const std::string& comment,
+                       const OutputKind* kind) {
+  // Built in memory and written through the atomic writer: one temporary naming rule.
+  cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+  if (!comment.empty()) fs.writeComment(comment);
+  fs << "image_size" << cv::Size(c.left.width, c.left.height);
+  fs << "K1" << k_mat(c.left) << "D1" << dist_mat(c.left);
+  fs << "K2" << k_mat(c.right) << "D2" << dist_mat(c.right);
+  cv::Mat R, T;
+  cv::eigen2cv(c.R, R);
+  cv::eigen2cv(c.T, T);
+  fs << "R" << R << "T" << T;
+  if (c.rect) {
+    cv::Mat R1, R2, P1, P2, Q;
+    cv::eigen2cv(c.rect->R1, R1);
+    cv::eigen2cv(c.rect->R2, R2);
+    cv::eigen2cv(c.rect->P1, P1);
+    cv::eigen2cv(c.rect->P2, P2);
+    cv::eigen2cv(c.rect->Q, Q);
+    fs << "rectified_size" << cv::Size(c.rect->width, c.rect->height);
+    fs << "R1" << R1 << "R2" << R2 << "P1" << P1 << "P2" << P2 << "Q" << Q;
+    fs << "rectify_alpha" << c.rect->alpha;
+    fs << "rectify_zero_disparity" << int(c.rect->zero_disparity);
   }
-  std::filesystem::rename(tmp, path);
+  write_text_atomic(path, fs.releaseAndGetString(), kind);
 }
 
 namespace {
@@ -185,10 +186,24 @@ StereoCalibration parse_calibration(const Doc& d) {
   StereoCalibration c;
   c.left = read_camera(d, "K1", "D1", size);
   c.right = read_camera(d, "K2", "D2", size);
+  // The lens model over the image (docs/limits.md, "Parameter ranges"): a D that folds the
+  // image or a K far off it would give a degenerate rectification, not an error.
+  for (const auto& [cam, K, D] : {std::tuple{&c.left, "K1", "D1"}, std::tuple{&c.right, "K2", "D2"}}) {
+    bool in_distortion = false;
+    const std::string p = lens_model_problem(*cam, &in_distortion);
+    if (!p.empty()) d.fail(in_distortion ? D : K, d.get(in_distortion ? D : K), p);
+  }
   c.R = read_mat(d, "R", 3, 3);
   c.T = read_mat(d, "T", 3, 1);
   check_rotation(c.R, d, "R");
   if (!(c.T.norm() > 0)) d.fail("T", d.get("T"), "baseline is zero");
+  if (!(c.T.norm() >= kMinBaselineM && c.T.norm() <= kMaxBaselineM)) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.6g", c.T.norm());
+    d.fail("T", d.get("T"),
+           "the baseline |T| = " + std::string(b) +
+               " m is outside [0.001, 10] m (T is in metres; docs/limits.md, \"Parameter ranges\")");
+  }
   if (d.get("R1")) {
     Rectification r;
     const cv::Size rs = d.get("rectified_size") ? read_size(d, "rectified_size") : size;
@@ -206,7 +221,8 @@ StereoCalibration parse_calibration(const Doc& d) {
     r.Q = read_mat(d, "Q", 4, 4);
     if (const YAML::Node a = d.get("rectify_alpha")) {
       r.alpha = scalar<double>(d, "rectify_alpha", a, "must be a number");
-      if (!std::isfinite(r.alpha)) d.fail("rectify_alpha", a, "must be finite");
+      if (!(r.alpha == -1 || (r.alpha >= 0 && r.alpha <= 1)))
+        d.fail("rectify_alpha", a, "must be -1 (OpenCV's default scaling) or in [0, 1]");
     }
     int zd = 0;
     if (const YAML::Node z = d.get("rectify_zero_disparity")) zd = scalar<int>(d, "rectify_zero_disparity", z, "must be 0 or 1");
@@ -221,14 +237,8 @@ StereoCalibration parse_calibration(const Doc& d) {
 StereoCalibration read_calibration(const std::filesystem::path& path) {
   const std::string file = path.string();
   if (!path_exists(path)) throw_input(file, "", "calibration file is missing");
-  std::string text;
-  {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw_input(file, "", "calibration file is unreadable");
-    constexpr std::size_t kMaxBytes = 1 << 20;  // a calibration is a few kB
-    text.assign(std::istreambuf_iterator<char>(in), {});
-    if (text.size() > kMaxBytes) throw_input(file, "", "is larger than 1 MiB: not a calibration");
-  }
+  // Bounded (docs/limits.md): a calibration is a few kB; `--calib <(...)` is a FIFO.
+  std::string text = read_input_file(path, FileKind::calibration);
   // What OpenCV writes, and what sltwin accepts, is one document: a %YAML:1.0 line, a ---
   // line, then the nodes. The %YAML:1.0 directive is OpenCV's spelling, not YAML's, so the
   // parser sees an empty first line instead (line numbers stay those of the file).

@@ -5,9 +5,14 @@
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
+#include <ImfIO.h>
 #include <ImfOutputFile.h>
+#include <Iex.h>
+#include <fcntl.h>
+#include <sys/stat.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -17,6 +22,7 @@
 #include <unistd.h>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 
 namespace sltwin {
 
@@ -31,12 +37,11 @@ void write_png8(const fs::path& path, const ImageU8& img) {
   if (!cv::imwrite(path.string(), m)) throw std::runtime_error("cannot write " + path.string());
 }
 
-std::optional<std::pair<int, int>> png_size(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  unsigned char h[24];
-  if (!in.read(reinterpret_cast<char*>(h), sizeof h)) return std::nullopt;
+namespace {
+// Width and height from the IHDR chunk at the start of a PNG's bytes.
+std::optional<std::pair<int, int>> png_header_size(const unsigned char* h, std::size_t n) {
   static const unsigned char sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-  if (std::memcmp(h, sig, 8) != 0 || std::memcmp(h + 12, "IHDR", 4) != 0) return std::nullopt;
+  if (n < 24 || std::memcmp(h, sig, 8) != 0 || std::memcmp(h + 12, "IHDR", 4) != 0) return std::nullopt;
   const auto be32 = [&](int o) {
     return (std::uint32_t(h[o]) << 24) | (std::uint32_t(h[o + 1]) << 16) | (std::uint32_t(h[o + 2]) << 8) | h[o + 3];
   };
@@ -45,19 +50,41 @@ std::optional<std::pair<int, int>> png_size(const fs::path& path) {
   return std::pair<int, int>{int(w), int(hh)};
 }
 
-ImageU16 read_png16(const fs::path& path) {
-  if (!path_exists(path)) throw_input(path.string(), "", "file is missing");
-  const auto size = png_size(path);
+// The PNG's bytes (bounded: core/input_file.h), its header checked against the image limits
+// before anything is decoded, then decoded from memory.
+cv::Mat decode_png(const fs::path& path) {
+  const std::string bytes = read_input_file(path, FileKind::png);
+  const auto size = png_header_size(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size());
   if (!size) throw_input(path.string(), "", "not a PNG file");
   if (const std::string p = limits::image_size_problem(size->first, size->second); !p.empty())
     throw_input(path.string(), "", p);
   cv::Mat m;
   try {
-    m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    m = cv::imdecode(cv::Mat(1, int(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data())), cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception& e) {
     throw_input(path.string(), "", "not a readable image: " + e.msg);
   }
   if (m.empty()) throw_input(path.string(), "", "not a readable image");
+  return m;
+}
+}  // namespace
+
+std::optional<std::pair<int, int>> png_size(const fs::path& path) {
+  // Only a regular file within the limit is peeked at: a FIFO's bytes would be consumed, and a
+  // device or directory is refused by the reader that follows.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode) || !input_file_problem(path, FileKind::png).empty())
+    return std::nullopt;
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) return std::nullopt;
+  unsigned char h[24];
+  const ssize_t n = ::read(fd, h, sizeof h);
+  ::close(fd);
+  return n == ssize_t(sizeof h) ? png_header_size(h, sizeof h) : std::nullopt;
+}
+
+ImageU16 read_png16(const fs::path& path) {
+  const cv::Mat m = decode_png(path);
   if (m.type() != CV_16UC1) throw_input(path.string(), "", "expected a 16-bit single-channel PNG");
   ImageU16 img(m.cols, m.rows);
   for (int y = 0; y < m.rows; ++y)
@@ -65,11 +92,21 @@ ImageU16 read_png16(const fs::path& path) {
   return img;
 }
 
+ImageU16 read_png_dn(const fs::path& path, int* bits) {
+  const cv::Mat m = decode_png(path);
+  if (m.type() != CV_8UC1 && m.type() != CV_16UC1)
+    throw_input(path.string(), "", "expected an 8- or 16-bit single-channel PNG");
+  const bool eight = m.type() == CV_8UC1;
+  if (bits) *bits = eight ? 8 : 16;
+  ImageU16 img(m.cols, m.rows);
+  for (int y = 0; y < m.rows; ++y)
+    for (int x = 0; x < m.cols; ++x) img(x, y) = eight ? m.at<unsigned char>(y, x) : m.at<unsigned short>(y, x);
+  return img;
+}
+
 ImageU8 read_png8(const fs::path& path) {
-  if (!path_exists(path)) throw_input(path.string(), "", "file is missing");
-  cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
-  if (m.empty() || m.type() != CV_8UC1)
-    throw_input(path.string(), "", "expected an 8-bit single-channel PNG");
+  const cv::Mat m = decode_png(path);
+  if (m.type() != CV_8UC1) throw_input(path.string(), "", "expected an 8-bit single-channel PNG");
   ImageU8 img(m.cols, m.rows);
   for (int y = 0; y < m.rows; ++y) std::memcpy(img.row(y), m.ptr<unsigned char>(y), m.cols);
   return img;
@@ -96,20 +133,85 @@ void write_exr(const fs::path& path, const std::vector<const ImageF*>& planes,
   }
 }
 
+namespace {
+// An EXR held in memory, for OpenEXR (so that the file is read by the bounded reader).
+class MemoryStream : public Imf::IStream {
+ public:
+  MemoryStream(const std::string& bytes, const std::string& name) : Imf::IStream(name.c_str()), b_(bytes) {}
+  bool read(char c[], int n) override {
+    if (n < 0 || std::uint64_t(n) > b_.size() - pos_) throw Iex::InputExc("unexpected end of file");
+    std::memcpy(c, b_.data() + pos_, std::size_t(n));
+    pos_ += std::uint64_t(n);
+    return pos_ < b_.size();
+  }
+  std::uint64_t tellg() override { return pos_; }
+  void seekg(std::uint64_t pos) override {
+    if (pos > b_.size()) throw Iex::InputExc("seek beyond the end of file");
+    pos_ = pos;
+  }
+
+ private:
+  const std::string& b_;
+  std::uint64_t pos_ = 0;
+};
+
+// The first header's dataWindow (xMin, yMin, xMax, yMax), read from the attribute list before
+// OpenEXR sizes anything by it; nullopt where it is not found.
+std::optional<std::array<std::int32_t, 4>> exr_data_window(const std::string& b) {
+  if (b.size() < 8 || std::memcmp(b.data(), "\x76\x2f\x31\x01", 4) != 0) return std::nullopt;
+  std::size_t at = 8;
+  const auto cstr = [&](std::string& out) {
+    const std::size_t end = b.find('\0', at);
+    if (end == std::string::npos || end - at > 255) return false;
+    out.assign(b, at, end - at);
+    at = end + 1;
+    return true;
+  };
+  for (std::string name, type; cstr(name) && !name.empty() && cstr(type);) {
+    if (b.size() - at < 4) return std::nullopt;
+    std::int32_t size;
+    std::memcpy(&size, b.data() + at, 4);  // little-endian, as the machine
+    at += 4;
+    if (size < 0 || std::size_t(size) > b.size() - at) return std::nullopt;
+    if (name == "dataWindow" && type == "box2i" && size == 16) {
+      std::array<std::int32_t, 4> w;
+      std::memcpy(w.data(), b.data() + at, 16);
+      return w;
+    }
+    at += std::size_t(size);
+  }
+  return std::nullopt;
+}
+}  // namespace
+
 ImageF read_exr(const fs::path& path, const std::string& channel) {
-  if (!path_exists(path)) throw_input(path.string(), "", "file is missing");
+  const std::string bytes = read_input_file(path, FileKind::exr);
+  // The header's data window against the image limits before OpenEXR or this reader allocates
+  // for it; OpenEXR's own limits as a second guard (tiles, other parts).
+  if (const auto dw = exr_data_window(bytes)) {
+    const double w = double((*dw)[2]) - (*dw)[0] + 1, h = double((*dw)[3]) - (*dw)[1] + 1;
+    if (const std::string p = limits::image_size_problem(w, h); !p.empty()) throw_input(path.string(), "dataWindow", p);
+  }
+  static const bool limited = [] {
+    Imf::Header::setMaxImageSize(limits::kMaxImageSide, limits::kMaxImageSide);
+    Imf::Header::setMaxTileSize(limits::kMaxImageSide, limits::kMaxImageSide);
+    return true;
+  }();
+  (void)limited;
   try {
-    Imf::InputFile file(path.c_str());
+    MemoryStream stream(bytes, path.string());
+    Imf::InputFile file(stream);
     const auto dw = file.header().dataWindow();
-    const int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
+    const std::int64_t w = std::int64_t(dw.max.x) - dw.min.x + 1, h = std::int64_t(dw.max.y) - dw.min.y + 1;
+    limits::check_image_size(path.string(), "dataWindow", w, h);
     std::string ch = channel;
     if (ch.empty()) ch = file.header().channels().begin().name();
     if (!file.header().channels().findChannel(ch))
       throw_input(path.string(), ch, "EXR channel is missing");
-    ImageF img(w, h);
+    ImageF img(static_cast<int>(w), static_cast<int>(h));
     Imf::FrameBuffer fb;
     fb.insert(ch, Imf::Slice(Imf::FLOAT,
-                             (char*)(img.data.data() - dw.min.x - std::size_t(dw.min.y) * w),
+                             (char*)(img.data.data() - dw.min.x - std::ptrdiff_t(dw.min.y) * w),
                              sizeof(float), sizeof(float) * w));
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
@@ -143,14 +245,23 @@ void write_ply_organized(const fs::path& path, int width, int height,
 }
 
 std::vector<PlyVertex> read_ply_organized(const fs::path& path, int* width, int* height) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw_input(path.string(), "", "cannot open the point cloud");
-  std::string line;
-  long count = -1;
+  const std::string bytes = read_input_file(path, FileKind::ply);
+  std::size_t at = 0;
+  long long count = -1;
   int w = 0, h = 0;
   std::vector<std::string> props;
-  bool binary = false;
-  while (std::getline(in, line) && line != "end_header") {
+  bool binary = false, ended = false;
+  // The header: lines up to end_header, within the first MiB.
+  while (at < bytes.size() && at < (1u << 20)) {
+    const std::size_t nl = bytes.find('\n', at);
+    if (nl == std::string::npos) break;
+    std::string line = bytes.substr(at, nl - at);
+    at = nl + 1;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line == "end_header") {
+      ended = true;
+      break;
+    }
     std::istringstream ls(line);
     std::string key;
     ls >> key;
@@ -159,6 +270,7 @@ std::vector<PlyVertex> read_ply_organized(const fs::path& path, int* width, int*
       std::string what;
       ls >> what >> count;
       if (what != "vertex") throw_input(path.string(), "element", "expected a single 'vertex' element");
+      if (!ls) count = -1;
     } else if (key == "property") {
       std::string type, name;
       ls >> type >> name;
@@ -169,17 +281,29 @@ std::vector<PlyVertex> read_ply_organized(const fs::path& path, int* width, int*
     }
   }
   const std::vector<std::string> expected{"float x", "float y", "float z", "float score", "uchar valid"};
-  if (!binary || props != expected || count < 0)
+  if (!ended || !binary || props != expected || count < 0)
     throw_input(path.string(), "header", "not an sltwin organised cloud (binary little-endian x y z score valid)");
-  std::vector<PlyVertex> v(count);
-  for (auto& p : v) {
-    in.read(reinterpret_cast<char*>(&p.x), 4);
-    in.read(reinterpret_cast<char*>(&p.y), 4);
-    in.read(reinterpret_cast<char*>(&p.z), 4);
-    in.read(reinterpret_cast<char*>(&p.score), 4);
-    in.read(reinterpret_cast<char*>(&p.valid), 1);
+  // The count against the limit and against the bytes the file holds, before allocating.
+  constexpr std::size_t kVertexBytes = 17;
+  if (count > limits::kMaxPlyVertices)
+    throw_input(path.string(), "element vertex",
+                std::to_string(count) + " vertices is beyond the limit of " + std::to_string(limits::kMaxPlyVertices) +
+                    " (one per pixel of the largest image, docs/limits.md)");
+  if (std::size_t(count) * kVertexBytes > bytes.size() - at)
+    throw_input(path.string(), "vertex",
+                "file ends before its " + std::to_string(count) + " vertices (" +
+                    std::to_string(std::size_t(count) * kVertexBytes) + " bytes of data, " +
+                    std::to_string(bytes.size() - at) + " in the file)");
+  std::vector<PlyVertex> v(static_cast<std::size_t>(count));
+  const char* p = bytes.data() + at;
+  for (auto& q : v) {
+    std::memcpy(&q.x, p, 4);
+    std::memcpy(&q.y, p + 4, 4);
+    std::memcpy(&q.z, p + 8, 4);
+    std::memcpy(&q.score, p + 12, 4);
+    std::memcpy(&q.valid, p + 16, 1);
+    p += kVertexBytes;
   }
-  if (!in) throw_input(path.string(), "vertex", "file ends before its " + std::to_string(count) + " vertices");
   if (width) *width = w;
   if (height) *height = h;
   return v;
@@ -209,10 +333,9 @@ void write_preview_png(const fs::path& path, const ImageU16& img, int max_value)
 }
 
 nlohmann::json read_json(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) throw_input(path.string(), "", "file is missing or unreadable");
+  const std::string text = read_input_file(path, FileKind::json);
   try {
-    return nlohmann::json::parse(in);
+    return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {  // a syntax error, or a number out of range
     throw_input(path.string(), "", std::string("malformed JSON: ") + e.what());
   }

@@ -78,6 +78,22 @@ T field(const nlohmann::json& j, const char* key, const std::string& file, const
     }
   }
 }
+// Within a format version the keys are fixed: one that is not known is a misspelling or a field
+// this reader would drop, so it is refused (`extra` holds the producer's free-form notes).
+void check_keys(const nlohmann::json& j, std::initializer_list<const char*> known, const std::string& file,
+                const std::string& path) {
+  if (!j.is_object()) throw_input(file, path.empty() ? "<root>" : path, "expected a JSON object");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    bool ok = false;
+    for (const char* k : known) ok = ok || it.key() == k;
+    if (!ok) {
+      std::string names;
+      for (const char* k : known) names += (names.empty() ? "" : ", ") + std::string(k);
+      throw_input(file, path.empty() ? it.key() : path + "." + it.key(),
+                  "unknown key in format_version " + std::to_string(StackMeta::kFormatVersion) + " (known: " + names + ")");
+    }
+  }
+}
 }  // namespace
 
 StackMeta stack_meta_from_json(const nlohmann::json& j, const std::string& file) {
@@ -85,8 +101,18 @@ StackMeta stack_meta_from_json(const nlohmann::json& j, const std::string& file)
   if (field<std::string>(j, "format", file, "") != "sltwin-stack")
     throw_input(file, "format", "expected \"sltwin-stack\"");
   const int version = field<int>(j, "format_version", file, "");
+  if (version > StackMeta::kFormatVersion)
+    throw_input(file, "format_version",
+                "written by a newer sltwin (format_version " + std::to_string(version) + "; this build reads " +
+                    std::to_string(StackMeta::kFormatVersion) + ")");
   if (version != StackMeta::kFormatVersion)
-    throw_input(file, "format_version", "unsupported version " + std::to_string(version));
+    throw_input(file, "format_version",
+                "unsupported version " + std::to_string(version) + " (this build reads " +
+                    std::to_string(StackMeta::kFormatVersion) + ")");
+  check_keys(j,
+             {"format", "format_version", "source", "written_by", "seed", "image_size", "bit_depth", "frame_count",
+              "exposure_s", "frame_period_s", "wavelength_m", "cameras", "frames", "extra"},
+             file, "");
   m.source = field<std::string>(j, "source", file, "");
   if (j.contains("written_by")) m.written_by = field<std::string>(j, "written_by", file, "");
   m.seed = field<std::uint64_t>(j, "seed", file, "");
@@ -111,11 +137,13 @@ StackMeta stack_meta_from_json(const nlohmann::json& j, const std::string& file)
   if (count < 3) throw_input(file, "frame_count", "at least 3 frames are needed");
   for (int i = 0; i < count; ++i) {
     const std::string p = "frames[" + std::to_string(i) + "]";
+    check_keys(frames[i], {"index", "timestamp_s", "exposure_s", "projector"}, file, p);
     FrameInfo f;
     f.index = field<int>(frames[i], "index", file, p);
     f.timestamp_s = field<double>(frames[i], "timestamp_s", file, p);
     f.exposure_s = field<double>(frames[i], "exposure_s", file, p);
     const auto pj = field<nlohmann::json>(frames[i], "projector", file, p);
+    check_keys(pj, {"tilt_rad", "piston_m", "frequency_cycles_per_rad", "phase_rad"}, file, p + ".projector");
     f.projector.tilt_rad = field<double>(pj, "tilt_rad", file, p + ".projector");
     f.projector.piston_m = field<double>(pj, "piston_m", file, p + ".projector");
     f.projector.frequency_cycles_per_rad =
@@ -130,6 +158,7 @@ StackMeta stack_meta_from_json(const nlohmann::json& j, const std::string& file)
       throw_input(file, "cameras", "expected a list of 2 cameras");
     for (int c = 0; c < 2; ++c) {
       const std::string p = "cameras[" + std::to_string(c) + "]";
+      check_keys(cams[c], {"name", "model", "serial"}, file, p);
       m.camera_names[c] = field<std::string>(cams[c], "name", file, p);
       m.camera_models[c] = field<std::string>(cams[c], "model", file, p);
       m.camera_serials[c] = field<std::string>(cams[c], "serial", file, p);

@@ -89,12 +89,22 @@ Trajectory read_trajectory(const YamlReader& s, const Pose& start, bool has_star
     for (const auto& p : s.seq("waypoints")) {
       Waypoint q;
       q.t_s = p.get<double>("t_s");
-      if (!std::isfinite(q.t_s)) p.fail("t_s", "must be finite");
+      // The same bounds as a scene's times and positions and a velocity's (docs/limits.md).
+      if (!(std::abs(q.t_s) <= 1e6)) p.fail("t_s", "must be finite and within +-1e6 s");
       if (!w.empty() && !(q.t_s > w.back().t_s)) p.fail("t_s", "waypoint times must increase strictly");
       Pose pose = Pose::Identity();
       if (p.has("position")) pose.translation() = p.vec3("position");
+      if (!(pose.translation().cwiseAbs().maxCoeff() <= 1e4)) p.fail("position", "must be within 1e4 m of the origin");
       if (p.has("rotation_deg")) pose.linear() = rotation_from_deg(p.vec3("rotation_deg"));
       p.finish();
+      if (!w.empty()) {
+        // Between waypoints the motion is linear and slerped: its speeds obey the velocity limits.
+        const double dt = q.t_s - w.back().t_s;
+        const double v = (pose.translation() - w.back().pose.translation()).norm() / dt;
+        const double wdeg = Eigen::AngleAxisd(w.back().pose.linear().transpose() * pose.linear()).angle() * 180 / M_PI / dt;
+        if (!(v <= 100)) p.fail("position", "moves at " + std::to_string(v) + " m/s from the waypoint before: at most 100 m/s");
+        if (!(wdeg <= 36000)) p.fail("rotation_deg", "turns at " + std::to_string(wdeg) + " deg/s from the waypoint before: at most 36000 deg/s");
+      }
       q.pose = pose;
       w.push_back(q);
     }

@@ -1,7 +1,10 @@
 #include "sltwin/core/yaml.h"
+#include "sltwin/core/input_file.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <type_traits>
 #include <fstream>
 #include <sstream>
@@ -19,21 +22,111 @@ YamlReader::YamlReader(YAML::Node node, std::string file, std::string path)
 }
 
 YamlReader YamlReader::load_file(const std::string& file) {
-  std::ifstream in(file);
-  if (!in) throw_input(file, "", "cannot open file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return load_string(ss.str(), file);
+  // Bounded: no directory, device or oversized file; a FIFO with a timeout (docs/limits.md).
+  return load_string(read_input_file(file, FileKind::yaml), file);
 }
 
-YamlReader YamlReader::load_string(const std::string& text, const std::string& name) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(text);
-  } catch (const YAML::Exception& e) {
-    throw_input(name, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
+namespace {
+int line_of(const YAML::Mark& m) { return m.line >= 0 ? m.line + 1 : -1; }
+
+// The whole tree after parsing: a key given twice in one mapping (yaml-cpp keeps both pairs,
+// and a lookup sees only the first), a merge key (yaml-cpp reads `<<` as a plain key) and an
+// alias inside the node it names (a cycle) are refused. An aliased node shares the mark of its
+// anchor, so each collection is walked once: repeated aliases cost nothing.
+struct TreeCheck {
+  const std::string& file;
+  std::set<int> done;        // marks (character offsets) of collections already walked
+  std::vector<int> open;     // marks of the collections being walked (the path from the root)
+  void walk(const YAML::Node& n, const std::string& path) {
+    if (!n.IsMap() && !n.IsSequence()) return;
+    const int at = n.Mark().pos;
+    if (std::find(open.begin(), open.end(), at) != open.end())
+      throw_input(file, path.empty() ? "<root>" : path, "an alias refers to a node that contains it (a cycle)",
+                  line_of(n.Mark()));
+    if (at >= 0 && !done.insert(at).second) return;
+    constexpr std::size_t kMaxDepth = 1000;
+    if (open.size() >= kMaxDepth)
+      throw_input(file, path, "is nested more than " + std::to_string(kMaxDepth) + " levels deep", line_of(n.Mark()));
+    open.push_back(at);
+    if (n.IsSequence()) {
+      std::size_t i = 0;
+      for (const YAML::Node& e : n) walk(e, path + "[" + std::to_string(i++) + "]");
+    } else {
+      std::map<std::string, int> seen;  // key -> line of its first occurrence
+      for (const auto& kv : n) {
+        if (!kv.first.IsScalar()) {
+          walk(kv.first, path.empty() ? "?" : path + ".?");
+          walk(kv.second, path.empty() ? "?" : path + ".?");
+          continue;
+        }
+        const std::string& k = kv.first.Scalar();
+        const std::string field = path.empty() ? k : path + "." + k;
+        const int line = line_of(kv.first.Mark());
+        if (k == "<<" && kv.first.Tag() == "?")  // plain: a merge key; quoted, a name
+          throw_input(file, field, "YAML merge keys (<<) are not supported: write the keys out", line);
+        const auto [it, fresh] = seen.emplace(k, line);
+        if (!fresh)
+          throw_input(file, field,
+                      "given twice: lines " + std::to_string(it->second) + " and " + std::to_string(line) +
+                          " (a key may not appear more than once in a mapping)",
+                      line);
+        walk(kv.second, field);
+      }
+    }
+    open.pop_back();
   }
+};
+}  // namespace
+
+YamlReader YamlReader::load_string(const std::string& text, const std::string& name) {
+  std::vector<YAML::Node> docs;
+  try {
+    docs = YAML::LoadAll(text);
+  } catch (const YAML::Exception& e) {
+    // YAML::Load stops at the end of the first document's root node: if that much parses, the
+    // error lies in what follows it, which Load alone would have dropped unread.
+    YAML::Node first;
+    try {
+      first = YAML::Load(text);
+    } catch (const YAML::Exception&) {
+      throw_input(name, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
+    }
+    if (first && !first.IsNull()) YamlReader(first, name, "");  // a root that is not a mapping says so
+    throw_input(name, "", "malformed YAML after the end of the document: " + e.msg,
+                e.mark.line >= 0 ? e.mark.line + 1 : -1);
+  }
+  // One file is one document: YAML::Load would read the first and drop the rest unseen.
+  if (docs.size() > 1) {
+    // The line of the marker that starts the second document (an empty one has no mark).
+    int line = -1;
+    {
+      std::size_t pos = 0;
+      int n = 1, markers = 0;
+      bool content = false;
+      while (pos <= text.size()) {
+        const std::size_t end = std::min(text.find('\n', pos), text.size());
+        const std::string l = text.substr(pos, end - pos);
+        if (l.rfind("---", 0) == 0 && (l.size() == 3 || l[3] == ' ' || l[3] == '\t' || l[3] == '\r')) {
+          if (content || ++markers > 1) {
+            line = n;
+            break;
+          }
+        } else if (!l.empty() && l[0] != '#' && l[0] != '%' && l.find_first_not_of(" \t\r") != std::string::npos) {
+          content = true;
+        }
+        pos = end + 1;
+        ++n;
+      }
+    }
+    if (line < 0) line = line_of(docs[1].Mark());
+    throw_input(name, "", "holds more than one YAML document (a second one starts at the --- marker" +
+                              std::string(line > 0 ? " on line " + std::to_string(line) : "") +
+                              "): one file is one document",
+                line);
+  }
+  const YAML::Node root = docs.empty() ? YAML::Node() : docs[0];
   if (!root || root.IsNull()) throw_input(name, "", "file is empty");
+  TreeCheck{name, {}, {}}.walk(root, "");
   return YamlReader(root, name, "");
 }
 

@@ -24,22 +24,8 @@ std::vector<std::string> png_names(const fs::path& dir) {
   return names;
 }
 
-// An 8- or 16-bit single-channel PNG as 16-bit DN, with its bit depth.
-ImageU16 read_dn(const fs::path& p, int& bits) {
-  const cv::Mat m = cv::imread(p.string(), cv::IMREAD_UNCHANGED);
-  if (m.empty()) throw InputError(p.string(), "", "not a readable image");
-  if (m.type() == CV_8UC1) {
-    bits = 8;
-  } else if (m.type() == CV_16UC1) {
-    bits = 16;
-  } else {
-    throw InputError(p.string(), "", "expected an 8- or 16-bit single-channel PNG");
-  }
-  ImageU16 img(m.cols, m.rows);
-  for (int y = 0; y < m.rows; ++y)
-    for (int x = 0; x < m.cols; ++x) img(x, y) = bits == 8 ? m.at<unsigned char>(y, x) : m.at<unsigned short>(y, x);
-  return img;
-}
+// An 8- or 16-bit single-channel PNG as 16-bit DN, with its bit depth (the bounded reader).
+ImageU16 read_dn(const fs::path& p, int& bits) { return read_png_dn(p, &bits); }
 
 }  // namespace
 
@@ -112,7 +98,7 @@ std::optional<Stack> ReplaySource::next() {
 }
 
 void write_stack_dir(const fs::path& dir, const Stack& s, const calib::StereoCalibration* calib) {
-  OutputDir out(dir);
+  OutputDir out(dir, output_kinds::capture());
   StackMeta meta = s.meta;
   meta.written_by = "capture";
   write_stack_frames(out.tmp(), meta, s.left, s.right);

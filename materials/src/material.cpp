@@ -1,4 +1,5 @@
 #include "sltwin/materials/material.h"
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
 
 #include <filesystem>
@@ -132,7 +133,10 @@ Material find_material(const std::string& name, const std::vector<std::string>& 
                        const std::string& file, const std::string& field, int line) {
   for (const auto& d : dirs) {
     const std::filesystem::path p = std::filesystem::path(d) / (name + ".yaml");
-    if (path_exists(p)) return load_material(p.string());
+    if (!path_exists(p)) continue;
+    if (const std::string problem = input_file_problem(p, FileKind::yaml); !problem.empty())
+      throw_input(file, field, "material '" + name + "': '" + p.string() + "' " + problem, line);
+    return load_material(p.string());
   }
   std::string where;
   for (const auto& d : dirs) where += (where.empty() ? "" : ", ") + d;

@@ -5,14 +5,26 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <optional>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/mesh/mesh.h"
 
 namespace sltwin::mesh {
 
 namespace {
+
+// The triangles and vertices a primitive adds, against the mesh limits, before they are read.
+void check_mesh_size(const TriangleMesh& out, std::size_t vertices, std::size_t triangles, const std::string& file) {
+  if (out.positions.size() + vertices > std::size_t(limits::kMaxMeshVertices) ||
+      out.triangles.size() + triangles > std::size_t(limits::kMaxMeshTriangles))
+    throw_input(file, "meshes",
+                "the mesh grows beyond the limit of " + std::to_string(limits::kMaxMeshTriangles) + " triangles and " +
+                    std::to_string(limits::kMaxMeshVertices) + " vertices (docs/limits.md; nodes that repeat a mesh count each time)");
+}
 
 // Reads accessor element i as up to 3 floats or one index.
 struct AccessorView {
@@ -70,6 +82,7 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
     throw_input(file, "POSITION", "expected float VEC3 positions");
   const Eigen::Matrix3d L = M.topLeftCorner<3, 3>();
   const Eigen::Matrix3d Ln = L.inverse().transpose();
+  check_mesh_size(out, pv.acc->count, 0, file);
   const int base = int(out.positions.size());
   for (std::size_t i = 0; i < pv.acc->count; ++i) {
     float p[3];
@@ -98,6 +111,7 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
   if (prim.indices >= 0) {
     const AccessorView iv = view(m, prim.indices, file, "indices");
     if (iv.acc->type != TINYGLTF_TYPE_SCALAR) throw_input(file, "indices", "indices must be SCALAR");
+    check_mesh_size(out, 0, iv.acc->count / 3, file);
     for (std::size_t i = 0; i < iv.acc->count; ++i) {
       const unsigned char* p = iv.base + i * iv.stride;
       switch (iv.acc->componentType) {
@@ -118,6 +132,7 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
       }
     }
   } else {
+    check_mesh_size(out, 0, pv.acc->count / 3, file);
     for (std::size_t i = 0; i < pv.acc->count; ++i) idx.push_back(int(i));
   }
   if (idx.size() % 3) throw_input(file, "indices", "index count is not a multiple of 3");
@@ -140,14 +155,53 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
 
 }  // namespace
 
+namespace {
+// tinygltf reads external buffers (and images) through these: each one bounded as the main file
+// is (core/input_file.h), its refusal kept to be thrown as it is.
+struct BoundedFs {
+  std::optional<InputError> refused;
+};
+
+bool read_bounded(std::vector<unsigned char>* out, std::string* err, const std::string& file, void* user) {
+  try {
+    const std::string bytes = read_input_file(file, FileKind::gltf);
+    out->assign(bytes.begin(), bytes.end());
+    return true;
+  } catch (const InputError& e) {
+    auto* fs = static_cast<BoundedFs*>(user);
+    if (!fs->refused) fs->refused = e;
+    if (err) *err = e.what();
+    return false;
+  }
+}
+
+// Without opening the file: tinygltf's own test opens it, which blocks on a FIFO nobody writes to.
+bool exists_unopened(const std::string& file, void*) { return path_exists(file); }
+
+// Images are not used (a mesh's material comes from the scene): not decoded.
+bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
+  return true;
+}
+
+}  // namespace
+
 TriangleMesh load_gltf(const std::string& path) {
   if (!path_exists(path)) throw_input(path, "", "glTF file is missing");
+  const std::string bytes = read_input_file(path, FileKind::gltf);
   tinygltf::TinyGLTF loader;
+  BoundedFs bounded;
+  loader.SetFsCallbacks({&exists_unopened, &tinygltf::ExpandFilePath, &read_bounded, &tinygltf::WriteWholeFile, &bounded});
+  loader.SetImageLoader(&skip_image, nullptr);
   tinygltf::Model model;
   std::string err, warn;
   const bool binary = std::filesystem::path(path).extension() == ".glb";
-  const bool ok = binary ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
-                         : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+  const std::string base_dir = std::filesystem::path(path).parent_path().string();
+  if (bytes.empty()) throw_input(path, "", "file is empty");
+  const bool ok =
+      binary ? loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
+                                           static_cast<unsigned int>(bytes.size()), base_dir)
+             : loader.LoadASCIIFromString(&model, &err, &warn, bytes.data(), static_cast<unsigned int>(bytes.size()), base_dir);
+  if (!ok && bounded.refused) throw *bounded.refused;
   if (!ok) throw_input(path, "", "cannot load glTF: " + err);
   TriangleMesh out;
   // glTF's nodes form disjoint trees: a node reached twice (a cycle, or a second parent, which

@@ -7,7 +7,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <tuple>
+#include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
@@ -15,6 +18,7 @@
 #include "match_common.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/recon/zncc.h"
 
 namespace sltwin::recon {
@@ -62,36 +66,242 @@ Subpixel parse_subpixel(const std::string& name) {
 }
 
 void ReconOptions::check() const {
-  auto bad = [](const char* f, const char* m) { throw_input("<options>", f, m); };
-  if (!(z_min_m > 0 && z_max_m > z_min_m)) bad("range", "expected 0 < near < far");
-  if (disparity_margin_px < 0) bad("disparity_margin_px", "must be >= 0");
-  if (!(min_modulation_dn >= 0)) bad("min_modulation_dn", "must be >= 0");
+  // Ranges: docs/limits.md, "Parameter ranges".
+  auto bad = [](const char* f, const std::string& m) { throw_input("<options>", f, m); };
+  if (!(z_min_m > 0 && z_max_m > z_min_m && z_max_m <= kMaxRangeM))
+    throw_input(range_file, range_field, "expected 0 < near < far <= 1e6 m");
+  if (disparity_margin_px < 0 || disparity_margin_px > 1000) bad("disparity_margin_px", "must be in [0, 1000] px");
+  if (!(min_modulation_dn >= 0 && min_modulation_dn <= 65535)) bad("min_modulation_dn", "must be in [0, 65535] DN");
   if (!(min_score > -1 && min_score < 1)) bad("min_score", "must be in (-1, 1)");
-  if (lr_max_diff_px < 0) bad("lr_max_diff_px", "must be >= 0");
+  if (lr_max_diff_px < 0 || lr_max_diff_px > 16384) bad("lr_max_diff_px", "must be in [0, 16384] px");
   if (median_taps < 1 || median_taps > 63 || median_taps % 2 == 0) bad("median_taps", "must be odd, 1 to 63");
-  if (!(rectify.alpha >= -1 && rectify.alpha <= 1)) bad("rectify_alpha", "must be -1 or in [0, 1]");
+  // cv::stereoRectify: alpha in [0, 1] scales between the valid pixels and all of them; a
+  // negative alpha selects OpenCV's own default scaling, which -1 stands for.
+  if (!(rectify.alpha == -1 || (rectify.alpha >= 0 && rectify.alpha <= 1)))
+    bad("rectify_alpha", "must be -1 (OpenCV's default scaling) or in [0, 1]");
+  if (!(rectify.size_scale >= 0.25 && rectify.size_scale <= 4)) bad("rectify_size_scale", "must be in [0.25, 4]");
+  if (threads < 0 || threads > kMaxThreads)
+    bad("threads", "must be in [0, " + std::to_string(kMaxThreads) + "] (0: all hardware threads)");
   if (engine != "fast" && engine != "reference") bad("engine", "must be 'fast' or 'reference'");
   if (engine == "fast") parse_isa(isa);
 }
 
-std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const calib::Rectification& r,
-                                     const ReconOptions& opt) {
-  double lo = 1e30, hi = -1e30;
+DisparitySpan disparity_span(const calib::StereoCalibration& c, const calib::Rectification& r, double z_near,
+                             double z_far) {
+  DisparitySpan s;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
   const double W = c.left.width - 1, H = c.left.height - 1;
   for (const Eigen::Vector2d& px : std::initializer_list<Eigen::Vector2d>{Eigen::Vector2d(0, 0), Eigen::Vector2d(W, 0), Eigen::Vector2d(0, H),
                                    Eigen::Vector2d(W, H), Eigen::Vector2d(W / 2, H / 2),
                                    Eigen::Vector2d(0, H / 2), Eigen::Vector2d(W, H / 2)}) {
     const Eigen::Vector3d ray = calib::unproject(c.left, px);
-    for (double z : {opt.z_min_m, opt.z_max_m}) {
+    for (double z : {z_near, z_far}) {
       const Eigen::Vector3d X = r.R1 * (ray * z);  // rectified frame
       const Eigen::Vector3d pl = r.P1 * X.homogeneous();
       const Eigen::Vector3d pr = r.P2 * X.homogeneous();
+      if (!(pl.z() > 0 && pr.z() > 0)) return s;  // behind a rectified camera
       const double d = pl.x() / pl.z() - pr.x() / pr.z();
+      if (!std::isfinite(d)) return s;
       lo = std::min(lo, d);
       hi = std::max(hi, d);
     }
   }
-  return {int(std::floor(lo)) - opt.disparity_margin_px, int(std::ceil(hi)) + opt.disparity_margin_px};
+  s.lo = lo;
+  s.hi = hi;
+  s.ok = true;
+  return s;
+}
+
+namespace {
+std::string fmt_num(double v, const char* f = "%.6g") {
+  char b[48];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+// [floor(lo) - margin, ceil(hi) + margin], in double: nothing is converted to int before it is
+// known to fit.
+std::pair<double, double> margined(const DisparitySpan& s, int margin) {
+  return {std::floor(s.lo) - margin, std::ceil(s.hi) + margin};
+}
+
+bool fits(const calib::StereoCalibration& c, const calib::Rectification& r, const ReconOptions& opt, double z_near,
+          double z_far) {
+  const DisparitySpan s = disparity_span(c, r, z_near, z_far);
+  if (!s.ok) return false;
+  const auto [a, b] = margined(s, opt.disparity_margin_px);
+  return window_problem(r.width, a, b, opt.engine).empty();
+}
+
+[[noreturn]] void fail_calibration(const std::string& file, const char* field, const std::string& m) {
+  throw_input(file, field, m + " (docs/limits.md, \"Parameter ranges\")");
+}
+
+// Rounded up to 3 significant digits (a nearer start than the solution would not fit).
+double round_up3(double z) {
+  const double e = std::pow(10.0, std::floor(std::log10(z)) - 2);
+  return std::ceil(z / e - 1e-9) * e;
+}
+}  // namespace
+
+std::string window_problem(int width, double d_min, double d_max, const std::string& engine) {
+  const double lim = width - 1;
+  std::string p;
+  if (!(d_min >= -lim && d_max <= lim))
+    p = "the " + engine + " engine takes disparities within +-" + fmt_num(lim) + " px (the rectified width " +
+        std::to_string(width) + " px minus 1: a larger disparity matches nothing)";
+  if (engine == "fast") {
+    // zncc_fast.cpp's row layout at the widest lane count (16), so that a window accepted on
+    // one CPU is accepted on every CPU.
+    constexpr double LN = 16;
+    const double r_off = std::floor((std::max(0.0, d_max) + 2 * LN) / LN) * LN;
+    const double w_pad = std::ceil(width / LN) * LN;
+    const double r_len = r_off + w_pad + std::max(0.0, -d_min) + 3 * LN;
+    if (!(r_len <= kFastMaxRowPx))
+      p += std::string(p.empty() ? "the fast engine" : "; its") + " row buffers hold at most " +
+           std::to_string(kFastMaxRowPx) + " px of padded row plus window (here " + fmt_num(r_len) + " px)";
+  }
+  return p;
+}
+
+std::optional<std::pair<double, double>> fitting_range(const calib::StereoCalibration& c,
+                                                       const calib::Rectification& r, const ReconOptions& opt) {
+  const double far = opt.z_max_m;
+  if (!fits(c, r, opt, far, far)) return std::nullopt;
+  if (fits(c, r, opt, opt.z_min_m, far)) return std::pair{opt.z_min_m, far};
+  // The window only narrows as the near end recedes (each ray's disparity is a + b / z):
+  // bisect for the nearest start that fits, in log distance.
+  double bad = opt.z_min_m, good = far;
+  for (int i = 0; i < 200 && good - bad > 1e-12 * good; ++i) {
+    const double mid = std::sqrt(bad * good);
+    (fits(c, r, opt, mid, far) ? good : bad) = mid;
+  }
+  const double near = round_up3(good);
+  if (!(near < far) || !fits(c, r, opt, near, far)) return std::nullopt;
+  return std::pair{near, far};
+}
+
+CheckedWindow check_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file) {
+  opt.check();
+  const auto cal_fail = [&calib_file](const char* field, const std::string& m) { fail_calibration(calib_file, field, m); };
+  const int out_w = int(std::lround(c.left.width * opt.rectify.size_scale));
+  const int out_h = int(std::lround(c.left.height * opt.rectify.size_scale));
+  if (const std::string p = limits::image_size_problem(out_w, out_h); !p.empty())
+    throw_input("<options>", "rectify_size_scale", "the rectified image would be " + std::to_string(out_w) + "x" +
+                                                       std::to_string(out_h) + " px: " + p);
+  for (const auto& [cam, K, D] : {std::tuple{&c.left, "K1", "D1"}, std::tuple{&c.right, "K2", "D2"}}) {
+    bool in_d = false;
+    if (const std::string p = calib::lens_model_problem(*cam, &in_d); !p.empty()) cal_fail(in_d ? D : K, p);
+  }
+  const double B = c.T.norm();
+  if (!(B >= calib::kMinBaselineM && B <= calib::kMaxBaselineM))
+    cal_fail("T", "the baseline |T| = " + fmt_num(B) + " m is outside [0.001, 10] m");
+  // stereoRectify rotates each camera by half of R first, then the baseline onto x. A baseline
+  // far from x (toward z, the cameras looking along it) leaves the epipoles in the image: the
+  // search along rectified rows degenerates.
+  {
+    const Eigen::AngleAxisd aa(c.R);
+    const Eigen::Vector3d t = Eigen::AngleAxisd(-0.5 * aa.angle(), aa.axis()) * c.T;
+    const double deg = std::acos(std::min(1.0, std::abs(t.x()) / t.norm())) * 180 / M_PI;
+    if (!(deg <= 45))
+      cal_fail("T", "the baseline T = [" + fmt_num(c.T.x()) + ", " + fmt_num(c.T.y()) + ", " + fmt_num(c.T.z()) +
+                        "] m points " + fmt_num(deg, "%.1f") +
+                        " deg away from the cameras' x axis: a horizontal stereo rig needs it within 45 deg "
+                        "(along z the rectification degenerates)");
+  }
+  CheckedWindow w;
+  try {
+    w.rect = calib::rectify(c, opt.rectify);
+  } catch (const cv::Exception& e) {
+    cal_fail("R", std::string("cv::stereoRectify refuses this calibration: ") + e.what());
+  }
+  const calib::Rectification& r = w.rect;
+  const bool finite = r.R1.allFinite() && r.R2.allFinite() && r.P1.allFinite() && r.P2.allFinite() && r.Q.allFinite();
+  if (!finite || !(r.P1(0, 0) > 0) || !(r.Q(3, 2) != 0))
+    cal_fail("R", "the rectification of this calibration is degenerate (non-finite or zero focal length or baseline)");
+  // Every raw corner of both images must land in front of its rectified camera.
+  for (int cam = 0; cam < 2; ++cam) {
+    const calib::CameraIntrinsics& k = cam == 0 ? c.left : c.right;
+    const Eigen::Matrix3d& Rr = cam == 0 ? r.R1 : r.R2;
+    for (double u : {0.0, k.width - 1.0})
+      for (double v : {0.0, k.height - 1.0}) {
+        const Eigen::Vector3d q = Rr * calib::unproject(k, Eigen::Vector2d(u, v));
+        if (!(q.allFinite() && q.z() > 0.05 * q.norm()))
+          cal_fail("R", std::string("the ") + (cam == 0 ? "left" : "right") +
+                            " image corner (" + fmt_num(u) + ", " + fmt_num(v) +
+                            ") turns within 3 deg of the rectified image plane or behind it: the cameras' relative "
+                            "rotation is too large for a rectified search");
+      }
+  }
+  const std::string range = fmt_num(opt.z_min_m) + " to " + fmt_num(opt.z_max_m) + " m";
+  const DisparitySpan span = disparity_span(c, r, opt.z_min_m, opt.z_max_m);
+  if (!span.ok) cal_fail("R", "the working range " + range + " leaves the rectified cameras' field (a ray behind them)");
+  const auto [a, b] = margined(span, opt.disparity_margin_px);
+  const std::string problem = window_problem(r.width, a, b, opt.engine);
+  if (problem.empty()) {
+    w.d_min = int(a);
+    w.d_max = int(b);
+    return w;
+  }
+  const std::string needs = "the working range " + range + " needs disparities " + fmt_num(a) + " to " + fmt_num(b) +
+                            " px (" + fmt_num(b - a + 1) + " values, margin included) with this calibration (baseline " +
+                            fmt_num(B) + " m, f " + fmt_num(r.fx(), "%.1f") + " px); " + problem;
+  auto suggest = [&](double n, double f) {
+    return opt.range_field.rfind("--", 0) == 0 ? opt.range_field + " " + fmt_num(n) + " " + fmt_num(f)
+                                                : opt.range_field + ": [" + fmt_num(n) + ", " + fmt_num(f) + "]";
+  };
+  if (const auto fit = fitting_range(c, r, opt))
+    throw_input(opt.range_file, opt.range_field,
+                needs + ". The nearest start that fits is " + fmt_num(fit->first) + " m: try " +
+                    suggest(fit->first, fit->second));
+  // The far end alone does not fit: a range farther out may.
+  for (double far : {10 * opt.z_max_m, 100 * opt.z_max_m, 1e3 * opt.z_max_m, kMaxRangeM}) {
+    if (far > kMaxRangeM) continue;
+    ReconOptions o = opt;
+    o.z_max_m = far;
+    if (const auto fit = fitting_range(c, r, o))
+      throw_input(opt.range_file, opt.range_field,
+                  needs + ". No start fits with the far end " + fmt_num(opt.z_max_m) +
+                      " m; a range beyond it does: try " + suggest(fit->first, fit->second));
+  }
+  if (opt.engine == "fast" && !window_problem(r.width, 0, 0, "fast").empty())
+    throw_input("<options>", "engine",
+                "the rectified rows are " + std::to_string(r.width) + " px: " + window_problem(r.width, 0, 0, "fast") +
+                    "; use --engine reference");
+  fail_calibration(calib_file, "T",
+                   needs + ". No working range up to 1e6 m fits: the baseline or the cameras' offsets are not those "
+                           "of a stereo camera this size");
+}
+
+void check_scene_window(const calib::StereoCalibration& truth, double z_min_m, double z_max_m,
+                        const std::string& scene_file, const std::string& range_field) {
+  ReconOptions opt;
+  opt.z_min_m = z_min_m;
+  opt.z_max_m = z_max_m;
+  opt.range_file = scene_file;
+  opt.range_field = range_field;
+  try {
+    check_window(truth, opt, scene_file);
+  } catch (const InputError& e) {
+    if (e.field() == range_field) throw;
+    // The message without its "file: field 'X': " prefix.
+    std::string m = e.what();
+    if (const auto at = m.find("field '" + e.field() + "': "); at != std::string::npos) m = m.substr(at + e.field().size() + 10);
+    throw_input(scene_file, "rig.camera",
+                "the rig's calibration gives a stereo pair that sltwin reconstruct cannot take (its " + e.field() +
+                    "): " + m);
+  }
+}
+
+std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const calib::Rectification& r,
+                                     const ReconOptions& opt) {
+  const DisparitySpan span = disparity_span(c, r, opt.z_min_m, opt.z_max_m);
+  if (!span.ok) throw_input(opt.calib_file, "R", "the working range leaves the rectified cameras' field");
+  const auto [a, b] = margined(span, opt.disparity_margin_px);
+  const std::string problem = window_problem(r.width, a, b, "reference");
+  if (!problem.empty())
+    throw_input(opt.range_file, opt.range_field, "the disparity window " + fmt_num(a) + " to " + fmt_num(b) + " px: " + problem);
+  return {int(a), int(b)};
 }
 
 RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
@@ -248,11 +458,13 @@ void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, con
 }
 
 ReconPlan make_plan(const calib::StereoCalibration& calib, const ReconOptions& opt) {
-  opt.check();
+  // The window is checked against the engine before anything is allocated for it.
+  CheckedWindow w = check_window(calib, opt, opt.calib_file);
   ReconPlan p;
   p.calib = calib;
-  p.rect = calib::rectify(calib, opt.rectify);
-  std::tie(p.d_min, p.d_max) = disparity_window(calib, p.rect, opt);
+  p.rect = std::move(w.rect);
+  p.d_min = w.d_min;
+  p.d_max = w.d_max;
   const int W = p.rect.width, H = p.rect.height;
   tbb::parallel_invoke([&] { p.lut_left = make_remap_lut(calib.left, p.rect.R1, p.rect.P1, W, H); },
                        [&] { p.lut_right = make_remap_lut(calib.right, p.rect.R2, p.rect.P2, W, H); });
@@ -416,6 +628,7 @@ ImageF median_1d(const ImageF& d, int taps) {
 }
 
 ReconResult reconstruct(const Stack& stack, const calib::StereoCalibration& calib, const ReconOptions& opt) {
+  opt.check();  // threads among them, before an arena is made
   check_stack_size(stack, calib);
   tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
   ReconPlan plan;
@@ -576,7 +789,7 @@ void valid_points(const ReconResult& r, std::vector<Eigen::Vector3d>& points, st
 
 void write_recon(const std::filesystem::path& dir, const ReconResult& r, const calib::StereoCalibration& calib,
                  const ReconOptions& opt, const nlohmann::json& provenance) {
-  OutputDir out(dir);
+  OutputDir out(dir, output_kinds::recon());
   write_recon_files(out.tmp(), r, calib, opt, provenance);
   out.commit();
 }

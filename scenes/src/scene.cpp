@@ -4,8 +4,12 @@
 #include <filesystem>
 #include <sstream>
 #include <stdexcept>
+#include <unordered_map>
+#include <unordered_set>
 
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/core/yaml.h"
 
 namespace sltwin::scenes {
@@ -35,9 +39,14 @@ void RenderSettings::check() const {
 
 namespace {
 
+// Object dimensions and positions (docs/limits.md, "Parameter ranges"): the renderer's float
+// geometry resolves about 1e-7 of a coordinate, 1 mm at 10 km.
+constexpr double kMinSizeM = 1e-5, kMaxSizeM = 1000, kMaxPositionM = 1e4;
+
 double positive(const YamlReader& r, const std::string& key) {
   const double v = r.get<double>(key);
   if (!(v > 0)) r.fail(key, "must be positive");
+  if (!(v >= kMinSizeM && v <= kMaxSizeM)) r.fail(key, "must be in [1e-5, 1000] m (docs/limits.md, \"Parameter ranges\")");
   return v;
 }
 
@@ -63,7 +72,11 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
   } else {
     obj.material = o.get<std::string>("material");
   }
-  if (auto p = o.opt_child("pose")) obj.world_from_object = read_pose(*p);
+  if (auto p = o.opt_child("pose")) {
+    obj.world_from_object = read_pose(*p);
+    if (!(obj.world_from_object.translation().norm() <= kMaxPositionM))
+      p->fail("position", "must lie within 10000 m of the origin (docs/limits.md, \"Parameter ranges\")");
+  }
   obj.motion = Trajectory::fixed(obj.world_from_object);
   if (auto m = o.opt_child("motion")) {
     obj.motion = read_trajectory(*m, obj.world_from_object, o.has("pose"));
@@ -73,11 +86,13 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
   if (obj.type == "plane") {
     const Eigen::Vector2d s = o.vec2("size");
     if (!(s.x() > 0 && s.y() > 0)) o.fail("size", "must be positive");
+    if (!(s.minCoeff() >= kMinSizeM && s.maxCoeff() <= kMaxSizeM)) o.fail("size", "must be in [1e-5, 1000] m");
     obj.mesh = mesh::make_plane(s.x(), s.y());
     d << "plane " << s.x() << " x " << s.y() << " m";
   } else if (obj.type == "box") {
     const Eigen::Vector3d s = o.vec3("size");
     if (!(s.minCoeff() > 0)) o.fail("size", "must be positive");
+    if (!(s.minCoeff() >= kMinSizeM && s.maxCoeff() <= kMaxSizeM)) o.fail("size", "must be in [1e-5, 1000] m");
     obj.mesh = mesh::make_box(s);
     d << "box " << s.x() << " x " << s.y() << " x " << s.z() << " m";
   } else if (obj.type == "sphere") {
@@ -104,6 +119,8 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
     const std::string f = o.get<std::string>("board");
     const std::string path = resolve_relative(scene_file, f).string();
     if (!path_exists(path)) o.fail("board", "board file '" + path + "' does not exist");
+    if (const std::string p = input_file_problem(path, FileKind::yaml); !p.empty())
+      o.fail("board", "board file '" + path + "' " + p);
     auto board = std::make_shared<calib::Board>(calib::load_board(path));
     obj.mesh = make_board_mesh(*board);
     obj.board = std::move(board);
@@ -113,9 +130,11 @@ SceneObject read_object(const YamlReader& o, const std::string& scene_file) {
     const std::string path = resolve_relative(scene_file, f).string();
     if (!path_exists(path))
       o.fail("file", "glTF file '" + path + "' does not exist");
+    if (const std::string p = input_file_problem(path, FileKind::gltf); !p.empty())
+      o.fail("file", "glTF file '" + path + "' " + p);
     double scale = 1.0;
     o.opt("scale", scale);
-    if (!(scale > 0)) o.fail("scale", "must be positive");
+    if (!(scale >= 1e-6 && scale <= 1e6)) o.fail("scale", "must be in [1e-6, 1e6]");
     obj.mesh = mesh::load_gltf(path);
     if (scale != 1.0)
       for (auto& p : obj.mesh.positions) p *= float(scale);
@@ -136,18 +155,26 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
   Scene s;
   s.file = path;
   s.seed = r.get<std::uint64_t>("seed");
-  if (r.opt("capture_start_s", s.capture_start_s) && !std::isfinite(s.capture_start_s))
-    r.fail("capture_start_s", "must be a finite time in seconds");
+  // Within 1e6 s (11.6 days) a double still resolves a time to 1e-10 s, and a trajectory at
+  // the velocity limit stays within 1e8 m (docs/limits.md, "Parameter ranges").
+  if (r.opt("capture_start_s", s.capture_start_s) && !(std::abs(s.capture_start_s) <= 1e6))
+    r.fail("capture_start_s", "must be a time in [-1e6, 1e6] s");
   const YamlReader rig = r.child("rig");
   const std::string cam = rig.get<std::string>("camera");
   const std::string cam_path = resolve_relative(path, cam).string();
   if (!path_exists(cam_path))
     rig.fail("camera", "camera definition '" + cam_path + "' does not exist");
+  if (const std::string p = input_file_problem(cam_path, FileKind::yaml); !p.empty())
+    rig.fail("camera", "camera definition '" + cam_path + "' " + p);
   if (rig.has("camera_overrides"))
     s.rig = calib::load_rig(cam_path, rig.node()["camera_overrides"], r.file(), rig.field("camera_overrides"));
   else
     s.rig = calib::load_rig(cam_path);
-  if (auto p = rig.opt_child("pose")) s.world_from_device = read_pose(*p);
+  if (auto p = rig.opt_child("pose")) {
+    s.world_from_device = read_pose(*p);
+    if (!(s.world_from_device.translation().norm() <= kMaxPositionM))
+      p->fail("position", "must lie within 10000 m of the origin (docs/limits.md, \"Parameter ranges\")");
+  }
   s.device_motion = Trajectory::fixed(s.world_from_device);
   if (auto m = rig.opt_child("motion")) {
     s.device_motion = read_trajectory(*m, s.world_from_device, rig.has("pose"));
@@ -178,7 +205,8 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
   if (auto sec = r.opt_child("projector")) calib::read_projector(*sec, s.rig.projector);
   if (r.has("working_range_m")) {
     const Eigen::Vector2d wr = r.vec2("working_range_m");
-    if (!(wr.x() > 0 && wr.y() > wr.x())) r.fail("working_range_m", "expected [near, far]");
+    if (!(wr.x() >= 1e-3 && wr.y() > wr.x() && wr.y() <= 1e4))
+      r.fail("working_range_m", "expected [near, far] with 0.001 <= near < far <= 10000 m");
     s.rig.z_min_m = wr.x();
     s.rig.z_max_m = wr.y();
   }
@@ -206,16 +234,37 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
   }
   std::vector<std::string> material_dirs{
       (std::filesystem::path(path).parent_path() / "materials").string(), materials::library_dir()};
-  const auto objs = r.seq("objects");
-  if (objs.empty()) r.fail("objects", "a scene needs at least one object");
-  for (const auto& o : objs) {
+  if (!r.has("objects")) r.fail("objects", "required list is missing");
+  const YAML::Node objs = r.node()["objects"];
+  if (!objs.IsSequence()) r.fail("objects", "expected a list");
+  const std::size_t count = objs.size();
+  if (count == 0) r.fail("objects", "a scene needs at least one object");
+  // The count is checked before any object is read (docs/limits.md).
+  if (std::int64_t(count) > limits::kMaxSceneObjects)
+    r.fail("objects", std::to_string(count) + " objects is beyond the limit of " +
+                          std::to_string(limits::kMaxSceneObjects) + " (docs/limits.md)");
+  s.objects.reserve(count);
+  // Names and materials seen so far, so that loading stays linear in the object count.
+  std::unordered_set<std::string> names;
+  names.reserve(count);
+  std::unordered_map<std::string, int> material_by_name, material_by_ref;  // the last of a name; per reference
+  std::int64_t triangles = 0;
+  for (std::size_t i = 0; i < count; ++i) {
+    // One object's reader at a time (not one per object held to the end).
+    const std::string at = r.field("objects") + "[" + std::to_string(i) + "]";
+    const YamlReader o(objs[i], r.file(), at);
     SceneObject obj = read_object(o, path);
-    for (const auto& prev : s.objects)
-      if (prev.name == obj.name) o.fail("name", "duplicate object name '" + obj.name + "'");
+    triangles += std::int64_t(obj.mesh.triangles.size());
+    if (triangles > limits::kMaxSceneTriangles)
+      throw_input(r.file(), at,
+                  "the objects up to this one hold " + std::to_string(triangles) + " triangles, beyond the limit of " +
+                      std::to_string(limits::kMaxSceneTriangles) + " for a scene (docs/limits.md)",
+                  objs[i].Mark().line >= 0 ? objs[i].Mark().line + 1 : -1);
+    if (!names.insert(obj.name).second) o.fail("name", "duplicate object name '" + obj.name + "'");
     obj.id = int(s.objects.size()) + 1;
     int mid = 0;
-    for (std::size_t i = 0; i < s.materials.size(); ++i)
-      if (s.materials[i].name == obj.material) mid = int(i) + 1;
+    if (const auto it = material_by_name.find(obj.material); it != material_by_name.end()) mid = it->second;
+    else if (const auto jt = material_by_ref.find(obj.material); jt != material_by_ref.end()) mid = jt->second;
     if (!mid && obj.board) {
       s.materials.push_back(board_material(*obj.board));
       mid = int(s.materials.size());
@@ -225,6 +274,8 @@ Scene load_scene_from(const YamlReader& r, const std::string& path) {
                                                      o.field("material"), o.line("material")));
       mid = int(s.materials.size());
     }
+    if (mid == int(s.materials.size())) material_by_name[s.materials.back().name] = mid;
+    material_by_ref.emplace(obj.material, mid);
     obj.material_id = mid;
     s.objects.push_back(std::move(obj));
   }

@@ -3,6 +3,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <stdexcept>
 #include <vector>
 
@@ -10,6 +11,10 @@
 #include "sltwin/sim/sensor.h"
 
 namespace sltwin::sim {
+
+namespace {
+constexpr double kMaxSignalE = 1e15;  // electrons per exposure, beyond every full well
+}
 
 void expose_frames(const calib::SensorParams& sensor, const std::vector<ImageF>& rate, double exposure,
                    std::uint64_t seed, int c, const std::vector<int>& frames, std::vector<ImageU16>& out,
@@ -29,7 +34,11 @@ void expose_frames(const calib::SensorParams& sensor, const std::vector<ImageF>&
       const std::uint64_t row = hash_coords({seed, std::uint64_t(c), std::uint64_t(f), std::uint64_t(y)});
       for (int x = 0; x < W; ++x) {
         Rng rng(hash_extend(row, std::uint64_t(x)));
-        out[std::size_t(f)](x, y) = expose_pixel(sensor, rate[std::size_t(f)](x, y), exposure, rng, fpn[std::size_t(y) * W + x]);
+        // The Poisson draw is a 64-bit integer: a mean beyond ~9e18 e- overflowed it to a
+        // negative count (0 DN). Capped at 1e15 e-, far past any full well, it saturates as
+        // it should; a signal below the cap is exposed exactly as before.
+        const double r = std::min(double(rate[std::size_t(f)](x, y)), kMaxSignalE / exposure);
+        out[std::size_t(f)](x, y) = expose_pixel(sensor, r, exposure, rng, fpn[std::size_t(y) * W + x]);
       }
     });
   });

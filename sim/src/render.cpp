@@ -16,8 +16,10 @@
 #include <utility>
 
 #include "sltwin/calib/projector.h"
+#include "sltwin/core/error.h"
 #include "sltwin/core/huge_pages.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/core/progress.h"
 #include "sltwin/core/rng.h"
 #include "sltwin/materials/brdf.h"
@@ -339,6 +341,7 @@ class StackRenderer {
   std::vector<Eigen::Vector3d> ray_dirs_[2];
   // W20 per unit of (1/z - 1/focus) in waves, per camera: A^2 / (8 lambda), A = f / F#.
   double defocus_per_inv_m_[2] = {0, 0};
+  int max_layers_ = limits::kMaxDefocusLayers;  // defocus layers a grid may have (its FFT's size)
 };
 
 // Defocus layers: W20 quantised to 1/32 wave (a phase error of at most pi/32 at the pupil
@@ -351,9 +354,23 @@ struct DefocusLayers {
   static constexpr std::uint32_t kNone = ~0u;
 };
 
-// The layers of the grid cells for which lit(i) holds.
+// More defocus layers than limits::kMaxDefocusLayers (or, times the FFT area, than
+// kMaxDefocusLayerSamples) in one grid; render() reports it as an InputError with the scene.
+struct DefocusLayerOverflow : std::exception {
+  int layers = 0;
+  double w20_lo = 0, w20_hi = 0;  // waves, over all the lit cells of the grid
+  const char* what() const noexcept override { return "too many defocus layers"; }
+};
+
+// The most defocus layers a grid may have with FFTs of fft_samples each.
+int max_defocus_layers(std::int64_t fft_samples) {
+  return int(std::max<std::int64_t>(
+      1, std::min<std::int64_t>(limits::kMaxDefocusLayers, limits::kMaxDefocusLayerSamples / std::max<std::int64_t>(1, fft_samples))));
+}
+
+// The layers of the grid cells for which lit(i) holds; at most max_layers of them.
 template <class Lit>
-DefocusLayers defocus_layers(const std::vector<float>& defocus, std::size_t size, Lit&& lit) {
+DefocusLayers defocus_layers(const std::vector<float>& defocus, std::size_t size, int max_layers, Lit&& lit) {
   DefocusLayers L;
   if (defocus.empty()) {
     L.q = {0};
@@ -361,7 +378,16 @@ DefocusLayers defocus_layers(const std::vector<float>& defocus, std::size_t size
   }
   std::map<int, std::uint32_t> index;
   for (std::size_t i = 0; i < size; ++i)
-    if (lit(i)) index.emplace(int(std::lround(defocus[i] * 32)), 0u);
+    if (lit(i) && index.emplace(int(std::lround(defocus[i] * 32)), 0u).second && int(index.size()) > max_layers) {
+      DefocusLayerOverflow e;  // with the whole span of the lit cells, for the message
+      e.layers = int(index.size());
+      float lo = defocus[i], hi = defocus[i];
+      for (std::size_t j = 0; j < size; ++j)
+        if (lit(j)) lo = std::min(lo, defocus[j]), hi = std::max(hi, defocus[j]);
+      e.w20_lo = lo;
+      e.w20_hi = hi;
+      throw e;
+    }
   for (auto& [q, k] : index) {
     k = std::uint32_t(L.q.size());
     L.q.push_back(q);
@@ -394,10 +420,10 @@ void filter_by_layers(Grid& grid, const DefocusLayers& L, Filter&& filter, Grid&
 
 // One grid with the layers of its own nonzero cells.
 template <class Grid, class Filter>
-void filter_by_defocus_layer(Grid& grid, const std::vector<float>& defocus, Filter&& filter) {
+void filter_by_defocus_layer(Grid& grid, const std::vector<float>& defocus, int max_layers, Filter&& filter) {
   using T = typename Grid::value_type;
   Grid part, sum;
-  filter_by_layers(grid, defocus_layers(defocus, grid.size(), [&](std::size_t i) { return grid[i] != T(0); }),
+  filter_by_layers(grid, defocus_layers(defocus, grid.size(), max_layers, [&](std::size_t i) { return grid[i] != T(0); }),
                    std::forward<Filter>(filter), part, sum);
 }
 
@@ -454,6 +480,12 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
       const double aperture = K_[c].fx * rig.sensor.pitch_um * 1e-6 / rig.f_number;
       defocus_per_inv_m_[c] = aperture * aperture / (8 * lambda_laser_);
     }
+  if (lens_psf_) {
+    const double pitch = rig.sensor.pitch_um * 1e-6 / n_;
+    const double lambda = std::max(lambda_laser_, rig.filter.centre_nm * 1e-9);
+    max_layers_ = max_defocus_layers(psf_fft_size(W_ * n_, pitch, lambda, rig.f_number) *
+                                     psf_fft_size(H_ * n_, pitch, lambda, rig.f_number));
+  }
   speckle_.enabled = scene.render.speckle;
   speckle_.cell_m = scene.render.speckle_cell_um * 1e-6;
   speckle_.height_range_m = scene.render.speckle_height_range_um * 1e-6;
@@ -659,7 +691,8 @@ bool StackRenderer::footprint_field(const PoseSet& ps, int mesh, int prim, const
   // The lattice cells that can hold a scatterer of the footprint.
   const double s = speckle_.cell_m, half = 0.5 * bn;
   const double hu = half * (std::abs(J(0, 0)) + std::abs(J(0, 1))), hv = half * (std::abs(J(1, 0)) + std::abs(J(1, 1)));
-  if (!(area > 0) || !std::isfinite(area) || hu > 32 * s || hv > 32 * s) return false;
+  constexpr double kHalf = 0.5 * limits::kMaxSpeckleFootprintCells;
+  if (!(area > 0) || !std::isfinite(area) || hu > kHalf * s || hv > kHalf * s) return false;
   const Eigen::Matrix2d Ji = J.inverse();
   const double obliquity = wi.dot(nrm) + wo.dot(nrm);
   // The paths of a scatterer at plane offset (du, dv) from the hit, to the projector centre and
@@ -1147,7 +1180,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
     }
   if (sun) {
     if (lens_psf_)
-      filter_by_defocus_layer(sun_grid, out.defocus, [&](std::vector<float>& g, double w20) {
+      filter_by_defocus_layer(sun_grid, out.defocus, max_layers_, [&](std::vector<float>& g, double w20) {
         OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number, w20).apply(g);
       });
     for (int y = 0; y < H; ++y)
@@ -1277,8 +1310,8 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
           }
         }
         const auto pupil = [&](Field& g, double w20) { pupil_->apply(g, w20); };
-        filter_by_defocus_layer(f1, inst[c].defocus, pupil);
-        filter_by_defocus_layer(f2, inst[c].defocus, pupil);
+        filter_by_defocus_layer(f1, inst[c].defocus, max_layers_, pupil);
+        filter_by_defocus_layer(f2, inst[c].defocus, max_layers_, pupil);
         // The phase steps of this frequency differ only by the piston phase e^{i phi}, and the
         // pixel's intensity is linear in it: sum_k |a|^2 + |b|^2 + 2 V Re(a b* e^{i phi}) =
         // P + 2 Re(Q e^{i phi}). P and Q are summed over the supersamples once per frequency.
@@ -1339,7 +1372,7 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
         tbb::parallel_for(0, 2, [&](int c) {
           std::vector<std::uint8_t> lit(inst[c].defocus.empty() ? 0 : gsize, 0);
           if (!lit.empty()) for_each_sample(c, [&](const Sample&, std::size_t g) { lit[g] = 1; });
-          layers[c] = defocus_layers(inst[c].defocus, gsize, [&](std::size_t i) { return lit[i] != 0; });
+          layers[c] = defocus_layers(inst[c].defocus, gsize, max_layers_, [&](std::size_t i) { return lit[i] != 0; });
         });
       });
     // Per-thread grids, reused by the jobs a thread runs (fresh pages cost a fault each).
@@ -1628,7 +1661,113 @@ RenderResult StackRenderer::run() {
 
 }  // namespace
 
+namespace {
+std::string num(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4g", v);
+  return b;
+}
+
+// The lens PSF's FFT area for the supersample grid of the scene with this pitch and f-number
+// (0 beyond limits::kMaxFftSide).
+std::int64_t psf_fft_area(const scenes::Scene& s, double pitch_um, double f_number) {
+  const int n = s.render.supersampling;
+  const double pitch = pitch_um * 1e-6 / n;
+  const double lambda = std::max(laser_wavelength_nm(s.rig), s.rig.filter.centre_nm) * 1e-9;
+  return psf_fft_size(s.rig.left.width * n, pitch, lambda, f_number) *
+         psf_fft_size(s.rig.left.height * n, pitch, lambda, f_number);
+}
+bool fft_fits(std::int64_t area) { return area > 0 && area <= limits::kMaxFftSamples; }
+
+RenderResult render_checked(const scenes::Scene& scene, const RenderOptions& opt);
+
+// The DefocusLayerOverflow of a render of this scene as the InputError the user can act on.
+[[noreturn]] void throw_defocus_overflow(const scenes::Scene& s, const DefocusLayerOverflow& e) {
+  const auto& rig = s.rig;
+  const double aperture_mm = rig.left.fx * rig.sensor.pitch_um * 1e-3 / rig.f_number;
+  const double span = e.w20_hi - e.w20_lo;  // waves; layers are 1/32 wave apart
+  const std::int64_t area = psf_fft_area(s, rig.sensor.pitch_um, rig.f_number);
+  const int limit = max_defocus_layers(area);
+  // W20 scales with 1/F#^2: the f-number that brings the span seen within the limit.
+  const double f_fit = rig.f_number * std::sqrt(span * 32 / std::max(1, limit - 1));
+  throw_input(s.file, "lens.f_number",
+              "the depths seen span more than " + std::to_string(e.layers - 1) + " defocus layers of 1/32 wave (W20 from " +
+                  num(e.w20_lo) + " to " + num(e.w20_hi) + " waves at f/" + num(rig.f_number) + ", aperture " +
+                  num(aperture_mm) + " mm, focus " + num(rig.focus_distance_m) + " m), beyond the limit of " +
+                  std::to_string(limit) + " for an FFT of " + std::to_string(area) + " samples (" +
+                  std::to_string(limits::kMaxDefocusLayers) + " layers and " +
+                  std::to_string(limits::kMaxDefocusLayerSamples) +
+                  " layer samples, docs/limits.md); lens.f_number >= " + num(std::ceil(f_fit * 10) / 10) +
+                  " fits these depths, or lens.focus_distance_m: 0 renders all in focus");
+}
+}  // namespace
+
+void check_render_limits(const scenes::Scene& s) {
+  const auto& rig = s.rig;
+  const int n = s.render.supersampling;
+  const std::int64_t W = rig.left.width, H = rig.left.height;
+  // The supersample grid of each camera.
+  if (W * H * n * n > limits::kMaxSupersamples) {
+    const int fit = int(std::floor(std::sqrt(double(limits::kMaxSupersamples) / double(W * H))));
+    throw_input(s.file, "render.supersampling",
+                "supersampling " + std::to_string(n) + " gives a grid of " + std::to_string(W * n) + " x " +
+                    std::to_string(H * n) + " supersamples per camera, beyond the limit of " +
+                    std::to_string(limits::kMaxSupersamples) + " (docs/limits.md)" +
+                    (fit >= 1 ? "; supersampling " + std::to_string(fit) + " or less fits these " + std::to_string(W) +
+                                    " x " + std::to_string(H) + " px"
+                              : std::string("; the image itself is too large")));
+  }
+  // The stack the render holds in memory (the frames as floats and as 16-bit samples).
+  limits::check_stack_size(s.file, "projector.patterns", W, H, std::int64_t(rig.projector.patterns.size()));
+  // The lens PSF's FFT: the grid padded by 8 x 1.22 lambda F# in supersamples of pitch / n.
+  if (s.render.lens_psf) {
+    const std::int64_t area = psf_fft_area(s, rig.sensor.pitch_um, rig.f_number);
+    if (!fft_fits(area)) {
+      // The smallest pitch and the largest f-number that fit, the other held (bisection on the
+      // fast FFT lengths, which do not grow smoothly).
+      double lo = rig.sensor.pitch_um, hi = 1e6;
+      for (int i = 0; i < 100; ++i) {
+        const double mid = std::sqrt(lo * hi);
+        (fft_fits(psf_fft_area(s, mid, rig.f_number)) ? hi : lo) = mid;
+      }
+      const double pitch_fit = hi;
+      double flo = 1e-9, fhi = rig.f_number;
+      for (int i = 0; i < 100; ++i) {
+        const double mid = std::sqrt(flo * fhi);
+        (fft_fits(psf_fft_area(s, rig.sensor.pitch_um, mid)) ? flo : fhi) = mid;
+      }
+      const double f_fit = flo;
+      const double reach_um = 8 * 1.22 * laser_wavelength_nm(rig) * 1e-3 * rig.f_number;
+      const std::string fits =
+          fft_fits(psf_fft_area(s, pitch_fit, rig.f_number))
+              ? "; with lens.f_number " + num(rig.f_number) + ", sensor.pitch_um >= " + num(pitch_fit * 1.001) + " fits" +
+                    (f_fit >= 1 ? ", or with this pitch lens.f_number <= " + num(f_fit * 0.999) : std::string())
+              : std::string();
+      throw_input(s.file, "sensor.pitch_um",
+                  "the lens PSF reaches " + num(reach_um) + " um (8 x 1.22 lambda F# at f/" + num(rig.f_number) + "), " +
+                      num(reach_um / (rig.sensor.pitch_um / n)) + " supersamples of " + num(rig.sensor.pitch_um / n) +
+                      " um (sensor.pitch_um " + num(rig.sensor.pitch_um) + " / render.supersampling " + std::to_string(n) +
+                      "): its FFT over the " + std::to_string(W * n) + " x " + std::to_string(H * n) +
+                      " grid is beyond the limit of " + std::to_string(limits::kMaxFftSide) + " a side and " +
+                      std::to_string(limits::kMaxFftSamples) + " samples (docs/limits.md)" + fits);
+    }
+  }
+}
+
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
+  // The command line's bound (docs/limits.md), for every caller: more TBB workers than this
+  // crashed inside tbbmalloc.
+  if (opt.threads < 0 || opt.threads > 256) throw_input("<options>", "threads", "must be in [0, 256] (0: all hardware threads)");
+  check_render_limits(scene);
+  try {
+    return render_checked(scene, opt);
+  } catch (const DefocusLayerOverflow& e) {
+    throw_defocus_overflow(scene, e);
+  }
+}
+
+namespace {
+RenderResult render_checked(const scenes::Scene& scene, const RenderOptions& opt) {
   if (scene.capture_start_s == 0) {
     StackRenderer r(scene, opt);
     return r.run();
@@ -1651,9 +1790,10 @@ RenderResult render(const scenes::Scene& scene, const RenderOptions& opt) {
   res.meta.extra["capture_start_s"] = scene.capture_start_s;
   return res;
 }
+}  // namespace
 
 void write_stack(const std::filesystem::path& dir, const scenes::Scene& scene, const RenderResult& r) {
-  OutputDir out(dir);
+  OutputDir out(dir, output_kinds::stack());
   StackMeta meta = r.meta;
   meta.written_by = "render";
   write_stack_frames(out.tmp(), meta, r.left, r.right);

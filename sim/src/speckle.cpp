@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 #include <stdexcept>
 
+#include "sltwin/core/limits.h"
 #include "sltwin/core/rng.h"
 
 namespace sltwin::sim {
@@ -132,9 +133,10 @@ Plan c2c_plan(int n, int sign) {
 }
 
 int padded_size(int n, double pitch_m, double wavelength_m, double f_number) {
-  // Pad by the PSF's reach (eight first-zero radii) so the circular convolution does not wrap.
-  const int pad = int(std::ceil(8 * 1.22 * wavelength_m * f_number / pitch_m));
-  return cv::getOptimalDFTSize(n + pad);
+  const std::int64_t s = psf_fft_size(n, pitch_m, wavelength_m, f_number);
+  // The renderer checks the size when a render starts (check_render_limits).
+  if (s == 0) throw std::length_error("speckle: the PSF's FFT is beyond limits::kMaxFftSide");
+  return int(s);
 }
 
 // Both filters run the 2-D FFT row by row and column by column, pruned to what they pass: the
@@ -158,6 +160,13 @@ void from_band(const T* band, std::size_t ldb, int n, const std::vector<int>& co
 }
 
 }  // namespace
+
+std::int64_t psf_fft_size(int n, double pitch_m, double wavelength_m, double f_number) {
+  // Pad by the PSF's reach (eight first-zero radii) so the circular convolution does not wrap.
+  const double pad = std::ceil(8 * 1.22 * wavelength_m * f_number / pitch_m);
+  if (!(n >= 1 && pad >= 0 && double(n) + pad <= double(limits::kMaxFftSide))) return 0;
+  return cv::getOptimalDFTSize(n + int(pad));
+}
 
 struct PupilFilter::Plans {
   Plan row_fwd, row_inv, col_fwd, col_inv;

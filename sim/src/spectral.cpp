@@ -4,10 +4,11 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
-#include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 
 namespace sltwin::sim {
 
@@ -172,8 +173,7 @@ std::string default_solar_spectrum_path() {
 }
 
 SolarSpectrum load_solar_spectrum(SolarSpectrumKind kind, const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw_input(path, "", "cannot open file");
+  std::istringstream in(read_input_file(path, FileKind::csv));
   const std::string col = column_name(kind);
   std::vector<std::string> header;
   int wl_col = -1, e_col = -1;

@@ -151,6 +151,11 @@ TEST_CASE("bad-input corpus: exit 2, the file and field named, nothing changed")
         j.merge_patch(yaml_to_json(kv.second));
         std::ofstream(f, std::ios::trunc) << j.dump(2);
       }
+    if (c["copy"])  // DEST: SOURCE, a file copied in ({data} substituted)
+      for (const auto& kv : c["copy"]) {
+        fs::create_directories((dir / kv.first.as<std::string>()).parent_path());
+        fs::copy_file(subst(kv.second.as<std::string>()), dir / kv.first.as<std::string>());
+      }
     if (c["symlink"])  // LINK: TARGET (the target as written, {dir} substituted)
       for (const auto& kv : c["symlink"]) {
         fs::create_directories((dir / kv.first.as<std::string>()).parent_path());

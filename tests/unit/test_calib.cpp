@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <random>
+#include <yaml-cpp/yaml.h>
 
 #include "sltwin/calib/camera.h"
 #include "sltwin/calib/compare.h"
@@ -240,4 +241,90 @@ TEST_CASE("undistortion from a neighbour's solution equals the cold start") {
     }
   INFO("largest difference " << worst);
   CHECK(worst < 1e-13);
+}
+
+TEST_CASE("lens model range: the prototype passes, folding, extreme and lopsided models do not") {
+  const RigDefinition rig = load_rig(kProto);
+  CHECK(lens_model_problem(rig.left).empty());
+  CHECK(lens_model_problem(rig.right).empty());
+  auto problem = [&](auto change) {
+    CameraIntrinsics c = rig.left;
+    change(c);
+    bool in_d = false;
+    const std::string p = lens_model_problem(c, &in_d);
+    return std::pair{p, in_d};
+  };
+  // k1 = -5: r (1 - 5 r^2) peaks at 0.172 (r = 0.258), short of the corner's 0.186: the model
+  // folds back inside the image, and two radii would share one pixel.
+  CHECK_THAT(problem([](CameraIntrinsics& c) { c.dist = {-5, 0, 0, 0, 0}; }).first, Catch::Contains("monotonic"));
+  CHECK_THAT(problem([](CameraIntrinsics& c) { c.dist = {1e300, 0, 0, 0, 0}; }).first, Catch::Contains("factor of 4"));
+  CHECK_THAT(problem([](CameraIntrinsics& c) { c.dist = {-1e300, 0, 0, 0, 0}; }).first, Catch::Contains("monotonic"));
+  CHECK_THAT(problem([](CameraIntrinsics& c) { c.dist = {0, 0, 0.5, 0, 0}; }).first, Catch::Contains("tangential"));
+  CHECK(problem([](CameraIntrinsics& c) { c.dist = {0, 0, 0.5, 0, 0}; }).second);
+  CHECK(!problem([](CameraIntrinsics& c) { c.fy = 10; }).second);
+  CHECK_THAT(problem([](CameraIntrinsics& c) { c.cx = 1e6; }).first, Catch::Contains("principal point"));
+  // A strong but monotonic barrel lens, as a 90 deg camera has, stays valid: k1 -0.3, k2 0.1
+  // over a corner at r = 1.4.
+  CHECK(problem([](CameraIntrinsics& c) {
+          c.fx = c.fy = c.width / 2.0;
+          c.dist = {-0.3, 0.1, 0, 0, 0};
+        }).first.empty());
+}
+
+TEST_CASE("calibration values out of range name the field") {
+  const RigDefinition rig = load_rig(kProto);
+  const fs::path p = fs::path(SLTWIN_TEST_TMP) / "calib_range.yaml";
+  fs::create_directories(p.parent_path());
+  auto field_of = [&](const StereoCalibration& c) {
+    write_calibration(p, c);
+    try {
+      read_calibration(p);
+    } catch (const InputError& e) {
+      return e.field();
+    }
+    return std::string("accepted");
+  };
+  const StereoCalibration good = calibration_from_rig(rig);
+  CHECK(field_of(good) == "accepted");
+  for (double b : {1e-12, 1e-4, 11.0, 1e6}) {
+    StereoCalibration c = good;
+    c.T = c.T.normalized() * b;
+    INFO("baseline " << b);
+    CHECK(field_of(c) == "T");
+  }
+  for (double b : {1e-3, 10.0}) {
+    StereoCalibration c = good;
+    c.T = c.T.normalized() * b;
+    CHECK(field_of(c) == "accepted");
+  }
+  StereoCalibration c = good;
+  c.left.dist[0] = 1e300;
+  CHECK(field_of(c) == "D1");
+  c = good;
+  c.right.dist = {-5, 0, 0, 0, 0};
+  CHECK(field_of(c) == "D2");
+  c = good;
+  c.right.fy = 0.2 * c.right.fx;
+  CHECK(field_of(c) == "K2");
+}
+
+TEST_CASE("camera definition values out of range name the key") {
+  auto field_of = [](const std::string& over) {
+    try {
+      load_rig(kProto, YAML::Load(over), "scene.yaml", "rig.camera_overrides");
+    } catch (const InputError& e) {
+      return e.field();
+    }
+    return std::string("accepted");
+  };
+  CHECK(field_of("{geometry: {baseline_m: 0.15}}") == "accepted");
+  CHECK(field_of("{geometry: {baseline_m: 100}}") == "rig.camera_overrides.geometry.baseline_m");
+  CHECK(field_of("{geometry: {baseline_m: 1e-6}}") == "rig.camera_overrides.geometry.baseline_m");
+  CHECK(field_of("{lens: {f_number: 1e6}}") == "rig.camera_overrides.lens.f_number");
+  CHECK(field_of("{sensor: {pitch_um: 1e6}}") == "rig.camera_overrides.sensor.pitch_um");
+  CHECK(field_of("{sensor: {fixed_exposure_s: 1e9}}") == "rig.camera_overrides.sensor.fixed_exposure_s");
+  CHECK(field_of("{sensor: {fixed_exposure_s: 0.004}}") == "accepted");
+  CHECK(field_of("{projector: {power_w: 1e20}}") == "rig.camera_overrides.projector.power_w");
+  CHECK(field_of("{cameras: {left: {distortion: [1e300, 0, 0, 0, 0]}}}") == "rig.camera_overrides.cameras.left.distortion");
+  CHECK(field_of("{working_range_m: [1e-9, 1.5]}") == "rig.camera_overrides.working_range_m");
 }

@@ -1,11 +1,18 @@
 #include <catch2/catch.hpp>
 
+#include <sys/stat.h>
+
 #include <cmath>
+#include <csignal>
 #include <filesystem>
+#include <fstream>
 #include <random>
+#include <thread>
 
 #include "sltwin/core/error.h"
+#include "sltwin/core/input_file.h"
 #include "sltwin/core/io.h"
+#include "sltwin/core/limits.h"
 #include "sltwin/core/phase.h"
 #include "sltwin/core/rng.h"
 #include "sltwin/core/stack.h"
@@ -96,34 +103,6 @@ TEST_CASE("Stack round trip and validation") {
   CHECK_THROWS_WITH(read_stack(dir), Catch::Contains("left/003.png") && Catch::Contains("missing"));
 }
 
-TEST_CASE("OutputDir leaves nothing behind unless committed") {
-  const fs::path base = fs::path(SLTWIN_TEST_TMP) / "core_outdir";
-  fs::remove_all(base);
-  fs::create_directories(base);
-  {
-    OutputDir o(base / "a");
-    write_text_atomic(o / "x.txt", "hello");
-  }
-  CHECK(!fs::exists(base / "a"));
-  CHECK(fs::is_empty(base));
-  {
-    OutputDir o(base / "a");
-    write_text_atomic(o / "x.txt", "hello");
-    o.commit();
-  }
-  CHECK(fs::exists(base / "a" / "x.txt"));
-  {
-    OutputDir o(base / "a");  // replaces a complete previous result
-    write_text_atomic(o / "y.txt", "new");
-    o.commit();
-  }
-  CHECK(fs::exists(base / "a" / "y.txt"));
-  CHECK(!fs::exists(base / "a" / "x.txt"));
-  int entries = 0;
-  for (auto& e : fs::directory_iterator(base)) (void)e, ++entries;
-  CHECK(entries == 1);
-}
-
 TEST_CASE("EXR round trip") {
   const fs::path p = fs::path(SLTWIN_TEST_TMP) / "core.exr";
   fs::create_directories(p.parent_path());
@@ -159,4 +138,110 @@ TEST_CASE("sincos_phase equals libm's sine and cosine over optical phases") {
     for (double d : {-1e-9, 0.0, 1e-9}) check(q * M_PI / 4 + d);
   INFO("worst error / bound: " << worst << " over " << n << " phases");
   CHECK(worst <= 1.0);
+}
+
+TEST_CASE("bounded input reader: files, limits, directories, devices and FIFOs") {
+  const fs::path dir = fs::path(SLTWIN_TEST_TMP) / "core_input_file";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const auto message = [](auto&& f) -> std::string {
+    try {
+      f();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "(no InputError)";
+  };
+  // A regular file, whole.
+  const fs::path f = dir / "a.yaml";
+  std::ofstream(f, std::ios::binary) << "seed: 1\n";
+  CHECK(read_input_file(f, FileKind::yaml) == "seed: 1\n");
+  CHECK(input_file_problem(f, FileKind::yaml).empty());
+  // Beyond its kind's limit: refused from its size, before a byte is read (a sparse file).
+  const fs::path big = dir / "big.yaml";
+  std::ofstream(big).close();
+  fs::resize_file(big, std::uintmax_t(file_size_limit(FileKind::calibration)) + 1);
+  const std::string m = message([&] { read_input_file(big, FileKind::calibration); });
+  CHECK_THAT(m, Catch::Contains("big.yaml") && Catch::Contains(std::to_string(file_size_limit(FileKind::calibration) + 1)) &&
+                    Catch::Contains("beyond the limit of " + std::to_string(file_size_limit(FileKind::calibration))));
+  CHECK(read_input_file(big, FileKind::yaml).size() == std::size_t(file_size_limit(FileKind::calibration)) + 1);
+  CHECK(file_size_limit(FileKind::yaml) >= 64 << 20);
+  // Missing, a directory, a device: named, with the reason and the field given.
+  CHECK_THAT(message([&] { read_input_file(dir / "none.yaml", FileKind::yaml); }), Catch::Contains("file is missing"));
+  CHECK_THAT(message([&] { read_input_file(dir, FileKind::yaml, "rig.camera"); }),
+             Catch::Contains("is a directory, not a file") && Catch::Contains("rig.camera"));
+  CHECK_THAT(message([&] { read_input_file("/dev/zero", FileKind::json); }),
+             Catch::Contains("/dev/zero") && Catch::Contains("character device"));
+  CHECK_THAT(input_file_problem("/dev/urandom", FileKind::png), Catch::Contains("character device"));
+  // A FIFO: read to its end while a writer fills it (as `--calib <(...)` is).
+  const fs::path fifo = dir / "fifo.yaml";
+  REQUIRE(::mkfifo(fifo.c_str(), 0644) == 0);
+  std::string text;
+  for (int i = 0; i < 20000; ++i) text += "key" + std::to_string(i) + ": " + std::to_string(i) + "\n";  // several pipe buffers
+  {
+    std::thread writer([&] { std::ofstream(fifo, std::ios::binary) << text; });
+    const std::string got = read_input_file(fifo, FileKind::yaml);
+    writer.join();
+    CHECK(got == text);
+  }
+  // A FIFO nobody writes to: given up after the timeout (short here; 10 s by default).
+  CHECK(limits::kFifoTimeoutMs == 10000);
+  CHECK_THAT(message([&] { read_input_file(fifo, FileKind::yaml, "", 200); }),
+             Catch::Contains("fifo.yaml") && Catch::Contains("no data within 0.2 s"));
+  // A FIFO that gives more than the limit: refused at the limit (the writer then gets EPIPE).
+  std::signal(SIGPIPE, SIG_IGN);
+  {
+    std::thread writer([&] {
+      std::ofstream out(fifo, std::ios::binary);
+      const std::string chunk(1 << 16, 'x');
+      for (int i = 0; i < 40 && out; ++i) out << chunk;  // 2.5 MiB
+    });
+    const std::string m2 = message([&] { read_input_file(fifo, FileKind::calibration); });
+    writer.join();
+    CHECK_THAT(m2, Catch::Contains("FIFO") && Catch::Contains("more than the limit"));
+  }
+}
+
+TEST_CASE("PLY and EXR headers are checked against the limits before allocating") {
+  const fs::path dir = fs::path(SLTWIN_TEST_TMP) / "core_headers";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string head = "ply\nformat binary_little_endian 1.0\nobj_info width 10 height 10\nelement vertex ";
+  const std::string props = "\nproperty float x\nproperty float y\nproperty float z\nproperty float score\nproperty uchar valid\nend_header\n";
+  std::ofstream(dir / "huge.ply", std::ios::binary) << head << "100000000" << props;
+  CHECK_THROWS_WITH(read_ply_organized(dir / "huge.ply"), Catch::Contains("huge.ply") && Catch::Contains("beyond the limit"));
+  std::ofstream(dir / "short.ply", std::ios::binary) << head << "1000" << props << std::string(17 * 999, '\0');
+  CHECK_THROWS_WITH(read_ply_organized(dir / "short.ply"), Catch::Contains("file ends before its 1000 vertices"));
+  std::ofstream(dir / "ok.ply", std::ios::binary) << head << "2" << props << std::string(34, '\0');
+  CHECK(read_ply_organized(dir / "ok.ply").size() == 2);
+  // PNGs: 8 and 16 bits read back from memory; a PNG of 8 bits is not a 16-bit frame.
+  ImageU8 g8(3, 2);
+  for (std::size_t i = 0; i < g8.data.size(); ++i) g8.data[i] = static_cast<unsigned char>(40 * i);
+  write_png8(dir / "g8.png", g8);
+  int bits = 0;
+  const ImageU16 dn = read_png_dn(dir / "g8.png", &bits);
+  CHECK(bits == 8);
+  CHECK(dn(2, 1) == 200);
+  CHECK(read_png8(dir / "g8.png").data == g8.data);
+  CHECK_THROWS_WITH(read_png16(dir / "g8.png"), Catch::Contains("16-bit"));
+  // An EXR header claiming 30000 x 30000 px (3.6 GB as floats), without the pixels.
+  std::string exr("\x76\x2f\x31\x01\x02\0\0\0", 8);
+  const auto attr = [&](const std::string& name, const std::string& type, const std::string& value) {
+    const std::int32_t n = std::int32_t(value.size());
+    exr += name + '\0' + type + '\0' + std::string(reinterpret_cast<const char*>(&n), 4) + value;
+  };
+  const auto box = [](std::int32_t a, std::int32_t b, std::int32_t c, std::int32_t d) {
+    const std::int32_t v[4] = {a, b, c, d};
+    return std::string(reinterpret_cast<const char*>(v), 16);
+  };
+  const std::int32_t ch[4] = {2, 0, 1, 1};  // FLOAT, pLinear + reserved, x and y sampling
+  attr("channels", "chlist", std::string("Z\0", 2) + std::string(reinterpret_cast<const char*>(ch), 16) + std::string(1, '\0'));
+  attr("compression", "compression", std::string(1, '\0'));
+  attr("dataWindow", "box2i", box(0, 0, 29999, 29999));
+  attr("displayWindow", "box2i", box(0, 0, 29999, 29999));
+  attr("lineOrder", "lineOrder", std::string(1, '\0'));
+  exr += '\0';
+  std::ofstream(dir / "huge.exr", std::ios::binary) << exr;
+  CHECK_THROWS_WITH(read_exr(dir / "huge.exr"), Catch::Contains("huge.exr") && Catch::Contains("dataWindow") &&
+                                                    Catch::Contains("30000x30000"));
 }

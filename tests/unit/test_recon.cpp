@@ -3,9 +3,16 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <random>
+#include <sstream>
+#include <string>
 #include <vector>
 
+#include <Eigen/Geometry>
+
 #include "../../recon/src/match_common.h"
+#include "sltwin/core/error.h"
+#include "sltwin/core/transform.h"
 #include "sltwin/recon/recon.h"
 #include "sltwin/recon/zncc.h"
 #include "support/match_compare.h"
@@ -146,5 +153,212 @@ TEST_CASE("fast engine equals the reference for 6, 15 and 24 frames on every ISA
       CHECK(agree.same_fraction >= 0.999);
       CHECK(agree.worst_subpixel <= 1e-3);
     }
+  }
+}
+
+namespace {
+// A random toed-in stereo rig: image 200..1600 px wide, field of view 10..60 deg, mild
+// distortion, axes crossing at 0.2..5 m with a baseline of 2 % to 20 % of that distance.
+calib::StereoCalibration random_rig(std::mt19937& gen) {
+  std::uniform_real_distribution<double> U(0, 1);
+  calib::StereoCalibration c;
+  const int w = 200 + int(1400 * U(gen)), h = 200 + int(800 * U(gen));
+  const double fov = (10 + 50 * U(gen)) * M_PI / 180;
+  for (calib::CameraIntrinsics* k : {&c.left, &c.right}) {
+    k->width = w;
+    k->height = h;
+    k->fx = k->fy = 0.5 * w / std::tan(0.5 * fov) * (1 + 0.002 * (U(gen) - 0.5));
+    k->cx = 0.5 * (w - 1) + 4 * (U(gen) - 0.5);
+    k->cy = 0.5 * (h - 1) + 4 * (U(gen) - 0.5);
+    k->dist = {0.1 * (U(gen) - 0.5), 0.05 * (U(gen) - 0.5), 1e-4 * (U(gen) - 0.5), 1e-4 * (U(gen) - 0.5), 0};
+  }
+  const double conv = 0.2 * std::pow(25.0, U(gen)), B = conv * 0.02 * std::pow(10.0, U(gen));
+  const double toe = std::atan2(0.5 * B, conv);
+  // Device frame midway between the cameras; each camera toes in by `toe` about y.
+  Pose dl = Pose::Identity(), dr = Pose::Identity();
+  dl.translation() = Eigen::Vector3d(-0.5 * B, 0, 0);
+  dl.linear() = Eigen::AngleAxisd(toe, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  dr.translation() = Eigen::Vector3d(0.5 * B, 0, 0);
+  dr.linear() = Eigen::AngleAxisd(-toe, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const Pose rl = dr.inverse() * dl;
+  c.R = rl.linear();
+  c.T = rl.translation();
+  return c;
+}
+
+// "try --range NEAR FAR" out of a window message.
+std::pair<double, double> suggested(const std::string& m) {
+  const auto at = m.find("try --range ");
+  REQUIRE(at != std::string::npos);
+  std::istringstream in(m.substr(at + 12));
+  double n = 0, f = 0;
+  in >> n >> f;
+  return {n, f};
+}
+}  // namespace
+
+TEST_CASE("the window check accepts a range that fits and suggests one that fits for one that does not") {
+  std::mt19937 gen(20240611);
+  int refused = 0;
+  for (int k = 0; k < 24; ++k) {
+    const calib::StereoCalibration c = random_rig(gen);
+    for (const char* engine : {"fast", "reference"}) {
+      ReconOptions opt;
+      opt.engine = engine;
+      opt.range_field = "--range";
+      const double fB = c.left.fx * c.T.norm(), conv = c.T.norm() / (2 * std::sin(0.5 * Eigen::AngleAxisd(c.R).angle()));
+      // Around the crossing of the axes the disparities are small and fit; three image widths
+      // (from a near end at about fB / (3 w + fB / conv)) do not.
+      opt.z_min_m = conv / 1.2;
+      opt.z_max_m = conv * 1.2;
+      INFO("rig " << k << " (" << c.left.width << " px, baseline " << c.T.norm() << " m), " << engine << " engine, range "
+                  << opt.z_min_m << " " << opt.z_max_m);
+      const CheckedWindow ok = check_window(c, opt, "calib.yaml");
+      CHECK(ok.d_max > ok.d_min);
+      CHECK(ok.d_max - ok.d_min + 1 < c.left.width);
+      opt.z_min_m = 1 / (3.0 * c.left.width / fB + 1 / conv);
+      std::string message;
+      try {
+        check_window(c, opt, "calib.yaml");
+      } catch (const InputError& e) {
+        message = e.what();
+        CHECK(e.field() == "--range");
+      }
+      REQUIRE(!message.empty());
+      ++refused;
+      const auto [n, f] = suggested(message);
+      CHECK(f == Approx(opt.z_max_m).epsilon(1e-5));
+      CHECK(n > opt.z_min_m);
+      // The suggestion is taken as printed ...
+      ReconOptions fixed = opt;
+      fixed.z_min_m = n;
+      fixed.z_max_m = opt.z_max_m;
+      const CheckedWindow w = check_window(c, fixed, "calib.yaml");
+      CHECK(window_problem(w.rect.width, w.d_min, w.d_max, engine).empty());
+      // ... and it is the nearest start, to its 3 significant digits: 1 % nearer does not fit.
+      fixed.z_min_m = n * 0.99;
+      CHECK_THROWS_AS(check_window(c, fixed, "calib.yaml"), InputError);
+    }
+  }
+  CHECK(refused == 48);
+}
+
+TEST_CASE("the window check refuses absurd ranges and calibrations with an input error, not a crash") {
+  std::mt19937 gen(7);
+  const calib::StereoCalibration c = random_rig(gen);
+  ReconOptions opt;
+  for (double near : {1e-8, 1e-300}) {
+    opt.z_min_m = near;
+    CHECK_THROWS_AS(check_window(c, opt, "calib.yaml"), InputError);
+    opt.engine = "reference";
+    CHECK_THROWS_AS(check_window(c, opt, "calib.yaml"), InputError);
+    opt.engine = "fast";
+  }
+  opt = ReconOptions{};
+  auto field_of = [&](calib::StereoCalibration bad) {
+    try {
+      check_window(bad, opt, "calib.yaml");
+    } catch (const InputError& e) {
+      CHECK(e.file() == "calib.yaml");
+      return e.field();
+    }
+    return std::string("accepted");
+  };
+  auto changed = [&](auto change) {
+    calib::StereoCalibration b;  // no rectification: only the fields the check reads
+    b.left = c.left;
+    b.right = c.right;
+    b.R = c.R;
+    b.T = c.T;
+    change(b);
+    return b;
+  };
+  CHECK(field_of(changed([](auto& b) { b.T = Eigen::Vector3d(-1e6, 0, 0); })) == "T");
+  // Along z: the cameras look along the baseline.
+  CHECK(field_of(changed([](auto& b) { b.T = Eigen::Vector3d(0, 0, 0.1); })) == "T");
+  CHECK(field_of(changed([](auto& b) { b.left.dist[0] = 1e300; })) == "D1");
+  CHECK(field_of(changed([](auto& b) { b.right.dist[0] = -1e300; })) == "D2");
+  opt.threads = 100000;
+  CHECK_THROWS_AS(check_window(c, opt, "calib.yaml"), InputError);
+  opt = ReconOptions{};
+  opt.rectify.alpha = -0.5;
+  CHECK_THROWS_AS(check_window(c, opt, "calib.yaml"), InputError);
+}
+
+TEST_CASE("a window the fast engine's check accepts runs on every ISA; one past it is refused") {
+  // A 3000 px row: the row buffers, not the image width, bound the window.
+  const int W = 3000, shift = 37;
+  // A random code (unique over any window; the fringe code repeats every 400 px) and the
+  // right row the left one shifted by `shift`.
+  std::mt19937 gen(5);
+  std::normal_distribution<float> N01;
+  auto blank = [&] {
+    NormalizedStack s;
+    s.width = W;
+    s.height = 1;
+    s.frames = 15;
+    s.stride = 16;
+    s.data.assign((std::size_t(W) + 16) * 16, 0.f);
+    s.valid.assign(std::size_t(W), 1);
+    return s;
+  };
+  NormalizedStack L = blank(), R = blank();
+  for (int x = 0; x < W + shift; ++x) {
+    float v[15], mean = 0, ss = 0;
+    for (float& a : v) mean += (a = N01(gen)) / 15;
+    for (float& a : v) ss += (a - mean) * (a - mean);
+    for (int t = 0; t < 15; ++t) {
+      const float n = (v[t] - mean) / std::sqrt(ss);
+      if (x < W) L.data[std::size_t(x) * 16 + t] = n;
+      if (x >= shift) R.data[std::size_t(x - shift) * 16 + t] = n;
+    }
+  }
+  // The largest d_max with d_min = 0 that the check accepts.
+  int d_max = 0;
+  while (window_problem(W, 0, d_max + 1, "fast").empty()) ++d_max;
+  REQUIRE(d_max > 100);
+  REQUIRE(d_max < W - 1);
+  CHECK(!window_problem(W, 0, d_max + 1, "fast").empty());
+  CHECK(window_problem(W, 0, d_max + 1, "reference").empty());
+  ReconOptions opt;
+  const MatchResult ref = match_reference(L, R, 0, d_max, opt);
+  for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+    if (!isa_supported(isa)) continue;
+    INFO(isa_name(isa));
+    const MatchResult m = match_fast(L, R, 0, d_max, opt, isa);
+    CHECK(m.matched > W / 2);
+    CHECK(test::compare_disparities(ref.disparity, m.disparity).same_fraction >= 0.999);
+  }
+}
+
+TEST_CASE("a scene whose rig and working range give a window reconstruct cannot take is refused before rendering") {
+  std::mt19937 gen(11);
+  const calib::StereoCalibration c = random_rig(gen);
+  const double fB = c.left.fx * c.T.norm();
+  const double conv = c.T.norm() / (2 * std::sin(0.5 * Eigen::AngleAxisd(c.R).angle()));
+  CHECK_NOTHROW(check_scene_window(c, conv / 1.2, conv * 1.2, "scene.yaml"));
+  const double near = 1 / (3.0 * c.left.width / fB + 1 / conv);
+  try {
+    check_scene_window(c, near, conv * 1.2, "scene.yaml");
+    FAIL("accepted");
+  } catch (const InputError& e) {
+    CHECK(e.file() == "scene.yaml");
+    CHECK(e.field() == "working_range_m");
+    const std::string m = e.what();
+    const auto at = m.find("try working_range_m: [");
+    REQUIRE(at != std::string::npos);
+    const double n = std::stod(m.substr(at + 22));
+    CHECK_NOTHROW(check_scene_window(c, n, conv * 1.2, "scene.yaml"));
+  }
+  calib::StereoCalibration along_z;
+  along_z.left = c.left;
+  along_z.right = c.right;
+  along_z.T = Eigen::Vector3d(0, 0, 0.1);
+  try {
+    check_scene_window(along_z, 0.5, 1.5, "scene.yaml");
+    FAIL("accepted");
+  } catch (const InputError& e) {
+    CHECK(e.field() == "rig.camera");
+    CHECK_THAT(std::string(e.what()), Catch::Contains("(its T)"));
   }
 }

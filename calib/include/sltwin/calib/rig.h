@@ -119,6 +119,18 @@ RigDefinition load_rig(const std::string& path);
 RigDefinition load_rig(const std::string& path, const YAML::Node& overrides, const std::string& origin_file,
                        const std::string& origin_field);
 
+// What is wrong with a camera's lens model over its own image, or "" (docs/limits.md,
+// "Parameter ranges"): the radial polynomial must be monotonic from the centre out to the
+// farthest image corner and scale that corner's radius by 1/4 to 4, the tangential terms may
+// move it by at most 10 % of its radius, the focal lengths lie in [1, 1e7] px with an aspect
+// ratio in [0.5, 2], and the principal point within one image size of the image. Beyond these
+// the undistortion is not unique or the rectification degenerates. Shared by the camera
+// definition and the calibration reader.
+// *in_distortion tells whether the distortion coefficients (not K) are at fault.
+std::string lens_model_problem(const CameraIntrinsics& c, bool* in_distortion = nullptr);
+// Baselines a camera definition or a calibration may have (m).
+inline constexpr double kMinBaselineM = 1e-3, kMaxBaselineM = 10;
+
 // Apply the keys present in a YAML section; used by the rig file and by scene overrides.
 void read_sensor(const YamlReader& s, SensorParams& out);
 void read_projector(const YamlReader& s, ProjectorParams& out);

@@ -8,6 +8,7 @@
 
 #include "sltwin/calib/camera.h"
 #include "sltwin/calib/rig.h"
+#include "sltwin/core/output.h"
 
 namespace sltwin::calib {
 
@@ -33,7 +34,10 @@ struct StereoCalibration {
 };
 
 StereoCalibration calibration_from_rig(const RigDefinition& rig);
-void write_calibration(const std::filesystem::path& path, const StereoCalibration& c);
+// Written atomically; `comment` becomes a "# ..." line at the top, and with a kind an existing
+// file is replaced only if that kind recognises it (core/output.h).
+void write_calibration(const std::filesystem::path& path, const StereoCalibration& c, const std::string& comment = "",
+                       const OutputKind* kind = nullptr);
 // Reads and validates; errors name the file, the node and its line.
 StereoCalibration read_calibration(const std::filesystem::path& path);
 

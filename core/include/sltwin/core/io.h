@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "sltwin/core/image.h"
+#include "sltwin/core/input_file.h"  // every reader below goes through read_input_file
 #include "sltwin/core/output.h"
 
 namespace sltwin {
@@ -23,6 +24,8 @@ ImageU16 read_png16(const fs::path& path);
 // Width and height from a PNG's header, without decoding; nullopt where it is not a PNG.
 std::optional<std::pair<int, int>> png_size(const fs::path& path);
 ImageU8 read_png8(const fs::path& path);
+// An 8- or 16-bit single-channel PNG as 16-bit DN, and which it was (8 or 16) in *bits.
+ImageU16 read_png_dn(const fs::path& path, int* bits = nullptr);
 
 // Float EXR with one channel per plane (e.g. {"Z"} or {"X","Y","Z"}).
 void write_exr(const fs::path& path, const std::vector<const ImageF*>& planes,

@@ -4,6 +4,7 @@
 #pragma once
 #include <filesystem>
 #include <new>
+#include <optional>
 #include <string>
 #include <Eigen/Core>
 #include <vector>
@@ -65,8 +66,18 @@ struct ReconOptions {
   // Fast engine with 9 to 16 frames: rectify and normalise row by row inside the search (the
   // normalised stacks never reach memory). false: full stacks first, then the search.
   bool fuse = true;
+  // Where the working range and the calibration came from, for the window check's messages
+  // (check_window): the CLI names --range and the calibration file, a scene its working_range_m.
+  std::string range_file = "<options>", range_field = "range";
+  std::string calib_file = "<calibration>";
   void check() const;             // throws InputError naming the bad option
 };
+
+// Threads a command may ask for (0: all hardware threads); TBB arenas far beyond the cores
+// are not safe (a 100000-slot arena crashed a worker thread).
+inline constexpr int kMaxThreads = 256;
+// The largest working range end (m): the disparity at infinity is reached long before.
+inline constexpr double kMaxRangeM = 1e6;
 
 struct ReconResult {
   calib::Rectification rect;
@@ -92,9 +103,47 @@ struct NormalizedStack {
 };
 
 // Disparity window of the working range for a rectification (from the raw image corners
-// and centre at z_min and z_max), widened by the margin.
+// and centre at z_min and z_max), widened by the margin. Throws InputError (through
+// check_window's rules) where the window is not finite or no engine could take it.
 std::pair<int, int> disparity_window(const calib::StereoCalibration& c, const calib::Rectification& r,
                                      const ReconOptions& opt);
+// The same in real numbers, before rounding and the margin, for a range [z_near, z_far]:
+// ok is false where a ray of the range leaves the rectified cameras' front (or is not finite).
+struct DisparitySpan {
+  double lo = 0, hi = 0;
+  bool ok = false;
+};
+DisparitySpan disparity_span(const calib::StereoCalibration& c, const calib::Rectification& r, double z_near,
+                             double z_far);
+// Why an engine ("fast" or "reference") cannot search the window [d_min, d_max] on a rectified
+// grid `width` px wide, or "". Both take disparities within +-(width - 1) px (a larger one
+// matches nothing); the fast engine's row buffers also hold at most kFastMaxRowPx of
+// padded row plus window (recon/src/zncc_fast.cpp).
+std::string window_problem(int width, double d_min, double d_max, const std::string& engine);
+inline constexpr int kFastMaxRowPx = 4112;
+
+struct CheckedWindow {
+  calib::Rectification rect;
+  int d_min = 0, d_max = 0;
+};
+// The rectification and the disparity window of a calibration under the options, checked
+// before anything is allocated: every rectification output finite, the baseline within 45 deg
+// of the rectified x axis, every raw image corner in front of its rectified camera, and a
+// window the engine can take. Throws InputError naming opt.range_file / opt.range_field with
+// the range that would fit (the nearest near distance for the far one), or naming the
+// calibration field (T, D1, ...) of `calib_file` when no range could fit.
+CheckedWindow check_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file);
+// Before a renderer writes a Stack: the rig's true calibration over the scene's working range
+// must give a window that `sltwin reconstruct` takes (fast engine, default options), or the
+// renderer would write a stack its own reconstruction refuses. Range errors name
+// `range_field` of `scene_file`; calibration errors name the scene's rig.camera.
+void check_scene_window(const calib::StereoCalibration& truth, double z_min_m, double z_max_m,
+                        const std::string& scene_file, const std::string& range_field = "working_range_m");
+// The range [near, far] the engine takes that keeps opt's far end and starts as near as
+// possible (near rounded up to 3 significant digits), or nothing when no near distance fits
+// with that far end.
+std::optional<std::pair<double, double>> fitting_range(const calib::StereoCalibration& c,
+                                                       const calib::Rectification& r, const ReconOptions& opt);
 
 // Bilinear rectification look-up table of one camera: for each rectified pixel, the raw
 // top-left source index (-1 when the 2x2 support leaves the raw image) and its four weights.

@@ -51,6 +51,12 @@ struct RenderResult {
   std::vector<MirrorFrame> mirror;  // per frame (truth/mirror.json)
 };
 
+// Throws InputError (the scene file and the key that drives it, with a value that would fit)
+// when the render would need more than core/limits.h allows: the supersample grid, the lens
+// PSF's FFT or the Stack in memory (docs/limits.md). render() calls it before any work; the
+// defocus layers, which depend on the depths seen, are checked once the first instant is traced.
+void check_render_limits(const scenes::Scene& scene);
+
 RenderResult render(const scenes::Scene& scene, const RenderOptions& opt);
 
 // The speckle intensity's band is 1/(lambda F#), so the supersample grid resolves it when the

@@ -87,6 +87,11 @@ inline double bilinear_deposit_power(double w) { return 1.0 - (1.0 - std::cos(w)
 // The complex field on one camera's supersample grid, row-major, w x h.
 using Field = std::vector<std::complex<float>, HugePageAllocator<std::complex<float>>>;
 
+// The FFT length of PupilFilter and OtfFilter for n grid samples: n plus the PSF's reach (eight
+// first-zero radii, 8 x 1.22 lambda F#), rounded up to a fast length; 0 when n plus the reach
+// is beyond limits::kMaxFftSide.
+std::int64_t psf_fft_size(int n, double pitch_m, double wavelength_m, double f_number);
+
 // Coherent imaging through a circular pupil on a regular grid: multiplies the field's spectrum
 // by the pupil disc |nu| < 1/(2 lambda F#). The grid is zero padded to an FFT-friendly size so
 // the image edges do not wrap. Intensities come out in the units of |input|^2, scaled so that
