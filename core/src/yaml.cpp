@@ -1,4 +1,6 @@
 #include "sltwin/core/yaml.h"
+
+#include <yaml-cpp/eventhandler.h>
 #include "sltwin/core/input_file.h"
 
 #include <algorithm>
@@ -78,19 +80,40 @@ struct TreeCheck {
 };
 }  // namespace
 
+namespace {
+// Counts the documents of a text without building them.
+struct DocumentCounter : YAML::EventHandler {
+  void OnDocumentStart(const YAML::Mark&) override {}
+  void OnDocumentEnd() override {}
+  void OnNull(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnAlias(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnScalar(const YAML::Mark&, const std::string&, YAML::anchor_t, const std::string&) override {}
+  void OnSequenceStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnSequenceEnd() override {}
+  void OnMapStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnMapEnd() override {}
+};
+}  // namespace
+
 YamlReader YamlReader::load_string(const std::string& text, const std::string& name) {
-  std::vector<YAML::Node> docs;
+  // The first document, as YAML::Load reads it; then whether anything follows it. Never
+  // YAML::LoadAll: yaml-cpp 0.7's parser can yield empty documents without end after some
+  // malformed text (found by fuzz_scene and fuzz_calibration), so at most two are asked for.
+  YAML::Node first;
   try {
-    docs = YAML::LoadAll(text);
+    first = YAML::Load(text);
   } catch (const YAML::Exception& e) {
-    // YAML::Load stops at the end of the first document's root node: if that much parses, the
-    // error lies in what follows it, which Load alone would have dropped unread.
-    YAML::Node first;
-    try {
-      first = YAML::Load(text);
-    } catch (const YAML::Exception&) {
-      throw_input(name, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
-    }
+    throw_input(name, "", "malformed YAML: " + e.msg, e.mark.line >= 0 ? e.mark.line + 1 : -1);
+  }
+  std::vector<YAML::Node> docs{first};
+  try {
+    std::istringstream in(text);
+    YAML::Parser parser(in);
+    DocumentCounter counter;
+    if (parser.HandleNextDocument(counter) && parser.HandleNextDocument(counter)) docs.emplace_back();
+  } catch (const YAML::Exception& e) {
+    // The first document parsed (above): the error lies in what follows it, which Load alone
+    // would have dropped unread.
     if (first && !first.IsNull()) YamlReader(first, name, "");  // a root that is not a mapping says so
     throw_input(name, "", "malformed YAML after the end of the document: " + e.msg,
                 e.mark.line >= 0 ? e.mark.line + 1 : -1);
@@ -118,10 +141,11 @@ YamlReader YamlReader::load_string(const std::string& text, const std::string& n
         ++n;
       }
     }
-    if (line < 0) line = line_of(docs[1].Mark());
-    throw_input(name, "", "holds more than one YAML document (a second one starts at the --- marker" +
-                              std::string(line > 0 ? " on line " + std::to_string(line) : "") +
-                              "): one file is one document",
+    throw_input(name, "",
+                line > 0 ? "holds more than one YAML document (a second one starts at the --- marker on line " +
+                               std::to_string(line) + "): one file is one document"
+                         : std::string("holds text after the first YAML document that reads as more documents: one file is "
+                                       "one document"),
                 line);
   }
   const YAML::Node root = docs.empty() ? YAML::Node() : docs[0];

@@ -443,3 +443,15 @@
   command: reconstruct {dir}/stack --out {out}
   names: stack.json
   expect: [JSON]
+- name: fuzz_scene_endless_documents
+  # found by fuzz_scene: yaml-cpp 0.7's YAML::LoadAll yields empty documents without end after
+  # this text (a hang); the loader now asks its parser for two documents at most
+  files: {scene.yaml: ", 1e9]}}\nobjeccamera: /tmp/ci/calib/prototype.yaml, motion: {angular_velocity_deg_s: [0, 0, 1e9]}}\nobjects: [{name: p, type: plane, size: [2, 1\xde], ma\x84erial: white_plastic}]\n"}
+  command: render {dir}/scene.yaml --out {out}
+  expect: [YAML]
+- name: fuzz_calib_endless_documents
+  # found by fuzz_calibration: the same yaml-cpp loop
+  files: {calib.yaml: "%YAML:1.0\n---\n [ 05\x8e0 500 ]\n!@10\n,-dt:L\xfe\xff\xff\xe7 da"}
+  stack: true
+  command: reconstruct {dir}/stack --calib {dir}/calib.yaml --out {out}
+  expect: [YAML]
