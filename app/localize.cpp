@@ -108,23 +108,36 @@ ObjectFit fit_object(const SceneCloud& cloud, const pose::PointModel& full, cons
   return {pose::refine_pose(index, scene, init, io), scene.size()};
 }
 
+// JSON has no infinity: an unbounded entry is null, and covariance_bounded says whether any is.
 nlohmann::json covariance_json(const pose::IcpResult& r) {
-  nlohmann::json cov = nlohmann::json::array(), weak = nlohmann::json::array();
+  const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  const double f = r.sigma_m * r.sigma_m * r.correlation_inflation;
+  nlohmann::json cov = nlohmann::json::array(), info = nlohmann::json::array(), weak = nlohmann::json::array();
   for (int i = 0; i < 6; ++i) {
-    nlohmann::json row = nlohmann::json::array();
-    for (int j = 0; j < 6; ++j) row.push_back(r.covariance(i, j));
+    nlohmann::json row = nlohmann::json::array(), irow = nlohmann::json::array();
+    for (int j = 0; j < 6; ++j) {
+      row.push_back(number(r.covariance(i, j)));
+      irow.push_back(number(f > 0 ? r.information(i, j) / f : NAN));
+    }
     cov.push_back(row);
+    info.push_back(irow);
   }
   for (const auto& w : r.weak_directions)
-    weak.push_back({{"description", w.description}, {"relative_eigenvalue", w.relative_eigenvalue},
+    weak.push_back({{"description", w.description}, {"relative_eigenvalue", w.relative_eigenvalue}, {"unbounded", w.unbounded},
                     {"direction_scaled", {w.direction(0), w.direction(1), w.direction(2), w.direction(3), w.direction(4), w.direction(5)}}});
+  const auto sigma = [&](int i, double unit) { return number(unit * std::sqrt(r.covariance(i, i))); };
   return {{"covariance", cov},
           {"covariance_order", "rx ry rz (rad, about the object's axes) tx ty tz (m, along them); "
                                "true = estimate * exp(xi)"},
+          {"covariance_bounded", r.covariance_bounded},
+          {"covariance_note", "the full inverse sigma^2 kappa H^-1: large along weak directions; null in the rows and columns "
+                              "of axes that a direction with a singular information matrix moves (unbounded), and then "
+                              "covariance_bounded is false"},
+          {"information", info},
           {"correlation_inflation", r.correlation_inflation},
           {"correlation_radius_m", r.correlation_radius_m},
-          {"sigma_rotation_mrad", {1e3 * std::sqrt(r.covariance(0, 0)), 1e3 * std::sqrt(r.covariance(1, 1)), 1e3 * std::sqrt(r.covariance(2, 2))}},
-          {"sigma_translation_um", {1e6 * std::sqrt(r.covariance(3, 3)), 1e6 * std::sqrt(r.covariance(4, 4)), 1e6 * std::sqrt(r.covariance(5, 5))}},
+          {"sigma_rotation_mrad", {sigma(0, 1e3), sigma(1, 1e3), sigma(2, 1e3)}},
+          {"sigma_translation_um", {sigma(3, 1e6), sigma(4, 1e6), sigma(5, 1e6)}},
           {"eigenvalues_scaled", {r.eigenvalues(0), r.eigenvalues(1), r.eigenvalues(2), r.eigenvalues(3), r.eigenvalues(4), r.eigenvalues(5)}},
           {"rotation_scale_m", r.rotation_scale_m},
           {"weak_directions", weak}};

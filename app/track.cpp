@@ -168,7 +168,10 @@ nlohmann::json run_track(const TrackArgs& a) {
     }
     (fr.status == pose::TrackStatus::tracked ? tracked : fr.status == pose::TrackStatus::reinitialized ? reinit : lost)++;
     const bool fit = fr.status != pose::TrackStatus::lost;
-    auto sig = [&](int i, double s) { return fit ? num(std::sqrt(c(i, i)) * s, 4) : std::string(); };
+    // An unbounded variance (a singular information matrix) reads "inf", not blank as a lost frame.
+    auto sig = [&](int i, double s) {
+      return !fit ? std::string() : std::isinf(c(i, i)) ? std::string("inf") : num(std::sqrt(c(i, i)) * s, 4);
+    };
     std::string reason = fr.reason;
     for (char& ch : reason)
       if (ch == ',' || ch == '"') ch = ';';

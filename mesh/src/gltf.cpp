@@ -18,12 +18,14 @@ namespace sltwin::mesh {
 namespace {
 
 // The triangles and vertices a primitive adds, against the mesh limits, before they are read.
-void check_mesh_size(const TriangleMesh& out, std::size_t vertices, std::size_t triangles, const std::string& file) {
+void check_mesh_size(const TriangleMesh& out, std::size_t vertices, std::size_t triangles, const std::string& file,
+                     const char* note = "") {
   if (out.positions.size() + vertices > std::size_t(limits::kMaxMeshVertices) ||
       out.triangles.size() + triangles > std::size_t(limits::kMaxMeshTriangles))
     throw_input(file, "meshes",
                 "the mesh grows beyond the limit of " + std::to_string(limits::kMaxMeshTriangles) + " triangles and " +
-                    std::to_string(limits::kMaxMeshVertices) + " vertices (docs/limits.md; nodes that repeat a mesh count each time)");
+                    std::to_string(limits::kMaxMeshVertices) + " vertices (docs/limits.md; nodes that repeat a mesh count each time" +
+                    note + ")");
 }
 
 // Reads accessor element i as up to 3 floats or one index.
@@ -72,6 +74,10 @@ Eigen::Matrix4d node_matrix(const tinygltf::Node& n) {
   return T.matrix();
 }
 
+// Without a NORMAL attribute the glTF 2.0 specification (3.7.2.1) requires flat normals. The
+// mesh stores normals per vertex, and every consumer (the renderer's shading, the pose model's
+// sampler) interpolates them, so such a primitive is unwelded: each triangle gets three
+// vertices of its own carrying its face normal. Given normals are kept as they are (smooth).
 void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
                    const Eigen::Matrix4d& M, const std::string& file, TriangleMesh& out) {
   if (prim.mode != TINYGLTF_MODE_TRIANGLES && prim.mode != -1) return;
@@ -83,30 +89,35 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
   const Eigen::Matrix3d L = M.topLeftCorner<3, 3>();
   const Eigen::Matrix3d Ln = L.inverse().transpose();
   check_mesh_size(out, pv.acc->count, 0, file);
-  const int base = int(out.positions.size());
+  std::vector<Eigen::Vector3f> pos;
+  pos.reserve(pv.acc->count);
   for (std::size_t i = 0; i < pv.acc->count; ++i) {
     float p[3];
     std::memcpy(p, pv.base + i * pv.stride, sizeof p);
     const Eigen::Vector3d q = L * Eigen::Vector3d(p[0], p[1], p[2]) + M.topRightCorner<3, 1>();
     if (!q.allFinite() || !(q.cwiseAbs().maxCoeff() < 1e6))
       throw_input(file, "POSITION", "a vertex is not finite or lies beyond 1000 km (after the node transforms)");
-    out.positions.push_back(q.cast<float>());
+    pos.push_back(q.cast<float>());
   }
   const auto nit = prim.attributes.find("NORMAL");
-  bool have_normals = false;
-  if (nit != prim.attributes.end()) {
+  const bool have_normals = nit != prim.attributes.end();
+  std::vector<Eigen::Vector3f> nrm;
+  if (have_normals) {
     const AccessorView nv = view(m, nit->second, file, "NORMAL");
-    if (nv.acc->count == pv.acc->count && nv.acc->componentType == TINYGLTF_COMPONENT_TYPE_FLOAT &&
-        nv.acc->type == TINYGLTF_TYPE_VEC3) {
-      for (std::size_t i = 0; i < nv.acc->count; ++i) {
-        float n[3];
-        std::memcpy(n, nv.base + i * nv.stride, sizeof n);
-        out.normals.push_back((Ln * Eigen::Vector3d(n[0], n[1], n[2])).normalized().cast<float>());
-      }
-      have_normals = true;
+    if (nv.acc->componentType != TINYGLTF_COMPONENT_TYPE_FLOAT || nv.acc->type != TINYGLTF_TYPE_VEC3)
+      throw_input(file, "NORMAL", "expected float VEC3 normals (glTF 2.0, 3.7.2.1); without NORMAL the normals are flat");
+    if (nv.acc->count != pv.acc->count)
+      throw_input(file, "NORMAL", std::to_string(nv.acc->count) + " normals for " + std::to_string(pv.acc->count) +
+                                      " positions: expected one per position");
+    nrm.reserve(nv.acc->count);
+    for (std::size_t i = 0; i < nv.acc->count; ++i) {
+      float n[3];
+      std::memcpy(n, nv.base + i * nv.stride, sizeof n);
+      const Eigen::Vector3d d = Ln * Eigen::Vector3d(n[0], n[1], n[2]);
+      if (!d.allFinite()) throw_input(file, "NORMAL", "a normal is not finite");
+      nrm.push_back(d.normalized().cast<float>());
     }
   }
-  if (!have_normals) out.normals.resize(out.positions.size(), Eigen::Vector3f::Zero());
   std::vector<int> idx;
   if (prim.indices >= 0) {
     const AccessorView iv = view(m, prim.indices, file, "indices");
@@ -136,20 +147,33 @@ void add_primitive(const tinygltf::Model& m, const tinygltf::Primitive& prim,
     for (std::size_t i = 0; i < pv.acc->count; ++i) idx.push_back(int(i));
   }
   if (idx.size() % 3) throw_input(file, "indices", "index count is not a multiple of 3");
-  for (std::size_t i = 0; i < idx.size(); i += 3) {
-    for (int k = 0; k < 3; ++k)
-      if (idx[i + k] < 0 || std::size_t(idx[i + k]) >= pv.acc->count)
-        throw_input(file, "indices", "index out of range");
-    out.triangles.emplace_back(base + idx[i], base + idx[i + 1], base + idx[i + 2]);
+  for (const int i : idx)
+    if (i < 0 || std::size_t(i) >= pv.acc->count) throw_input(file, "indices", "index out of range");
+  const int base = int(out.positions.size());
+  if (have_normals) {
+    out.positions.insert(out.positions.end(), pos.begin(), pos.end());
+    out.normals.insert(out.normals.end(), nrm.begin(), nrm.end());
+    for (std::size_t i = 0; i < idx.size(); i += 3)
+      out.triangles.emplace_back(base + idx[i], base + idx[i + 1], base + idx[i + 2]);
+    return;
   }
-  if (!have_normals) {
-    // Flat-shading fallback for this primitive: smooth normals from faces.
-    TriangleMesh part;
-    part.positions.assign(out.positions.begin() + base, out.positions.end());
-    for (std::size_t t = out.triangles.size() - idx.size() / 3; t < out.triangles.size(); ++t)
-      part.triangles.push_back(out.triangles[t] - Eigen::Vector3i::Constant(base));
-    compute_vertex_normals(part);
-    std::copy(part.normals.begin(), part.normals.end(), out.normals.begin() + base);
+  check_mesh_size(out, idx.size(), 0, file, "; a primitive without NORMAL has flat normals and three vertices per triangle");
+  // Front faces wind counter-clockwise, or clockwise where the node's global transform mirrors
+  // (a negative determinant, as glTF 2.0 specifies): the normal follows that winding.
+  const double side = L.determinant() < 0 ? -1.0 : 1.0;
+  for (std::size_t i = 0; i < idx.size(); i += 3) {
+    const Eigen::Vector3f& a = pos[idx[i]];
+    const Eigen::Vector3f& b = pos[idx[i + 1]];
+    const Eigen::Vector3f& c = pos[idx[i + 2]];
+    const Eigen::Vector3d e = (b.cast<double>() - a.cast<double>()).cross(c.cast<double>() - a.cast<double>());
+    // A degenerate triangle (never hit, never sampled) keeps a zero normal.
+    const Eigen::Vector3f n = e.norm() > 0 ? Eigen::Vector3f((side * e.normalized()).cast<float>()) : Eigen::Vector3f::Zero();
+    const int v = int(out.positions.size());
+    for (const Eigen::Vector3f* p : {&a, &b, &c}) {
+      out.positions.push_back(*p);
+      out.normals.push_back(n);
+    }
+    out.triangles.emplace_back(v, v + 1, v + 2);
   }
 }
 

@@ -5,12 +5,15 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <set>
+#include <sstream>
 
 #include "sltwin/core/rng.h"
 #include "sltwin/mesh/mesh.h"
@@ -59,7 +62,7 @@ Pose random_corner_pose(double z, Rng& rng) {
 // A scene with one object at left_from_object, written as YAML (rotation_deg is R = Rz·Ry·Rx
 // about fixed axes) and loaded through the scene loader.
 scenes::Scene object_scene(const std::string& name, const std::string& object_yaml, const Pose& left_from_object,
-                           bool speckle) {
+                           bool speckle, const std::string& render_yaml = "") {
   const std::filesystem::path p = std::filesystem::path(SLTWIN_TEST_TMP) / "localize" / (name + ".yaml");
   std::filesystem::create_directories(p.parent_path());
   auto write = [&](const Pose& world_from_object) {
@@ -67,7 +70,7 @@ scenes::Scene object_scene(const std::string& name, const std::string& object_ya
     const Eigen::Vector3d t = world_from_object.translation();
     std::ofstream f(p);
     f << std::setprecision(17) << "seed: 4\nrig:\n  camera: " << SLTWIN_DATA_DIR << "/calib/prototype.yaml\n"
-      << "render: {speckle: " << (speckle ? "true" : "false") << "}\n"
+      << "render: {speckle: " << (speckle ? "true" : "false") << render_yaml << "}\n"
       << "objects:\n  - {name: target, " << object_yaml << ", pose: {position: [" << t.x() << ", " << t.y() << ", "
       << t.z() << "], rotation_deg: [" << e[2] << ", " << e[1] << ", " << e[0] << "]}}\n";
   };
@@ -131,6 +134,59 @@ pose::Vector6d error_xi(const Pose& estimate, const Pose& truth) {
 
 double rot_err(const Pose& a, const Pose& b) { return Eigen::AngleAxisd((a.inverse() * b).linear()).angle(); }
 double trans_err(const Pose& a, const Pose& b) { return (a.translation() - b.translation()).norm(); }
+
+std::string base64(const std::string& bytes) {
+  static const char* abc = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  for (std::size_t i = 0; i < bytes.size(); i += 3) {
+    const std::size_t n = std::min<std::size_t>(3, bytes.size() - i);
+    std::uint32_t v = 0;
+    for (std::size_t k = 0; k < 3; ++k) v = (v << 8) | (k < n ? std::uint8_t(bytes[i + k]) : 0u);
+    for (std::size_t k = 0; k < 4; ++k) out += k <= n ? abc[(v >> (18 - 6 * k)) & 63] : '=';
+  }
+  return out;
+}
+
+// The kEdge cube as CAD tools often export it: make_box's 12 triangles (same order and
+// winding) on 8 shared corners, in a .gltf with an embedded buffer. With `corner_normals` it
+// also carries a NORMAL per corner, the average of the faces meeting there (along the body
+// diagonal): the smooth normals that averaging over the shared corners gives.
+std::string write_welded_cube(const std::string& name, bool corner_normals) {
+  const mesh::TriangleMesh box = mesh::make_box(Eigen::Vector3d::Constant(kEdge));
+  std::vector<Eigen::Vector3f> corners;
+  std::vector<std::uint32_t> idx;
+  for (const auto& t : box.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const auto it = std::find(corners.begin(), corners.end(), box.positions[t[k]]);
+      idx.push_back(std::uint32_t(it - corners.begin()));
+      if (it == corners.end()) corners.push_back(box.positions[t[k]]);
+    }
+  REQUIRE(corners.size() == 8);
+  std::string buf(reinterpret_cast<const char*>(corners.data()), corners.size() * 12);
+  if (corner_normals)
+    for (const auto& c : corners) {
+      const Eigen::Vector3f n = c.normalized();
+      buf.append(reinterpret_cast<const char*>(n.data()), 12);
+    }
+  const std::size_t idx_at = buf.size();
+  buf.append(reinterpret_cast<const char*>(idx.data()), idx.size() * 4);
+  const float h = float(kEdge / 2);
+  std::ostringstream j;
+  j << R"({"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],)"
+    << R"( "meshes": [{"primitives": [{"attributes": {"POSITION": 0)" << (corner_normals ? R"(, "NORMAL": 2)" : "")
+    << R"(}, "indices": 1, "mode": 4}]}], "buffers": [{"byteLength": )" << buf.size()
+    << R"(, "uri": "data:application/octet-stream;base64,)" << base64(buf) << R"("}],)"
+    << R"( "bufferViews": [{"buffer": 0, "byteLength": 96}, {"buffer": 0, "byteOffset": )" << idx_at << R"(, "byteLength": 144})"
+    << (corner_normals ? R"(, {"buffer": 0, "byteOffset": 96, "byteLength": 96})" : "") << "],"
+    << R"( "accessors": [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [)" << -h << ", "
+    << -h << ", " << -h << "], \"max\": [" << h << ", " << h << ", " << h << "]},"
+    << R"( {"bufferView": 1, "componentType": 5125, "count": 36, "type": "SCALAR"})"
+    << (corner_normals ? R"(, {"bufferView": 2, "componentType": 5126, "count": 8, "type": "VEC3"})" : "") << "]}";
+  const std::filesystem::path p = std::filesystem::path(SLTWIN_TEST_TMP) / "localize" / (name + ".gltf");
+  std::filesystem::create_directories(p.parent_path());
+  std::ofstream(p) << j.str();
+  return p.string();
+}
 
 // Per-DOF sample standard deviation of a set of xi vectors.
 pose::Vector6d spread(const std::vector<pose::Vector6d>& xs) {
@@ -297,6 +353,10 @@ TEST_CASE("rendered degeneracy: a plane flags 3 DOF, a ring its roll, a cube fro
     std::multiset<std::string> names;
     for (const auto& w : res.weak_directions) names.insert(w.description);
     CHECK(names == std::multiset<std::string>{"rotation about object z", "translation along object x", "translation along object y"});
+    // Nothing bounds the slide and the spin: the covariance says so instead of a small number.
+    CHECK_FALSE(res.covariance_bounded);
+    for (int i : {2, 3, 4}) CHECK(std::isinf(res.covariance(i, i)));
+    for (int i : {0, 1, 5}) CHECK(std::isfinite(res.covariance(i, i)));
   }
   SECTION("ring") {
     const Pose truth = [&] {
@@ -347,4 +407,70 @@ TEST_CASE("reexpose equals rendering with that capture seed") {
   }
   // And differs from the original capture (the noise changed).
   CHECK(re.left[0].data != a.left[0].data);
+}
+
+TEST_CASE("glTF normals: a welded cube without NORMAL renders and samples as the per-face cube") {
+  // The same 100 mm cube from three files: per face (make_box written with its normals),
+  // welded on 8 corners without NORMAL (flat normals, as glTF requires), and welded with
+  // normals along the body diagonals (smooth shading, as averaging over the corners gives).
+  const std::string welded = write_welded_cube("cube_welded", false), diagonal = write_welded_cube("cube_diagonal", true);
+  const std::string per_face = (std::filesystem::path(SLTWIN_TEST_TMP) / "localize" / "cube_per_face.gltf").string();
+  mesh::write_gltf(per_face, mesh::make_box(Eigen::Vector3d::Constant(kEdge)));
+  // The pose model: the same points with the same normals, exactly.
+  const pose::PointModel a = pose::sample_mesh(mesh::load_gltf(welded), 1e-3, 1);
+  const pose::PointModel b = pose::sample_mesh(mesh::load_gltf(per_face), 1e-3, 1);
+  CHECK(a.points == b.points);
+  CHECK(a.normals == b.normals);
+  CHECK(pose::sample_mesh(mesh::load_gltf(diagonal), 1e-3, 1).normals != b.normals);
+
+  Rng rng(26);
+  const Pose truth = random_corner_pose(0.8, rng);
+  auto render_file = [&](const std::string& name, const std::string& file) {
+    return render(object_scene(name, "type: mesh, file: " + file + ", material: brushed_aluminium", truth, true,
+                               ", supersampling: 1"));
+  };
+  const sim::RenderResult rw = render_file("render_welded", welded), rf = render_file("render_per_face", per_face);
+  // Bit for bit: the same triangles, vertex positions and (axis-aligned, so exactly equal)
+  // normals reach the renderer, whose random streams depend only on the seed, pixels and
+  // surface coordinates. No tolerance is needed.
+  REQUIRE(rw.left.size() == rf.left.size());
+  for (std::size_t f = 0; f < rw.left.size(); ++f) {
+    INFO("frame " << f);
+    CHECK(rw.left[f].data == rf.left[f].data);
+    CHECK(rw.right[f].data == rf.right[f].data);
+  }
+  for (int c = 0; c < 2; ++c) {
+    INFO("camera " << c);
+    CHECK(rw.truth[c].depth.data == rf.truth[c].depth.data);
+    CHECK(rw.truth[c].nx.data == rf.truth[c].nx.data);
+    CHECK(rw.truth[c].ny.data == rf.truth[c].ny.data);
+    CHECK(rw.truth[c].nz.data == rf.truth[c].nz.data);
+    CHECK(rw.truth[c].object_id.data == rf.truth[c].object_id.data);
+    CHECK(rw.truth[c].valid.data == rf.truth[c].valid.data);
+  }
+  // The test can fail: diagonal normals shade the same geometry differently.
+  const sim::RenderResult rd = render_file("render_diagonal", diagonal);
+  CHECK(rd.truth[0].depth.data == rf.truth[0].depth.data);
+  CHECK(rd.truth[0].nz.data != rf.truth[0].nz.data);
+  CHECK(rd.left[0].data != rf.left[0].data);
+}
+
+TEST_CASE("a welded glTF cube without NORMAL localizes within 1 mrad and 20 um on a rendered capture") {
+  // The file as a CAD tool writes it, rendered and used as the model: both see flat faces.
+  const std::string file = write_welded_cube("cube_welded_localize", false);
+  Rng rng(2603);
+  const Pose truth = random_corner_pose(0.8, rng);
+  sim::RenderResult r = render(object_scene("welded_localize", "type: mesh, file: " + file + ", material: brushed_aluminium", truth, true));
+  const Cloud cloud = reconstruct(sim::take_stack(r), r.calib);
+  const pose::PointModel full = pose::sample_mesh(mesh::load_gltf(file), 1e-3, 1);
+  const pose::ModelIndex model(pose::visible_from(full, truth.inverse().translation()));
+  const pose::IcpResult res = fit(model, cloud, perturbed(truth, random_unit(rng), random_unit(rng), 3e-3, 2 * M_PI / 180));
+  const double et = trans_err(res.scene_from_model, truth), er = rot_err(res.scene_from_model, truth);
+  std::printf("[localize] welded glTF cube at 0.8 m from 3 mm / 2 deg: error %.1f um, %.3f mrad, %d iterations, "
+              "sigma t %.1f %.1f %.1f um\n", et * 1e6, er * 1e3, res.iterations, 1e6 * std::sqrt(res.covariance(3, 3)),
+              1e6 * std::sqrt(res.covariance(4, 4)), 1e6 * std::sqrt(res.covariance(5, 5)));
+  CHECK(res.converged);
+  CHECK(res.covariance_bounded);
+  CHECK(et < 20e-6);
+  CHECK(er < 1e-3);
 }

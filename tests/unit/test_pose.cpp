@@ -215,6 +215,20 @@ TEST_CASE("degeneracy: plane, ring and cube") {
     const Vector6d xi = error_xi(r.scene_from_model, truth);
     CHECK(std::abs(xi[5]) < 1e-4);
     CHECK(xi.head<2>().norm() < 5e-4);
+    // The covariance claims nothing along the free directions: the information matrix is
+    // singular there, so their variances are unbounded and flagged, and only the tilt and the
+    // distance keep finite ones (covariances with a free axis are undefined).
+    CHECK_FALSE(r.covariance_bounded);
+    for (const auto& w : r.weak_directions) CHECK(w.unbounded);
+    for (int i : {2, 3, 4}) {
+      CHECK(std::isinf(r.covariance(i, i)));
+      CHECK(r.covariance(i, i) > 0);
+    }
+    for (int i : {0, 1, 5})
+      for (int j : {0, 1, 5}) CHECK(std::isfinite(r.covariance(i, j)));
+    for (int i : {0, 1, 5}) CHECK(r.covariance(i, i) > 0);
+    for (int i : {0, 1, 5})
+      for (int j : {2, 3, 4}) CHECK(std::isnan(r.covariance(i, j)));
   }
   SECTION("a ring leaves its roll free") {
     const mesh::TriangleMesh ring = mesh::make_ring(0.1, 0.08, 0.1, 64);
@@ -222,9 +236,24 @@ TEST_CASE("degeneracy: plane, ring and cube") {
     const Pose truth = pose_seen_from(Eigen::Vector3d(1, 0.3, 1.5), 0.9, rng);
     const IcpResult r = localize(index, observe(ring, truth, 31), perturbed(truth, 3e-3, 0.03, rng));
     REQUIRE(r.weak_directions.size() == 1);
-    CHECK(r.weak_directions[0].description == "rotation about object z");
-    CHECK(std::abs(r.weak_directions[0].direction[2]) > 0.999);
-    std::printf("[pose] ring roll: relative eigenvalue %.2e\n", r.weak_directions[0].relative_eigenvalue);
+    const WeakDirection& w = r.weak_directions[0];
+    CHECK(w.description == "rotation about object z");
+    CHECK(std::abs(w.direction[2]) > 0.999);
+    // Weak but not singular: the covariance is the full inverse sigma² kappa H⁻¹, so along the
+    // weak eigenvector it holds sigma² kappa / lambda, large, where a truncated pseudo-inverse
+    // held zero.
+    CHECK_FALSE(w.unbounded);
+    REQUIRE(r.covariance_bounded);
+    const double f = r.sigma_m * r.sigma_m * r.correlation_inflation;
+    const Matrix6d full = f * r.information.inverse();
+    CHECK((r.covariance - full).cwiseAbs().maxCoeff() <= 1e-6 * full.cwiseAbs().maxCoeff());
+    Vector6d u = w.direction;  // scaled coordinates [r·L, t] to xi's
+    u.head<3>() *= r.rotation_scale_m;
+    const double along = u.dot(r.covariance * u);
+    CHECK(along == Approx(f / (w.relative_eigenvalue * r.eigenvalues[5])).epsilon(1e-6));
+    const double best = f / r.eigenvalues[5];  // the variance along the stiffest direction
+    std::printf("[pose] ring roll: relative eigenvalue %.2e; variance along it %.3g x the stiffest direction's\n",
+                w.relative_eigenvalue, along / best);
   }
   SECTION("a cube seen from a corner is fully constrained") {
     const Pose truth = pose_seen_from(kCorner, 0.9, rng);
@@ -233,6 +262,18 @@ TEST_CASE("degeneracy: plane, ring and cube") {
     std::printf("[pose] cube: smallest/largest scaled eigenvalue %.3f\n",
                 r.eigenvalues[0] / r.eigenvalues[5]);
   }
+}
+
+TEST_CASE("a fit without correspondences bounds nothing") {
+  Rng rng(11);
+  const Pose truth = pose_seen_from(kCorner, 0.9, rng);
+  const auto raw = observe(cube(), truth, 61);
+  Pose far = truth;
+  far.translation() += Eigen::Vector3d(0.5, 0, 0);  // every scene point beyond max_correspondence_m
+  const IcpResult r = refine_pose(cube_index(), raw, far, {});
+  CHECK_FALSE(r.converged);
+  CHECK_FALSE(r.covariance_bounded);
+  for (int i = 0; i < 6; ++i) CHECK(std::isinf(r.covariance(i, i)));
 }
 
 TEST_CASE("the result does not depend on the thread count") {

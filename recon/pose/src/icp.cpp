@@ -253,6 +253,7 @@ void IcpOptions::check() const {
   if (!(converge_translation_m > 0)) bad("converge_translation_m", "must be > 0");
   if (!(converge_rotation_rad > 0)) bad("converge_rotation_rad", "must be > 0");
   if (!(degenerate_ratio > 0 && degenerate_ratio < 1)) bad("degenerate_ratio", "must be in (0, 1)");
+  if (!(singular_ratio > 0 && singular_ratio <= degenerate_ratio)) bad("singular_ratio", "must be in (0, degenerate_ratio]");
   if (min_correspondences < 6) bad("min_correspondences", "must be >= 6");
   if (coarse_stride < 1) bad("coarse_stride", "must be >= 1 (1 = no coarse phase)");
   if (!(coarse_until_m > 0)) bad("coarse_until_m", "must be > 0");
@@ -599,6 +600,32 @@ struct Scaled {
       }
     return d.asDiagonal() * P * d.asDiagonal();
   }
+  // The projector onto the directions where H is singular (scaled coordinates).
+  Matrix6d singular_projector(double ratio) const {
+    Matrix6d N = Matrix6d::Zero();
+    for (int i = 0; i < 6; ++i)
+      if (!strong(i, ratio)) N += eig.eigenvectors().col(i) * eig.eigenvectors().col(i).transpose();
+    return N;
+  }
+  // H⁻¹ in xi's units: over the non-singular directions, with every axis that a singular one
+  // moves unbounded (+inf variance, NaN covariances). An axis orthogonal to the singular
+  // subspace is estimable, and its entries of the inverse over the rest are exact. A projector
+  // diagonal of at most 1e-12 (a component of 1e-6) is rounding: the computed singular
+  // subspace is off by about 1e-16 λmax / (the gap to the next eigenvalue).
+  Matrix6d inverse(double singular_ratio, bool& bounded) const {
+    Matrix6d C = pseudo_inverse(singular_ratio);
+    const Matrix6d N = singular_projector(singular_ratio);
+    bounded = true;
+    for (int i = 0; i < 6; ++i) {
+      if (!(N(i, i) > 1e-12)) continue;
+      bounded = false;
+      C.row(i).setConstant(std::numeric_limits<double>::quiet_NaN());
+      C.col(i).setConstant(std::numeric_limits<double>::quiet_NaN());
+    }
+    for (int i = 0; i < 6; ++i)
+      if (std::isnan(C(i, i))) C(i, i) = std::numeric_limits<double>::infinity();
+    return C;
+  }
 };
 
 std::string describe(int axis) {
@@ -612,7 +639,8 @@ std::string describe(int axis) {
 // with several (near-)zero eigenvalues the eigenvectors are an arbitrary basis of it (a plane's
 // x/y translations come out mixed), so repeatedly take the axis that lies most inside the
 // subspace, project it in, and remove it. With one weak direction this is its eigenvector.
-std::vector<WeakDirection> weak_directions(const Scaled& s, double ratio) {
+std::vector<WeakDirection> weak_directions(const Scaled& s, double ratio, double singular_ratio) {
+  const Matrix6d N = s.singular_projector(singular_ratio);
   Matrix6d P = Matrix6d::Zero();
   int k = 0;
   for (int i = 0; i < 6; ++i)
@@ -631,7 +659,7 @@ std::vector<WeakDirection> weak_directions(const Scaled& s, double ratio) {
     int dominant = 0;
     v.cwiseAbs().maxCoeff(&dominant);
     const double rel = s.lambda_max > 0 ? v.dot(Hs * v) / s.lambda_max : 0;
-    out.push_back({describe(dominant), v, rel});
+    out.push_back({describe(dominant), v, rel, v.dot(N * v) > 1e-12});
   }
   return out;
 }
@@ -728,20 +756,28 @@ IcpResult refine_pose(const ModelIndex& index, std::span<const Eigen::Vector3d> 
   // IRLS information H = Σ w J Jᵀ ≈ mean(w)·JᵀJ this is sigma²·H⁻¹ with the sigma below; for
   // least squares (w = ψ' = 1) it is the usual Σr²/(n−6).
   const double n = ev.sums.pairs;
-  if (n > 6 && ev.sums.dpsi > 0)
+  const bool have_sigma = n > 6 && ev.sums.dpsi > 0;
+  if (have_sigma)
     res.sigma_m = std::sqrt(ev.sums.psi2 / (n - 6) * (ev.sums.w / n) / std::pow(ev.sums.dpsi / n, 2));
   res.information = ev.sums.H;
   const Scaled s(ev.sums.H, L);
   res.rotation_scale_m = L;
   res.eigenvalues = s.eig.eigenvalues();
-  res.covariance = res.sigma_m * res.sigma_m * s.pseudo_inverse(opt.degenerate_ratio);
   if (opt.correlated_residuals) {
     const auto [kappa, R] = solver.correlation_inflation(opt.correlation_radius_m, ev.scale);
     res.correlation_inflation = kappa;
     res.correlation_radius_m = R;
-    res.covariance *= kappa;
   }
-  res.weak_directions = weak_directions(s, opt.degenerate_ratio);
+  // The full inverse: a weak direction keeps its large variance (a truncated pseudo-inverse
+  // would report zero there, certainty where the data say least); a singular one is unbounded.
+  if (have_sigma) {
+    const double f = res.sigma_m * res.sigma_m * res.correlation_inflation;
+    // Unbounded entries stay +inf / NaN, also for a noise-free fit (sigma 0).
+    res.covariance = s.inverse(opt.singular_ratio, res.covariance_bounded).unaryExpr([f](double v) {
+      return std::isfinite(v) ? f * v : v;
+    });
+  }
+  res.weak_directions = weak_directions(s, opt.degenerate_ratio, opt.singular_ratio);
   if (ev.sums.pairs < opt.min_correspondences) res.converged = false;
   return res;
 }

@@ -29,8 +29,11 @@ TriangleMesh make_ring(double outer_radius, double inner_radius, double height, 
 TriangleMesh make_pyramid(double base, double height);
 
 // Loads every triangle primitive of the default scene of a glTF 2.0 file (.gltf or .glb),
-// with node transforms applied. glTF is in metres, as is sltwin. Throws InputError naming the
-// file on failure.
+// with node transforms applied. glTF is in metres, as is sltwin. A primitive's NORMAL
+// attribute is kept (smooth shading where the file wants it); a primitive without one gets
+// flat normals, as the glTF specification requires: it is unwelded, three vertices of its own
+// per triangle, each carrying the face normal (outward by the winding). Throws InputError
+// naming the file on failure.
 TriangleMesh load_gltf(const std::string& path);
 // Writes a mesh as a single-primitive .gltf with an embedded buffer.
 void write_gltf(const std::string& path, const TriangleMesh& m);

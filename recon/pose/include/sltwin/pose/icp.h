@@ -9,6 +9,7 @@
 #pragma once
 #include <Eigen/Core>
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <span>
 #include <string>
@@ -97,6 +98,11 @@ struct IcpOptions {
   // A direction is poorly constrained when its eigenvalue of the scaled information matrix is
   // below this fraction of the largest.
   double degenerate_ratio = 1e-3;
+  // ... and the information matrix is singular along it when the eigenvalue is at most this
+  // fraction: its variance is unbounded (the eigen-decomposition's rounding is ~1e-16 of the
+  // largest, so smaller eigenvalues are noise, and their inverse would be too). In (0,
+  // degenerate_ratio].
+  double singular_ratio = 1e-10;
   int min_correspondences = 12;
   // Warm-up: until both the translation and the rotation (times the model radius) of an
   // increment fall below coarse_until_m, or for at most a third of max_iterations, iterate on
@@ -119,7 +125,17 @@ struct WeakDirection {
   // Unit vector in the scaled coordinates [rx·L, ry·L, rz·L, tx, ty, tz], L = rotation_scale_m.
   Vector6d direction;
   double relative_eigenvalue;  // its curvature / the largest eigenvalue
+  // It has a component along a direction where the information matrix is singular
+  // (IcpOptions::singular_ratio): nothing in the data bounds it.
+  bool unbounded = false;
 };
+
+// The covariance of a fit that bounds nothing: +inf variances, undefined (NaN) covariances.
+inline Matrix6d unbounded_covariance() {
+  Matrix6d c = Matrix6d::Constant(std::numeric_limits<double>::quiet_NaN());
+  c.diagonal().setConstant(std::numeric_limits<double>::infinity());
+  return c;
+}
 
 // After convergence the statistics below come from the last iteration's evaluation, one
 // increment (below the convergence thresholds) away from scene_from_model.
@@ -132,11 +148,17 @@ struct IcpResult {
   double rmse_m = 0;        // point-to-plane RMS over the inliers
   double sigma_m = 0;       // residual standard deviation used in the covariance
   Matrix6d information = Matrix6d::Zero();  // H = Σ w J Jᵀ in xi's units
-  // sigma² H⁻¹ in xi's units, times correlation_inflation. Weak directions are left out
-  // (pseudo-inverse over the well-constrained subspace): their variance is unbounded and they
-  // are listed instead. It covers errors that vary from capture to capture; static errors
-  // (frozen speckle, calibration) are not in it.
-  Matrix6d covariance = Matrix6d::Zero();
+  // sigma² H⁻¹ in xi's units, times correlation_inflation: the full inverse, so a weakly
+  // constrained direction has the large variance it has (and is listed in weak_directions).
+  // Where H is singular (a scaled eigenvalue at most singular_ratio of the largest) every axis
+  // that a free direction moves is unbounded: +inf on the diagonal and NaN (undefined) in the
+  // rest of its row and column; the other entries are those of the inverse over the bounded
+  // subspace, which is exact for them. All of it is unbounded where the fit lost its pairs
+  // (fewer than min_correspondences) or the residual scale has none to come from (at most 6).
+  // It covers errors that vary from capture to capture; static errors (frozen speckle,
+  // calibration) are not in it.
+  Matrix6d covariance = unbounded_covariance();
+  bool covariance_bounded = false;  // every entry of covariance is finite
   // kappa = 1 + sum psi_i psi_j / sum psi_i² over neighbour pairs within correlation_radius_m
   // (1 when off or uncorrelated; held >= 1).
   double correlation_inflation = 1;
