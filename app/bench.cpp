@@ -26,8 +26,10 @@
 #include "sltwin/eval/eval.h"
 #include "sltwin/recon/zncc.h"
 #ifdef SLTWIN_HAVE_SIM
+#include "sltwin/pose/model.h"
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/render.h"
+#include "localize.h"
 #endif
 
 namespace sltwin::app {
@@ -328,14 +330,25 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
     sim::RenderOptions ro;
     ro.threads = threads;
     ro.progress = false;
-    std::vector<double> ms;
-    sim::RenderResult last;
+    // Each render alternates with one that records its rays and traces them again as bare
+    // 16-wide packets (the ray-only bound, RenderOptions::ray_bound), so that both see the same
+    // machine state. Batches are kept with a probability that holds the log near 8 M rays.
+    std::vector<double> ms, bound_ms;
+    sim::RenderResult last, recorded;
+    double peak_rss_mb = 0;
     for (int i = 0; i < repeats; ++i) {
+      { std::ofstream("/proc/self/clear_refs") << "5"; }  // the peak resident set from here on
       const auto t0 = std::chrono::steady_clock::now();
       last = sim::render(sc, ro);
       ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      peak_rss_mb = std::max(peak_rss_mb, status_kb("VmHWM:") / 1024.0);
+      sim::RenderOptions rb = ro;
+      rb.ray_bound = true;
+      rb.ray_bound_fraction = std::min(1.0, 8e6 / double(std::max(1L, last.rays)));
+      recorded = sim::render(sc, rb);
+      bound_ms.push_back(recorded.ray_bound.value("bound_ms", 0.0));
     }
-    const double med = median(ms);
+    const double med = median(ms), bound = median(bound_ms);
     if (rows.empty()) base_ms = med;
     const double trace_ms = last.timings_ms.value("trace", 0.0) + last.timings_ms.value("trace_motion", 0.0);
     rows.push_back({{"variant", v.name},
@@ -351,6 +364,12 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
                     {"relative_to_first", med / base_ms},
                     {"rays", last.rays},
                     {"mrays_per_s_trace", double(last.rays) / (trace_ms * 1e-3) * 1e-6},
+                    {"ray_bound_ms", bound},
+                    {"ratio_to_ray_bound", bound > 0 ? med / bound : 0.0},
+                    {"traced_rays", recorded.ray_bound.value("rays", 0L)},
+                    {"ray_bound_record_fraction", std::min(1.0, 8e6 / double(std::max(1L, last.rays)))},
+                    {"ray_bound_passes", recorded.ray_bound.value("passes", nlohmann::json::array())},
+                    {"peak_rss_mb", peak_rss_mb},
                     {"stage_ms", last.timings_ms}});
   }
   nlohmann::json j;
@@ -362,11 +381,85 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
   j["image_size"] = {base.rig.left.width, base.rig.left.height};
   j["supersampling"] = base.render.supersampling;
   j["variants"] = rows;
-  j["targets_ms"] = {{"static speckle sun shadows", 1000}, {"motion blur + interreflection 3", 4000}};
+  j["targets_ms"] = {{"static speckle sun shadows", 600}, {"interreflection 3", 1000}, {"motion blur + interreflection 3", 4000}};
+  j["targets_ratio_to_ray_bound"] = {{"static speckle sun shadows", 4}, {"motion blur + interreflection 3", 4}};
   j["note"] = "render_stack_ms: render() of the whole stack (both cameras, all frames, truth), not writing it; "
               "mrays_per_s_trace: camera, shadow, visibility and interreflection rays over the geometry passes' wall time "
               "(metering and motion instants together); motion_samples: the instants per frame the render used "
-              "(auto resolved), max_blur_px: the largest image motion during one exposure";
+              "(auto resolved), max_blur_px: the largest image motion during one exposure; ray_bound_ms: the very rays "
+              "the render traced (every query of every geometry pass: camera rows, shadow rays, chain and truth "
+              "rays, each batch kept with probability ray_bound_record_fraction and the time scaled back), traced "
+              "again as bare coherent 16-wide packets in their recorded order on the same threads, the median of 5 "
+              "runs, median over the repeats; each recorded render alternates with a timed one; traced_rays: the "
+              "queries counted by the recording render; peak_rss_mb: the timed renders' peak resident set";
+  return j;
+}
+
+nlohmann::json bench_twin_loop(const std::string& scene_file, int threads, int stacks) {
+  if (stacks < 1) throw InputError("<options>", "stacks", "must be >= 1");
+  const scenes::Scene base = scenes::load_scene(scene_file);
+  // The object localized: the cube when there is one (the paper's object), else the first mesh.
+  const auto obj = std::find_if(base.objects.begin(), base.objects.end(), [](const auto& o) { return o.name == "cube"; });
+  const scenes::SceneObject& target = obj != base.objects.end() ? *obj : base.objects.front();
+  const calib::StereoCalibration cal = calib::calibration_from_rig(base.rig);
+  const LocalizeArgs la;  // `sltwin localize`'s defaults
+  const pose::PointModel model = pose::sample_mesh(target.mesh, la.spacing_mm * 1e-3, 1);
+  nlohmann::json rows = nlohmann::json::array();
+  for (const int depth : {base.render.interreflection_depth, 0}) {
+    if (!rows.empty() && depth == base.render.interreflection_depth) continue;
+    scenes::Scene sc = base;
+    sc.render.interreflection_depth = depth;
+    recon::ReconOptions ro;
+    ro.threads = threads;
+    ro.z_min_m = sc.rig.z_min_m;
+    ro.z_max_m = sc.rig.z_max_m;
+    sim::RenderOptions rop;
+    rop.threads = threads;
+    rop.progress = false;
+    std::vector<double> render_ms, recon_ms, loc_ms, total_ms, err_um;
+    for (int i = 0; i <= stacks; ++i) {  // stack 0 warms up
+      sc.seed = base.seed + std::uint64_t(i);
+      const auto t0 = std::chrono::steady_clock::now();
+      sim::RenderResult r = sim::render(sc, rop);
+      const Stack st = sim::take_stack(r);
+      const auto t1 = std::chrono::steady_clock::now();
+      const recon::ReconResult rec = recon::reconstruct(st, cal, ro);
+      const auto t2 = std::chrono::steady_clock::now();
+      // From 3 mm and 2 deg off the true pose, as the demo starts.
+      const Pose truth = sc.world_from_left().inverse() * target.motion.at(st.meta.frames[st.meta.frames.size() / 2].timestamp_s);
+      Pose off = Pose::Identity();
+      off.linear() = Eigen::AngleAxisd(2 * M_PI / 180, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+      off.translation() = Eigen::Vector3d(3e-3, -1e-3, 1e-3).normalized() * 3e-3;
+      const ObjectFit of = fit_object(cloud_of(rec), model, truth * off, la);
+      const auto t3 = std::chrono::steady_clock::now();
+      if (i == 0) continue;
+      auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+      render_ms.push_back(ms(t0, t1));
+      recon_ms.push_back(ms(t1, t2));
+      loc_ms.push_back(ms(t2, t3));
+      total_ms.push_back(ms(t0, t3));
+      err_um.push_back((truth.inverse() * of.fit.scene_from_model).translation().norm() * 1e6);
+    }
+    const double total = median(total_ms);
+    rows.push_back({{"interreflection_depth", depth},
+                    {"stacks", stacks},
+                    {"stacks_per_s", 1e3 / total},
+                    {"total_ms_median", total},
+                    {"render_ms_median", median(render_ms)},
+                    {"reconstruct_ms_median", median(recon_ms)},
+                    {"localize_ms_median", median(loc_ms)},
+                    {"localize_error_um_median", median(err_um)}});
+  }
+  nlohmann::json j;
+  j["benchmark"] = "twin-loop";
+  j["scene"] = scene_file;
+  j["object"] = target.name;
+  j["threads"] = threads > 0 ? threads : int(std::thread::hardware_concurrency());
+  j["variants"] = rows;
+  j["targets_stacks_per_s"] = {{"as shipped", 0.9}, {"interreflection_depth 0", 1.5}};
+  j["note"] = "per stack, in memory, nothing written: render (both cameras, all frames, truth), reconstruct with the "
+              "true calibration over the scene's working range, localize the object by point-to-plane ICP (sltwin "
+              "localize's defaults) from 3 mm and 2 deg off its true pose; medians over the stacks after one warm-up stack";
   return j;
 }
 

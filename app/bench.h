@@ -26,5 +26,9 @@ nlohmann::json bench_render(const std::string& scene_file, int threads, int repe
 // Loading time and peak resident set of a generated scene of `objects` small planes, and of one
 // of a tenth of them, each in its own process, so that the scaling with the object count shows.
 nlohmann::json bench_scene(int objects);
+// The twin as a camera (render, reconstruct, localize per stack, in memory, nothing written):
+// stacks per second for the scene as given and with interreflection_depth 0, each over
+// `stacks` captures with fresh capture seeds, after one warm-up stack.
+nlohmann::json bench_twin_loop(const std::string& scene_file, int threads, int stacks);
 #endif
 }

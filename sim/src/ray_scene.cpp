@@ -1,8 +1,14 @@
 #include "sltwin/sim/ray_scene.h"
 
 #include <embree3/rtcore.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -102,6 +108,67 @@ float RayScene::ray_time(double time_s) const {
 
 RayScene::~RayScene() = default;
 
+// ------------------------------------------------------------------ the ray log
+
+struct RayLog::Impl {
+  struct Local {
+    std::array<std::vector<Ray>, kinds> rays;
+    std::array<long, kinds> traced{};
+    std::uint64_t batches = 0, stream = 0;
+  };
+  std::atomic<std::uint64_t> streams{0};
+  tbb::enumerable_thread_specific<Local> local;
+  Local& mine() {
+    bool fresh = false;
+    Local& l = local.local(fresh);
+    if (fresh) l.stream = streams++;
+    return l;
+  }
+};
+
+RayLog::RayLog(double fraction) : fraction_(std::clamp(fraction, 0.0, 1.0)), impl_(std::make_unique<Impl>()) {}
+RayLog::~RayLog() = default;
+
+const char* RayLog::kind_name(int k) {
+  static const char* const names[kinds] = {"camera", "shadow", "single_intersect", "single_occluded"};
+  return names[k];
+}
+
+bool RayLog::keep_batch() {
+  if (fraction_ >= 1) return true;
+  Impl::Local& l = impl_->mine();
+  // A hashed draw per batch (splitmix64 of the thread's stream and batch number).
+  std::uint64_t z = (l.stream << 40) + l.batches++ + 0x9e3779b97f4a7c15ull;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  z ^= z >> 31;
+  return double(z >> 11) * 0x1.0p-53 < fraction_;
+}
+
+void RayLog::add(int k, const Ray& r) { impl_->mine().rays[k].push_back(r); }
+void RayLog::count(int k, long n) { impl_->mine().traced[k] += n; }
+
+long RayLog::traced(int k) const {
+  long n = 0;
+  for (const auto& l : impl_->local) n += l.traced[k];
+  return n;
+}
+
+long RayLog::kept(int k) const {
+  long n = 0;
+  for (const auto& l : impl_->local) n += long(l.rays[k].size());
+  return n;
+}
+
+std::vector<RayLog::Ray> RayLog::rays(int k) const {
+  std::vector<const Impl::Local*> ls;
+  for (const auto& l : impl_->local) ls.push_back(&l);
+  std::sort(ls.begin(), ls.end(), [](const Impl::Local* a, const Impl::Local* b) { return a->stream < b->stream; });
+  std::vector<Ray> out;
+  for (const Impl::Local* l : ls) out.insert(out.end(), l->rays[k].begin(), l->rays[k].end());
+  return out;
+}
+
 Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float tnear,
                         float tfar, double time_s) const {
   RTCIntersectContext ctx;
@@ -122,6 +189,10 @@ Hit RayScene::intersect(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(impl_->scene, &ctx, &rh);
+  if (log_) {
+    log_->count(RayLog::single_intersect, 1);
+    if (log_->keep_batch()) log_->add(RayLog::single_intersect, {o, d, tnear, tfar, rh.ray.time});
+  }
   Hit h;
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
   h.valid = true;
@@ -160,6 +231,11 @@ void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d
   rtcInitIntersectContext(&ctx);
   ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   const float time = ray_time(time_s);
+  if (log_) {
+    log_->count(RayLog::camera, n);
+    if (log_->keep_batch())
+      for (int k = 0; k < n; ++k) log_->add(RayLog::camera, {o, d[k], 0.f, 1e30f, time});
+  }
   alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[16];
   for (int base = 0; base < n; base += 16) {
@@ -191,6 +267,11 @@ void RayScene::occluded_many(const ShadowRay* rays, int n, double time_s, std::u
   rtcInitIntersectContext(&ctx);
   ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   const float time = ray_time(time_s);
+  if (log_) {
+    log_->count(RayLog::shadow, n);
+    if (log_->keep_batch())
+      for (int k = 0; k < n; ++k) log_->add(RayLog::shadow, {rays[k].o, rays[k].d, rays[k].tnear, rays[k].tfar, time});
+  }
   alignas(64) RTCRay16 r;
   alignas(64) int valid[16];
   for (int base = 0; base < n; base += 16) {
@@ -222,8 +303,56 @@ bool RayScene::occluded(const Eigen::Vector3f& o, const Eigen::Vector3f& d, floa
   r.mask = ~0u;
   r.id = 0;
   r.flags = 0;
+  if (log_) {
+    log_->count(RayLog::single_occluded, 1);
+    if (log_->keep_batch()) log_->add(RayLog::single_occluded, {o, d, tnear, tfar, r.time});
+  }
   rtcOccluded1(impl_->scene, &ctx, &r);
   return r.tfar < 0;  // Embree sets tfar to -inf on a hit
+}
+
+double RayScene::retrace_ms(const std::vector<RayLog::Ray>& rays, bool occlusion, int threads, int repeats) const {
+  if (rays.empty()) return 0;
+  constexpr std::size_t kChunk = 4096;  // rays per task, in recorded order
+  const std::size_t chunks = (rays.size() + kChunk - 1) / kChunk;
+  tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
+  std::vector<double> ms;
+  std::atomic<long> hits{0};  // kept, so the traversal cannot be optimised away
+  for (int rep = 0; rep < std::max(1, repeats); ++rep) {
+    const auto t0 = std::chrono::steady_clock::now();
+    arena.execute([&] {
+      tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t ci) {
+        RTCIntersectContext ctx;
+        rtcInitIntersectContext(&ctx);
+        ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        alignas(64) RTCRayHit16 rh;
+        alignas(64) int valid[16];
+        long h = 0;
+        const std::size_t end = std::min(rays.size(), (ci + 1) * kChunk);
+        for (std::size_t base = ci * kChunk; base < end; base += 16) {
+          const int m = int(std::min<std::size_t>(16, end - base));
+          for (int i = 0; i < 16; ++i) {
+            const RayLog::Ray& q = rays[base + std::size_t(std::min(i, m - 1))];
+            valid[i] = i < m ? -1 : 0;
+            set_lane(rh.ray, i, q.o, q.d, q.tnear, q.tfar, q.time);
+            rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+          }
+          if (occlusion) {
+            rtcOccluded16(valid, impl_->scene, &ctx, &rh.ray);
+            for (int i = 0; i < m; ++i) h += rh.ray.tfar[i] < 0;
+          } else {
+            rtcIntersect16(valid, impl_->scene, &ctx, &rh);
+            for (int i = 0; i < m; ++i) h += rh.hit.geomID[i] != RTC_INVALID_GEOMETRY_ID;
+          }
+        }
+        hits += h;
+      });
+    });
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  std::nth_element(ms.begin(), ms.begin() + std::ptrdiff_t(ms.size() / 2), ms.end());
+  return ms[ms.size() / 2];
 }
 
 Eigen::Vector3f RayScene::shading_normal(const Hit& h, double time_s) const {

@@ -328,11 +328,12 @@ class StackRenderer {
   // render.lens_psf: incoherent images (speckle-free laser light, the sun) through the lens's
   // OTF with the thin-lens defocus; off, an ideal lens.
   bool lens_psf_ = true;
-  // The OTF at the emitted laser wavelength per defocus layer (W20 in 1/32 wave), made on first
-  // use and shared by the cameras and frequencies (construction is deterministic).
-  const OtfFilter& laser_otf(double defocus_waves);
-  std::mutex laser_otf_mutex_;
-  std::map<long, std::unique_ptr<const OtfFilter>> laser_otf_;
+  // The OTF per defocus layer (W20 in 1/32 wave) at the emitted laser wavelength, or at the
+  // filter's centre for the sun, made on first use and shared by the cameras, the frequencies
+  // and (under motion) the instants; construction is deterministic.
+  const OtfFilter& otf(bool sun, double defocus_waves);
+  std::mutex otf_mutex_;
+  std::map<std::pair<bool, long>, std::unique_ptr<const OtfFilter>> otf_;
   std::vector<MirrorFrame> mirror_;
   tbb::task_arena arena_;
   std::unique_ptr<Progress> progress_;
@@ -519,13 +520,13 @@ StackRenderer::StackRenderer(const scenes::Scene& scene, const RenderOptions& op
   }
 }
 
-const OtfFilter& StackRenderer::laser_otf(double defocus_waves) {
+const OtfFilter& StackRenderer::otf(bool sun, double defocus_waves) {
   const long q = std::lround(defocus_waves * 32);
-  const std::lock_guard lock(laser_otf_mutex_);
-  auto& f = laser_otf_[q];
+  const std::lock_guard lock(otf_mutex_);
+  auto& f = otf_[{sun, q}];
   if (!f)
-    f = std::make_unique<const OtfFilter>(W_ * n_, H_ * n_, rig_.sensor.pitch_um * 1e-6 / n_, lambda_laser_, rig_.f_number,
-                                          q / 32.0);
+    f = std::make_unique<const OtfFilter>(W_ * n_, H_ * n_, rig_.sensor.pitch_um * 1e-6 / n_,
+                                          sun ? rig_.filter.centre_nm * 1e-9 : lambda_laser_, rig_.f_number, q / 32.0);
   return *f;
 }
 
@@ -1180,9 +1181,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
     }
   if (sun) {
     if (lens_psf_)
-      filter_by_defocus_layer(sun_grid, out.defocus, max_layers_, [&](std::vector<float>& g, double w20) {
-        OtfFilter(W * n, H * n, rig_.sensor.pitch_um * 1e-6 / n, rig_.filter.centre_nm * 1e-9, rig_.f_number, w20).apply(g);
-      });
+      filter_by_defocus_layer(sun_grid, out.defocus, max_layers_, [&](std::vector<float>& g, double w20) { otf(true, w20).apply(g); });
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
         double sum = 0;
@@ -1382,7 +1381,7 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
     tbb::enumerable_thread_specific<Scratch> scratch;
     auto lens = [&](std::vector<float>& g, int c, Scratch& s) {
       if (lens_psf_)
-        filter_by_layers(g, layers[c], [&](std::vector<float>& part, double w20) { laser_otf(w20).apply(part); }, s.part,
+        filter_by_layers(g, layers[c], [&](std::vector<float>& part, double w20) { otf(false, w20).apply(part); }, s.part,
                          s.sum);
     };
     // The sum over each pixel's n x n supersamples (the mean times nss).
@@ -1470,6 +1469,33 @@ void StackRenderer::shade(const Instant inst[2], const std::vector<int>& frames,
         for (std::size_t i = 0; i < out[c][f].size(); ++i) out[c][f].data[i] += inst[c].sun.data[i];
 }
 
+namespace {
+// Traces a pass's recorded rays again as bare packets (RenderOptions::ray_bound) and adds the
+// pass to `out`: per ray kind the rays traced and kept, and the bound scaled to all of them.
+void measure_ray_bound(const RayScene& rays, const RayLog& log, const std::string& pass, int threads, nlohmann::json& out) {
+  const auto t0 = Clock::now();
+  if (out.is_null()) out = {{"passes", nlohmann::json::array()}, {"bound_ms", 0.0}, {"measure_ms", 0.0}, {"rays", 0L}};
+  nlohmann::json kinds = nlohmann::json::object();
+  double total = 0;
+  long traced = 0;
+  for (int k = 0; k < RayLog::kinds; ++k) {
+    const long n = log.traced(k);
+    if (n == 0) continue;
+    const std::vector<RayLog::Ray> v = log.rays(k);
+    const bool occlusion = k == RayLog::shadow || k == RayLog::single_occluded;
+    // Scaled from the rays kept to every ray of the kind.
+    const double ms = v.empty() ? 0.0 : rays.retrace_ms(v, occlusion, threads, 5) * double(n) / double(v.size());
+    kinds[RayLog::kind_name(k)] = {{"traced", n}, {"kept", v.size()}, {"bound_ms", ms}};
+    total += ms;
+    traced += n;
+  }
+  out["passes"].push_back({{"pass", pass}, {"kinds", kinds}, {"bound_ms", total}});
+  out["bound_ms"] = out["bound_ms"].get<double>() + total;
+  out["rays"] = out["rays"].get<long>() + traced;
+  out["measure_ms"] = out["measure_ms"].get<double>() + ms_since(t0);
+}
+}  // namespace
+
 RenderResult StackRenderer::run() {
   const auto t_start = Clock::now();
   RenderResult res;
@@ -1504,13 +1530,16 @@ RenderResult StackRenderer::run() {
       m.transform(o.world_from_object);
       world.push_back(std::move(m));
     }
-    const RayScene rays(std::move(world));
+    RayScene rays(std::move(world));
     res.timings_ms["build_bvh"] = ms_since(t0);
+    RayLog log(opt_.ray_bound_fraction);
+    if (opt_.ray_bound) rays.set_log(&log);
     t0 = Clock::now();
     Instant inst[2];
     for (int c = 0; c < 2; ++c)
       trace(rays, c, [](int) { return 0.0; }, inst[c], motion ? nullptr : &res.truth[c], res.rays);
     res.timings_ms["trace"] = ms_since(t0);
+    if (opt_.ray_bound) measure_ray_bound(rays, log, "t = 0", opt_.threads, res.ray_bound);
     t0 = Clock::now();
     shade(inst, all_frames, rate);
     res.timings_ms["shade"] = ms_since(t0);
@@ -1555,8 +1584,10 @@ RenderResult StackRenderer::run() {
     }
     std::vector<MovingMesh> moving;
     for (const auto& o : scene_.objects) moving.push_back({o.mesh, o.motion});
-    const RayScene rays(moving, 0.0, t_end);
+    RayScene rays(moving, 0.0, t_end);
     res.timings_ms["build_bvh_motion"] = ms_since(t0);
+    RayLog log(opt_.ray_bound_fraction);
+    if (opt_.ray_bound) rays.set_log(&log);
     double t_trace = 0, t_shade = 0;
     std::vector<Image<double>> acc[2];
     for (int c = 0; c < 2; ++c) acc[c].assign(F, Image<double>(W, H, 0.0));
@@ -1590,6 +1621,7 @@ RenderResult StackRenderer::run() {
     t_trace += ms_since(tt);
     res.timings_ms["trace_motion"] = t_trace;
     res.timings_ms["shade_motion"] = t_shade;
+    if (opt_.ray_bound) measure_ray_bound(rays, log, "motion instants and truth", opt_.threads, res.ray_bound);
   }
 
   // 3. The sensor chain with hashed noise streams.

@@ -26,6 +26,37 @@ struct ShadowRay {
   float tnear, tfar;
 };
 
+// The rays a RayScene traces, kept so that they can be traced again as bare 16-wide packets:
+// the ray-only bound of a render (`sltwin bench render`). Each batch (a camera row's rays, a
+// row's shadow rays toward one source, one chain ray) is kept with probability `fraction`, so
+// that the log of a long render fits in memory; the bound is scaled back by 1 / fraction.
+class RayLog {
+ public:
+  enum Kind { camera, shadow, single_intersect, single_occluded, kinds };
+  static const char* kind_name(int k);
+  struct Ray {
+    Eigen::Vector3f o, d;
+    float tnear, tfar, time;  // time: Embree's [0, 1] of the scene's window
+  };
+  explicit RayLog(double fraction = 1.0);
+  ~RayLog();
+  double fraction() const { return fraction_; }
+  // Every ray kind k of the batches kept, counted as traced (all batches) and as kept.
+  long traced(int k) const;
+  long kept(int k) const;
+  // Called by RayScene (thread-safe: one buffer per thread).
+  bool keep_batch();
+  void add(int k, const Ray& r);
+  void count(int k, long n);
+  // Every kept ray of kind k, in the order each thread traced them, thread after thread.
+  std::vector<Ray> rays(int k) const;
+
+ private:
+  struct Impl;
+  double fraction_;
+  std::unique_ptr<Impl> impl_;
+};
+
 // A mesh in its object frame and where the object is over time.
 struct MovingMesh {
   mesh::TriangleMesh object_mesh;
@@ -58,6 +89,13 @@ class RayScene {
   // blocked. Same answers as occluded() up to the packet kernels' rounding.
   void occluded_many(const ShadowRay* rays, int n, double time_s, std::uint8_t* out) const;
 
+  // Record every query into `log` (nullptr: stop); the log must outlive the queries.
+  void set_log(RayLog* log) { log_ = log; }
+  // The bare-packet time of rays of one kind (closest hit for camera and single_intersect,
+  // occlusion for the others), traced again in their recorded order as coherent 16-wide
+  // packets over `threads` worker threads (0: all): the median of `repeats` runs, in ms.
+  double retrace_ms(const std::vector<RayLog::Ray>& rays, bool occlusion, int threads, int repeats) const;
+
   int mesh_count() const { return int(meshes_.size()); }
   bool moving(int i) const { return moving_[i] != 0; }
   // Interpolated unit shading normal at a hit, in the world frame at time_s.
@@ -74,6 +112,7 @@ class RayScene {
   std::vector<char> moving_;
   double t0_ = 0, t1_ = 1;
   std::unique_ptr<Impl> impl_;
+  RayLog* log_ = nullptr;
 };
 
 // Reference: loops over every triangle (Moeller-Trumbore). For tests only.

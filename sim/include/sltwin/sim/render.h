@@ -21,6 +21,13 @@ struct RenderOptions {
   // Only these frame indices are shaded and exposed (the others stay zero); empty: all. For
   // studies and tests that need a few frames of a long motion capture.
   std::vector<int> frames;
+  // The ray-only bound (sltwin bench render): every geometry pass records the rays it traces
+  // (each batch kept with probability ray_bound_fraction) and, before its geometry is freed,
+  // traces them again as bare 16-wide packets, 5 times; RenderResult::ray_bound has the median
+  // times per ray kind, scaled to every ray traced. The render's own time excludes this
+  // measurement (ray_bound["measure_ms"]).
+  bool ray_bound = false;
+  double ray_bound_fraction = 1.0;
 };
 
 struct CameraTruth {
@@ -49,6 +56,7 @@ struct RenderResult {
   nlohmann::json timings_ms = nlohmann::json::object();
   long rays = 0;  // camera, shadow and visibility rays traced
   std::vector<MirrorFrame> mirror;  // per frame (truth/mirror.json)
+  nlohmann::json ray_bound;         // RenderOptions::ray_bound only
 };
 
 // Throws InputError (the scene file and the key that drives it, with a value that would fit)
