@@ -1,6 +1,7 @@
 #include "calibrate.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <map>
 
@@ -70,18 +71,33 @@ nlohmann::json std_json(const calib::CameraReport& c) {
 }
 
 #ifdef SLTWIN_HAVE_SIM
+// The planes' depths: those of the prototype's range that lie in the rig's working range, or
+// four spread over it.
+std::vector<double> trueness_depths(double near, double far) {
+  std::vector<double> z;
+  for (double d : {0.45, 0.6, 0.9, 1.3})
+    if (d >= near && d <= far) z.push_back(d);
+  if (z.size() >= 2) return z;
+  z.clear();
+  for (int i = 0; i < 4; ++i) z.push_back(near * std::pow(far / near, (0.1 + 0.8 * i / 3.0)));
+  return z;
+}
+
 // Trueness through the whole hardware path: a white plane facing the left camera at each depth
 // is rendered with the rig's noise, reconstructed with the estimated and with the true
-// calibration, and the mean relative depth error over the pixels with one true depth reported.
+// calibration over the rig's own working range (a wider one may exceed its pattern code's
+// unique window), and the mean relative depth error over the pixels with one true depth reported.
 nlohmann::json plane_trueness_via_recon(const calib::RigDefinition& rig, const calib::StereoCalibration& est,
                                         std::uint64_t seed, int threads) {
   const calib::StereoCalibration tru = calib::calibration_from_rig(rig);
   nlohmann::json out = nlohmann::json::array();
   recon::ReconOptions ro;
-  ro.z_min_m = 0.4;
-  ro.z_max_m = 1.5;
+  ro.z_min_m = rig.z_min_m;
+  ro.z_max_m = rig.z_max_m;
+  ro.range_file = rig.file;
+  ro.range_field = "working_range_m";
   ro.threads = threads;
-  for (double z : {0.45, 0.6, 0.9, 1.3}) {
+  for (double z : trueness_depths(rig.z_min_m, rig.z_max_m)) {
     scenes::Scene s;
     s.file = "<trueness plane>";
     s.seed = seed;
@@ -154,6 +170,14 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
     const calib::RigDefinition& rig = *rendered_rig;
     const calib::StereoCalibration truth = calib::calibration_from_rig(rig);
     if (!res.truth) res.truth = truth;
+    // The trueness planes are reconstructed over the rig's working range: it must fit the
+    // engine and the rig's pattern code before anything is rendered.
+    {
+      std::vector<double> code;
+      for (const calib::PatternStep& st : rig.projector.patterns) code.push_back(rig.projector.frequency_cycles_per_rad(st.tilt_rad));
+      recon::check_scene_window(truth, rig.z_min_m, rig.z_max_m, rig.file.empty() ? a.render_rig : rig.file, "working_range_m",
+                                code);
+    }
     calib::PoseSetOptions po;
     po.count = a.views;
     po.seed = a.seed;
@@ -247,9 +271,11 @@ CalibrateResult run_calibrate(const CalibrateArgs& a) {
 #ifdef SLTWIN_HAVE_SIM
   if (rendered_rig) {
     rep["truth_comparison"]["trueness_via_recon"] = plane_trueness_via_recon(*rendered_rig, c, a.seed, a.threads);
+    rep["truth_comparison"]["trueness_via_recon_range_m"] = {rendered_rig->z_min_m, rendered_rig->z_max_m};
     rep["truth_comparison"]["trueness_via_recon_note"] =
         "white plane facing the left camera, rendered with the rig's noise (no speckle), reconstructed with the "
-        "estimated and with the true calibration; bias = mean (z_rec - z_true) / z_true over pixels with one true depth";
+        "estimated and with the true calibration over the rig's working range (trueness_via_recon_range_m, which sets "
+        "the disparity window); bias = mean (z_rec - z_true) / z_true over pixels with one true depth";
   }
 #endif
   rep["written_by"] = written_by("calibrate");

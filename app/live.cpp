@@ -195,6 +195,14 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
     tracker = std::make_unique<pose::Tracker>(pose::sample_mesh(model, track.spacing_mm * 1e-3, 1), read_initial_pose(l.init),
                                               track_options(track));
   }
+  // Cameras with a given calibration: the window against the projector's code before anything
+  // connects (replayed and rendered stacks are checked as each one arrives).
+  if (fixed && source_kind(a.source).first == "genicam") {
+    const calib::RigDefinition rig = calib::load_rig(a.rig.empty() ? std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml" : a.rig);
+    recon::ReconOptions o = opt;
+    for (const auto& p : rig.projector.patterns) o.code_cycles_per_rad.push_back(rig.projector.frequency_cycles_per_rad(p.tilt_rad));
+    recon::check_window(*fixed, o, l.calib);
+  }
   std::unique_ptr<live::Projector> projector;
   std::unique_ptr<live::FrameSource> src = make_source(a, projector);
   // Replayed stacks without --calib each need their own calib.yaml: all checked before the first.
@@ -254,6 +262,7 @@ nlohmann::json run_live(SourceArgs& a, const LiveArgs& l, const recon::ReconOpti
       const double wall = ms_since(t_start) * 1e-3;
       std::fprintf(stderr, "stack %ld: capture %.1f ms, reconstruct %.1f ms, %ld points%s; %.2f stacks/s overall\n", n, t_capture,
                    t_recon, r.counts["points"].get<long>(), loc.c_str(), double(n + 1) / wall);
+      if (const std::string note = recon::ambiguity_note(r); !note.empty()) std::fprintf(stderr, "  %s\n", note.c_str());
       if (l.every > 0 && n % l.every == 0) {
         char name[24];
         std::snprintf(name, sizeof name, "%06ld", n);

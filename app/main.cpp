@@ -54,6 +54,7 @@ struct ReconArgs {
   std::vector<double> range;
   int threads = 0;
   recon::ReconOptions opt;
+  CLI::Option* margin_opt = nullptr;
 };
 
 void add_recon_options(CLI::App* c, ReconArgs& a) {
@@ -80,6 +81,13 @@ void add_recon_options(CLI::App* c, ReconArgs& a) {
   c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1; -1: OpenCV's default)")
       ->capture_default_str()
       ->check(app::cli::rectify_alpha());
+  c->add_flag("--allow-ambiguous", a.opt.allow_ambiguous,
+              "accept a disparity window longer than the pattern code's unique window, rejecting matches whose second "
+              "ZNCC peak comes within --ambiguity-margin of the first (docs/limits.md)");
+  a.margin_opt = c->add_option("--ambiguity-margin", a.opt.ambiguity_margin,
+                               "with --allow-ambiguous: reject a match whose second peak scores above best - this")
+                     ->capture_default_str()
+                     ->check(app::cli::number(0, 1, true, false));
 }
 
 #ifdef SLTWIN_HAVE_SIM
@@ -104,6 +112,8 @@ void finish_recon_options(ReconArgs& a) {
   a.opt.calib_file = !a.calib.empty() ? a.calib : !a.stack.empty() ? (fs::path(a.stack) / "calib.yaml").string() : "calib.yaml";
   a.opt.threads = a.threads;
   a.opt.subpixel = recon::parse_subpixel(a.subpixel);
+  if (a.margin_opt && *a.margin_opt && !a.opt.allow_ambiguous)
+    throw InputError("<options>", "--ambiguity-margin", "applies only with --allow-ambiguous (gross-error detection)");
   a.opt.check();
 }
 
@@ -148,6 +158,16 @@ void print_eval_table(const nlohmann::json& e) {
   num("disparity_bias_px", "px");
   num("disparity_rms_px", "px");
   std::printf("  %-26s %12.4f px\n", "pixel_locking_max", e["pixel_locking"]["max_abs_bin_mean_px"].get<double>());
+}
+
+// A sigma of the pose JSON, which holds null where the covariance is unbounded.
+std::string sigma_text(const nlohmann::json& v, int prec) {
+  if (!v.is_number()) return "unbounded";
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(prec);
+  s << v.get<double>();
+  return s.str();
 }
 
 #ifdef SLTWIN_HAVE_SIM
@@ -400,6 +420,15 @@ int run_cli(int argc, char** argv) {
       ->capture_default_str();
   bench_scn->add_flag("--json", bench_json, "print JSON only");
   bench_rend->add_flag("--json", bench_json, "print JSON only");
+  std::string loop_scene;
+  int loop_stacks = 5;
+  auto* bench_loop = bench->add_subcommand("twin-loop", "render + reconstruct + localize per stack, in memory: stacks per second");
+  bench_loop->add_option("--scene", loop_scene, "scene (default: scenes/satellite_mockup.yaml)")->check(app::cli::input_file(FileKind::yaml));
+  bench_loop->add_option("--stacks", loop_stacks, "timed stacks per variant, after one warm-up")
+      ->capture_default_str()
+      ->transform(app::cli::integer(1, 1000));
+  bench_loop->add_option("--threads", ba.threads, "worker threads (0 = all)")->transform(app::cli::threads());
+  bench_loop->add_flag("--json", bench_json, "print JSON only");
 #endif
 
 #ifdef SLTWIN_HAVE_SIM
@@ -682,10 +711,10 @@ int run_cli(int argc, char** argv) {
         auto row = [&](const char* what, const nlohmann::json& f) {
           md << "| " << what << " | error " << fmt(f["error_translation_um"].get<double>(), 1) << " um, "
              << fmt(f["error_rotation_mrad"].get<double>(), 3) << " mrad; predicted sigma t "
-             << fmt(f["sigma_translation_um"][0].get<double>(), 1) << "/" << fmt(f["sigma_translation_um"][1].get<double>(), 1)
-             << "/" << fmt(f["sigma_translation_um"][2].get<double>(), 1) << " um, r "
-             << fmt(f["sigma_rotation_mrad"][0].get<double>(), 3) << "/" << fmt(f["sigma_rotation_mrad"][1].get<double>(), 3)
-             << "/" << fmt(f["sigma_rotation_mrad"][2].get<double>(), 3) << " mrad; rmse " << fmt(f["rmse_um"].get<double>(), 1)
+             << sigma_text(f["sigma_translation_um"][0], 1) << "/" << sigma_text(f["sigma_translation_um"][1], 1)
+             << "/" << sigma_text(f["sigma_translation_um"][2], 1) << " um, r "
+             << sigma_text(f["sigma_rotation_mrad"][0], 3) << "/" << sigma_text(f["sigma_rotation_mrad"][1], 3)
+             << "/" << sigma_text(f["sigma_rotation_mrad"][2], 3) << " mrad; rmse " << fmt(f["rmse_um"].get<double>(), 1)
              << " um, " << f["inliers"].get<int>() << " inliers" << (f["converged"].get<bool>() ? "" : ", NOT converged")
              << (f["weak_directions"].empty() ? "" : ", weak directions") << " |\n";
         };
@@ -746,13 +775,14 @@ int run_cli(int argc, char** argv) {
     }
     if (loc->parsed()) {
       const nlohmann::json r = app::run_localize(la);
-      std::fprintf(stderr, "%s after %d iterations: %d inliers of %zu points, rmse %.1f um, sigma t %.1f/%.1f/%.1f um -> %s\n",
+      std::fprintf(stderr, "%s after %d iterations: %d inliers of %zu points, rmse %.1f um, sigma t %s/%s/%s um -> %s\n",
                    r["converged"].get<bool>() ? "converged" : "NOT converged", r["iterations"].get<int>(),
                    r["inliers"].get<int>(), r["scene_points"].get<std::size_t>(), 1e6 * r["rmse_m"].get<double>(),
-                   r["sigma_translation_um"][0].get<double>(), r["sigma_translation_um"][1].get<double>(),
-                   r["sigma_translation_um"][2].get<double>(), la.out.c_str());
+                   sigma_text(r["sigma_translation_um"][0], 1).c_str(), sigma_text(r["sigma_translation_um"][1], 1).c_str(),
+                   sigma_text(r["sigma_translation_um"][2], 1).c_str(), la.out.c_str());
       for (const auto& w : r["weak_directions"])
-        std::fprintf(stderr, "  poorly constrained: %s\n", w["description"].get<std::string>().c_str());
+        std::fprintf(stderr, "  poorly constrained: %s%s\n", w["description"].get<std::string>().c_str(),
+                     w["unbounded"].get<bool>() ? " (unbounded)" : "");
       return r["converged"].get<bool>() ? 0 : 3;
     }
     if (cap->parsed()) {
@@ -777,6 +807,7 @@ int run_cli(int argc, char** argv) {
       recon::write_recon(ra.out, r.result, r.calib, ra.opt, provenance(ra.stack, ra.calib));
       std::fprintf(stderr, "reconstructed %ld points in %.2f s -> %s\n", r.result.counts["points"].get<long>(),
                    r.seconds, ra.out.c_str());
+      if (const std::string note = recon::ambiguity_note(r.result); !note.empty()) std::fprintf(stderr, "%s\n", note.c_str());
       return 0;
     }
     if (bench_recon->parsed()) {
@@ -821,6 +852,11 @@ int run_cli(int argc, char** argv) {
       if (render_repeats < 1) throw InputError("<options>", "repeats", "must be >= 1");
       if (bench_scene.empty()) bench_scene = scenes::scenes_dir() + "/satellite_mockup.yaml";
       std::printf("%s\n", app::bench_render(bench_scene, ba.threads, render_repeats, render_variants).dump(bench_json ? -1 : 2).c_str());
+      return 0;
+    }
+    if (bench_loop->parsed()) {
+      if (loop_scene.empty()) loop_scene = scenes::scenes_dir() + "/satellite_mockup.yaml";
+      std::printf("%s\n", app::bench_twin_loop(loop_scene, ba.threads, loop_stacks).dump(bench_json ? -1 : 2).c_str());
       return 0;
     }
     if (bench_scn->parsed()) {

@@ -92,7 +92,11 @@ BaseScene BaseScene::with(const std::vector<std::pair<std::string, YAML::Node>>&
 }
 
 scenes::Scene BaseScene::load(const std::string& text, const std::string& point_id) const {
-  return scenes::load_scene_text(text, path_, path_ + " with the settings of " + origin_ + " [study point " + point_id + "]");
+  return scenes::load_scene_text(text, path_, point_label(point_id));
+}
+
+std::string BaseScene::point_label(const std::string& point_id) const {
+  return path_ + " with the settings of " + origin_ + " [study point " + point_id + "]";
 }
 
 YAML::Node yaml_value(double v) { return YAML::Node(v); }
@@ -185,13 +189,30 @@ void warn_speckle_grid(const scenes::Scene& scene) {
   if (said.insert(w).second) std::fprintf(stderr, "%s\n", w.c_str());
 }
 
+namespace {
+// Set by AmbiguousWindowAllowed: the points computed on this thread take a window longer than
+// their code.
+thread_local bool t_allow_ambiguous = false;
+}  // namespace
+
+AmbiguousWindowAllowed::AmbiguousWindowAllowed(bool allow) : before_(t_allow_ambiguous) { t_allow_ambiguous = allow; }
+AmbiguousWindowAllowed::~AmbiguousWindowAllowed() { t_allow_ambiguous = before_; }
+
+std::vector<double> scene_code(const scenes::Scene& scene) {
+  std::vector<double> f;
+  for (const calib::PatternStep& st : scene.rig.projector.patterns)
+    f.push_back(scene.rig.projector.frequency_cycles_per_rad(st.tilt_rad));
+  return f;
+}
+
 sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool keep_signal) {
   warn_speckle_grid(scene);
   sim::RenderOptions ro;
   ro.threads = threads;
   ro.keep_signal = keep_signal;
   ro.progress = false;
-  recon::check_scene_window(calib::calibration_from_rig(scene.rig), scene.rig.z_min_m, scene.rig.z_max_m, scene.file);
+  recon::check_scene_window(calib::calibration_from_rig(scene.rig), scene.rig.z_min_m, scene.rig.z_max_m, scene.file,
+                            "working_range_m", scene_code(scene), t_allow_ambiguous);
   return sim::render(scene, ro);
 }
 
@@ -202,7 +223,29 @@ recon::ReconOptions recon_options(const scenes::Scene& scene, int threads) {
   opt.z_max_m = scene.rig.z_max_m;
   opt.range_file = scene.file;
   opt.range_field = "working_range_m";
+  opt.code_cycles_per_rad = scene_code(scene);
+  opt.allow_ambiguous = t_allow_ambiguous;
   return opt;
+}
+
+CodeWindowMark code_window_mark(const scenes::Scene& scene, const std::string& name) {
+  // The engine's limits throw; the code's are reported.
+  const recon::CodeCheck k = recon::check_scene_window(calib::calibration_from_rig(scene.rig), scene.rig.z_min_m, scene.rig.z_max_m,
+                                                       name.empty() ? scene.file : name, "working_range_m", scene_code(scene), true);
+  CodeWindowMark m;
+  m.exceeded = k.exceeded;
+  m.window_span_px = k.window.d_max - k.window.d_min;
+  m.code_unique_px = k.code.known ? k.code.unique_px : std::numeric_limits<double>::infinity();
+  m.problem = k.problem;
+  return m;
+}
+
+void mark_rows(nlohmann::json& rows, const CodeWindowMark& m) {
+  for (json& r : rows) {
+    r["code_window_exceeded"] = m.exceeded;
+    r["window_span_px"] = m.window_span_px;
+    r["code_unique_px"] = std::isfinite(m.code_unique_px) ? json(m.code_unique_px) : json(nullptr);
+  }
 }
 
 std::vector<unsigned char> seen_by_both(const sim::RenderResult& r, double roi, long* count) {
@@ -640,14 +683,22 @@ Prepared prepare(const StudyArgs& args, long only = -1) {
                                             "': repeated values, or values closer than the id's precision");
   }
   // Each point's scene must load before anything runs (a bad override fails fast, exit 2); its
-  // resolved form keys the point.
+  // resolved form keys the point. Its disparity window must fit the engine and, unless the
+  // study marks such points, its pattern code's unique window.
   for (std::size_t k = 0; k < p.points.size(); ++k) {
     const StudyPoint& q = p.points[k];
     if (only >= 0 && long(k) != only) {
       p.hashes.emplace_back();
       continue;
     }
-    const std::string resolved = q.scene_text.empty() ? "" : scenes::resolved_yaml(p.base.load(q.scene_text, q.id));
+    std::string resolved;
+    if (!q.scene_text.empty()) {
+      const scenes::Scene sc = p.base.load(q.scene_text, q.id);
+      resolved = scenes::resolved_yaml(sc);
+      const std::string label = p.base.point_label(q.id);
+      const CodeWindowMark m = code_window_mark(sc, label);
+      if (m.exceeded && !p.study->marks_code_window()) throw_input(label, "working_range_m", m.problem);
+    }
     p.hashes.push_back(point_hash(*p.study, q, resolved));
   }
   p.resolved = {{"study", p.study->name()}, {"version", SLTWIN_PROJECT_VERSION}, {"seed", seed},

@@ -41,6 +41,8 @@ class BaseScene {
   BaseScene with(const std::vector<std::pair<std::string, YAML::Node>>& sets) const;
   // Loads a point's scene text; relative paths resolve against the base scene's file.
   scenes::Scene load(const std::string& text, const std::string& point_id) const;
+  // How errors name a point's scene: "SCENE with the settings of CONFIG [study point ID]".
+  std::string point_label(const std::string& point_id) const;
 
  private:
   std::string path_;
@@ -121,6 +123,11 @@ class Study {
     (void)out;
     (void)rows;
   }
+  // A point whose disparity window is longer than its pattern code's unique window: false (the
+  // default), the study refuses it before any work (exit 2); true, the study computes it with
+  // gross-error detection (AmbiguousWindowAllowed) and marks its rows (the sweep, the patterns
+  // study's comparison).
+  virtual bool marks_code_window() const { return false; }
 
  protected:
   virtual void read(const YamlReader& cfg) = 0;      // the keys present
@@ -175,7 +182,35 @@ sim::RenderResult render_point(const scenes::Scene& scene, int threads, bool kee
 // sim::speckle_grid_warning on stderr, each distinct message once per process (a study or a
 // dataset renders many points from one configuration). render_point calls it.
 void warn_speckle_grid(const scenes::Scene& scene);
+// The options carry the scene's code (its projector's per-frame frequencies), and allow a
+// window longer than it while an AmbiguousWindowAllowed lives on this thread.
 recon::ReconOptions recon_options(const scenes::Scene& scene, int threads);
+// The scene's pattern code: one fringe frequency per frame, cycles per radian.
+std::vector<double> scene_code(const scenes::Scene& scene);
+// The scene's disparity window (its rig's true calibration over its working range) against its
+// code's unique window. Engine limits throw InputError as render_point does.
+struct CodeWindowMark {
+  bool exceeded = false;
+  double window_span_px = 0, code_unique_px = 0;  // code_unique_px: infinite when nothing repeats
+  std::string problem;                            // the refusal's message when exceeded
+};
+// `name`: the file named in the messages (default: the scene's file).
+CodeWindowMark code_window_mark(const scenes::Scene& scene, const std::string& name = "");
+// While one lives (on this thread), render_point and recon_options take a window longer than the
+// code: the reconstruction runs gross-error detection. Scoped, for a study that marks such points.
+class AmbiguousWindowAllowed {
+ public:
+  explicit AmbiguousWindowAllowed(bool allow = true);
+  ~AmbiguousWindowAllowed();
+  AmbiguousWindowAllowed(const AmbiguousWindowAllowed&) = delete;
+  AmbiguousWindowAllowed& operator=(const AmbiguousWindowAllowed&) = delete;
+
+ private:
+  bool before_;
+};
+// The columns a marking study adds to each row of a point: code_window_exceeded (bool),
+// window_span_px and code_unique_px (null when nothing repeats).
+void mark_rows(nlohmann::json& rows, const CodeWindowMark& m);
 // Pixels of the central `roi` fraction of the raw left image whose surface point both cameras
 // see (from the left truth depth, 8 px inside the right image), as a row-major mask; `count`
 // receives how many.

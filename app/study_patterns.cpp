@@ -123,8 +123,20 @@ class PatternsStudy final : public Study {
     const double fx = rig.left.fx;
     calib::PatternSearchOptions o = o_;
     o.max_cycles_per_px = calib::cycles_per_px(rig.projector, rig.projector.max_tilt_mrad * 1e-3, fx);
-    // The disparity window of the working range (rectified, about the raw focal length).
-    o.window_px = fx * rig.baseline_m * (1 / rig.z_min_m - 1 / rig.z_max_m) + margin_px_;
+    // The disparity window the reconstruction searches for this rig and working range (the
+    // rig's true calibration, the margin included), in pixels of the raw focal length, the
+    // search's unit: an offset of w rectified pixels is w fx / f_rect of them.
+    const recon::CodeCheck cc = recon::check_scene_window(calib::calibration_from_rig(rig), rig.z_min_m, rig.z_max_m,
+                                                          scene.file, "working_range_m", scene_code(scene), true);
+    const double f_rect = cc.window.rect.fx(), span_px = cc.window.d_max - cc.window.d_min;
+    o.window_px = span_px * fx / f_rect + margin_px_;
+    // A set's unique window as the reconstruction computes it (rectified pixels).
+    auto unique_px = [&](const std::vector<double>& f) {
+      std::vector<double> rect;
+      for (double x : f) rect.push_back(x * fx / f_rect);
+      const double u = calib::code_uniqueness(rect, {}, cc.window.rect.width).unique_px;
+      return std::isfinite(u) ? json(u) : json(nullptr);
+    };
     calib::PatternSearchResult res;
     try {
       res = calib::search_patterns(o, top_);
@@ -154,6 +166,8 @@ class PatternsStudy final : public Study {
     json search = {{"options",
                     {{"max_cycles_per_px", o.max_cycles_per_px},
                      {"window_px", o.window_px},
+                     {"recon_window_span_px", span_px},
+                     {"f_rect_px", f_rect},
                      {"fx_px", fx},
                      {"evaluated", res.evaluated},
                      {"candidates", res.candidates}}},
@@ -161,6 +175,8 @@ class PatternsStudy final : public Study {
                     {{"optimized", set_json(res.best)},
                      {"prototype", set_json(calib::evaluate_pattern_set(proto, o))},
                      {"naive", set_json(calib::evaluate_pattern_set(naive, o))}}},
+                   {"unique_px",
+                    {{"optimized", unique_px(res.best.cycles_per_px)}, {"prototype", unique_px(proto)}, {"naive", unique_px(naive)}}},
                    {"frames",
                     {{"optimized", frames_json(res.best.cycles_per_px, o.phases)},
                      {"prototype", frames_json(calib::evaluate_pattern_set(proto, o).cycles_per_px, proto_phases)},
@@ -198,6 +214,7 @@ class PatternsStudy final : public Study {
                         {"side_lobe", s["side_lobe"]}, {"side_lobe_at_px", s["side_lobe_at_px"]},
                         {"main_lobe_half_width_px", s["main_lobe_half_width_px"]}, {"rms_cycles_per_px", s["rms_cycles_per_px"]},
                         {"window_px", p.params["options"]["window_px"]}, {"sets_searched", p.params["options"]["evaluated"]},
+                        {"unique_px", p.params["unique_px"][set]}, {"recon_window_span_px", p.params["options"]["recon_window_span_px"]},
                         {"f", s["cycles_per_px"]}, {"frames", p.params["frames"][set]}});
       }
       int rank = 1;
@@ -211,7 +228,14 @@ class PatternsStudy final : public Study {
       return rows;
     }
     const StudyPoint ip{p.params["inner_id"].get<std::string>(), p.params["inner"], p.scene_text};
-    json rows = precision_->compute(ip, base, threads);
+    // A set that repeats inside the window is reconstructed with gross-error detection, marked.
+    const CodeWindowMark mark = code_window_mark(base.load(p.scene_text, p.id));
+    json rows;
+    {
+      const AmbiguousWindowAllowed allow(mark.exceeded);
+      rows = precision_->compute(ip, base, threads);
+    }
+    mark_rows(rows, mark);
     for (json& r : rows) {
       json out = {{"kind", "precision"}, {"set", p.params["set"]}};
       for (const auto& [k, v] : r.items()) out[k] = v;
@@ -220,18 +244,21 @@ class PatternsStudy final : public Study {
     return rows;
   }
 
+  bool marks_code_window() const override { return true; }
+
   StudySummary summarize(const std::vector<json>& rows) const override {
     StudySummary out;
     auto& v = out.values;
     std::map<std::string, json> sets;
     std::map<std::string, std::vector<json>> prec;
-    double window = std::nan("");
+    double window = std::nan(""), span = std::nan("");
     long searched = 0;
     for (const json& r : rows) {
       if (r["kind"] == "set") {
         sets[r["set"].get<std::string>()] = r;
         if (r.contains("window_px")) window = r["window_px"].get<double>();
         if (r.contains("sets_searched")) searched = r["sets_searched"].get<long>();
+        if (r.contains("recon_window_span_px")) span = r["recon_window_span_px"].get<double>();
       } else if (r["kind"] == "precision") {
         json inner = r;
         inner.erase("kind");
@@ -241,9 +268,13 @@ class PatternsStudy final : public Study {
     }
     auto num = [](const json& j, const char* k) { return j.contains(k) && j[k].is_number() ? j[k].get<double>() : std::nan(""); };
     v["window_px"] = window;
+    v["recon_window_span_px"] = span;
     v["sets_searched"] = searched;
     v["frequencies_optimized"] = sets.count("optimized") ? sets["optimized"]["cycles_per_px"] : json("");
-    out.doc = {{"window_px", "disparity window of the working range plus the margin: the code must be unique over it (px)"},
+    out.doc = {{"window_px", "the span the search makes the code unique over: the reconstruction's window plus the margin, in "
+                             "pixels of the raw focal length (px)"},
+               {"recon_window_span_px", "d_max - d_min of the disparity window sltwin reconstruct searches for the scene's "
+                                        "rig and working range (rectified px)"},
                {"sets_searched", "frequency sets evaluated by the exhaustive search"},
                {"frequencies_optimized", "the optimized set, cycles per pixel at the image centre, highest first"}};
     for (const char* s : {"optimized", "prototype", "naive"}) {
@@ -255,6 +286,14 @@ class PatternsStudy final : public Study {
       out.doc["side_lobe_" + n] = "highest ZNCC side lobe of the " + n + " set within the window (main lobe = 1)";
       out.doc["main_to_side_lobe_ratio_" + n] = "main lobe / side lobe of the " + n + " set";
       out.doc["rms_cycles_per_px_" + n] = "RMS frequency of the " + n + " set (disparity precision goes as its inverse)";
+      // Unique window: null (no repeat within the rectified width) reads as unbounded.
+      const bool has_u = j.contains("unique_px");
+      const double u = has_u && j["unique_px"].is_number() ? j["unique_px"].get<double>() : has_u ? INFINITY : std::nan("");
+      v["unique_px_" + n] = std::isfinite(u) ? json(u) : has_u ? json("unbounded") : json(nullptr);
+      v["unique_over_window_" + n] = has_u && std::isfinite(span) ? json(!(u < span)) : json(nullptr);
+      out.doc["unique_px_" + n] = "the " + n + " set's unique window: the offset at which its ZNCC side lobes reach 0.5 "
+                                  "(rectified px, as sltwin reconstruct checks it)";
+      out.doc["unique_over_window_" + n] = "the reconstruction's window fits the " + n + " set's unique window";
     }
     // The precision comparison.
     struct Curve {
@@ -276,6 +315,12 @@ class PatternsStudy final : public Study {
           ++nc;
         }
       v["coverage_dark_mean_" + set] = nc ? cov / nc : std::nan("");
+      long beyond = 0;
+      for (const json& r : rs) beyond += r.value("code_window_exceeded", false);
+      v["rows_beyond_code_window_" + set] = beyond;
+      out.doc["rows_beyond_code_window_" + set] =
+          "precision rows of the " + set + " set whose window is longer than the set's unique window: reconstructed with "
+          "gross-error detection (their rejected matches count as lost coverage)";
       out.doc["sigma_um_dark_at_0p6m_" + set] = "precision study with the " + set + " set: per-pixel sigma, dark, 0.6 m (um)";
       out.doc["max_range_m_sun_" + set] = "precision study with the " + set + " set: sunlit range (m)";
       out.doc["coverage_dark_mean_" + set] = "precision study with the " + set + " set: mean coverage over the dark distances";
@@ -335,13 +380,19 @@ class PatternsStudy final : public Study {
         "- ZNCC of the code: with N >= 3 equally spaced phases per frequency, rho(d) = (1/K) sum_k cos(2 pi f_k d) exactly "
         "(tests/unit/test_calib.cpp checks it against the codes themselves). The main lobe falls from 1 to rho's first "
         "minimum or zero; the side lobe is the largest rho beyond it, out to the window.\n"
-        "- The window is the working range's disparity span f b (1/z_near - 1/z_far) plus window_margin_px; frequencies are "
-        "in cycles per pixel at the image centre (the fringe period varies slightly across the field).\n"
+        "- The window is the span d_max - d_min of the disparity window sltwin reconstruct searches for the scene's rig and "
+        "working range (its true calibration, rectified, the margin included; about f b (1/z_near - 1/z_far)), in pixels "
+        "of the raw focal length, plus window_margin_px; frequencies are in cycles per pixel at the image centre (the "
+        "fringe period varies slightly across the field).\n"
+        "- Unique window (unique_px_*): the offset at which a set's ZNCC side lobes reach 0.5, in rectified pixels, as "
+        "sltwin reconstruct checks it (docs/studies.md, \"The code's unique window\"); a window longer than it is refused "
+        "there. Name patterns.json as projector.patterns in a scene (or its camera definition) to use the optimized set.\n"
         "- Search: every set of K-1 grid frequencies from min_cycles_per_px up, with the projector's highest; among sets "
         "within tie_tolerance of the lowest side lobe, the highest RMS frequency wins. patterns.json holds the winner's frames.\n"
         "- Comparison: the precision study (its own settings under 'precision:') with each set inline in the scene: the "
         "optimized set, the camera definition's set, and a naive set (equal steps down from the highest, or naive_cycles_per_px). "
-        "A set whose code repeats inside the window mismatches pixels by a period, which shows as lost coverage.";
+        "A set whose code repeats inside the window would mismatch pixels by a period: its points run with gross-error "
+        "detection (rows_beyond_code_window_*), and the matches it rejects show as lost coverage.";
     return out;
   }
 

@@ -179,9 +179,18 @@ class SweepStudy final : public Study {
     return pts;
   }
 
+  bool marks_code_window() const override { return true; }
+
   json compute(const StudyPoint& p, const BaseScene& base, int threads) const override {
     const StudyPoint ip{p.params["inner_id"].get<std::string>(), p.params["inner"], p.scene_text};
-    json rows = inner_->compute(ip, base, threads);
+    // A setting whose window is longer than the code runs with gross-error detection, marked.
+    const CodeWindowMark mark = code_window_mark(base.load(p.scene_text, p.id));
+    json rows;
+    {
+      const AmbiguousWindowAllowed allow(mark.exceeded);
+      rows = inner_->compute(ip, base, threads);
+    }
+    mark_rows(rows, mark);
     for (json& r : rows) {
       json out = {{"setting", p.params["setting"]}};
       for (const auto& [k, v] : p.params["values"].items()) out[k] = v;
@@ -194,11 +203,20 @@ class SweepStudy final : public Study {
   StudySummary summarize(const std::vector<json>& rows) const override {
     const std::vector<Setting> all = settings();
     std::map<std::string, std::vector<json>> by;
+    // Rows of points whose window is longer than their code: listed, not summarized.
+    std::map<std::string, long> beyond, total;
     for (const json& r : rows) {
+      const std::string setting = r["setting"].get<std::string>();
+      ++total[setting];
+      if (r.value("code_window_exceeded", false)) {
+        ++beyond[setting];
+        continue;
+      }
       json inner = r;
       inner.erase("setting");
       for (const SweptKey& k : keys_) inner.erase(k.key);
-      by[r["setting"].get<std::string>()].push_back(std::move(inner));
+      for (const char* c : {"code_window_exceeded", "window_span_px", "code_unique_px"}) inner.erase(c);
+      by[setting].push_back(std::move(inner));
     }
     // metric[m][setting]
     std::vector<std::vector<double>> metric(metrics_.size(), std::vector<double>(all.size(), std::nan("")));
@@ -207,7 +225,9 @@ class SweepStudy final : public Study {
     table.title = "Headline figures of the " + inner_name_ + " study per setting";
     for (const SweptKey& k : keys_) table.header.push_back(k.label);
     for (const std::string& m : metrics_) table.header.push_back(m);
+    table.header.push_back("code window");
     json settings_json = json::array();
+    long beyond_all = 0;
     for (std::size_t s = 0; s < all.size(); ++s) {
       std::vector<std::string> row;
       json sj = json::object();
@@ -226,6 +246,12 @@ class SweepStudy final : public Study {
         sj[metrics_[m]] = std::isfinite(metric[m][s]) ? json(metric[m][s]) : json(nullptr);
         row.push_back(format_number(metric[m][s], 4));
       }
+      const long nb = beyond.count(all[s].id) ? beyond[all[s].id] : 0;
+      beyond_all += nb;
+      row.push_back(nb ? std::to_string(nb) + " of " + std::to_string(total[all[s].id]) +
+                             " rows beyond the code's unique window, not summarized"
+                       : "within");
+      sj["rows_beyond_code_window"] = nb;
       table.rows.push_back(std::move(row));
       settings_json.push_back(std::move(sj));
     }
@@ -234,9 +260,14 @@ class SweepStudy final : public Study {
     v["inner_study"] = inner_name_;
     v["settings_count"] = all.size();
     v["settings"] = settings_json;
+    v["rows_beyond_code_window"] = beyond_all;
     out.doc = {{"inner_study", "the study run at each setting"},
                {"settings_count", "number of settings (every combination of the swept keys' values)"},
-               {"settings", "per setting: the swept keys' values and the inner study's metrics (null: not finite)"}};
+               {"settings", "per setting: the swept keys' values, the inner study's metrics (null: not finite) and its rows "
+                            "beyond the code's unique window"},
+               {"rows_beyond_code_window",
+                "data.csv rows of points whose disparity window is longer than their pattern code's unique window "
+                "(code_window_exceeded = 1): computed with gross-error detection and left out of the metrics"}};
     for (std::size_t m = 0; m < metrics_.size(); ++m) {
       std::size_t lo = all.size(), hi = all.size();
       for (std::size_t s = 0; s < all.size(); ++s) {
@@ -290,7 +321,12 @@ class SweepStudy final : public Study {
         "the " + inner_name_ + " study on it; its headline figures come from that study's own summary of the setting's rows.\n"
         "- Settings: every combination of the keys' values (" + std::to_string(all.size()) + "). The per-row data of every "
         "setting is in data.csv, with the swept keys as columns.\n"
-        "- The inner study's own plots and paper table are not drawn here; run it alone for those.";
+        "- The inner study's own plots and paper table are not drawn here; run it alone for those.\n"
+        "- A point whose disparity window (its rig's true calibration over its working range) is longer than its pattern "
+        "code's unique window would lock far pixels onto a side lobe of the code (docs/studies.md, \"The code's unique "
+        "window\"). Such a point is computed with gross-error detection and marked in data.csv (code_window_exceeded = 1, "
+        "with window_span_px and code_unique_px); its rows are left out of the setting's metrics, and the table says how "
+        "many. `sltwin study patterns` finds a code for such a window; name its patterns.json as projector.patterns.";
     return out;
   }
 

@@ -76,6 +76,68 @@ double code_zncc(const std::vector<double>& f, double d) {
   return s / double(f.size());
 }
 
+CodeUniqueness code_uniqueness(const std::vector<double>& f, const std::vector<double>& weights, double max_px,
+                               double limit, double step_px) {
+  if (!weights.empty() && weights.size() != f.size()) throw std::invalid_argument("code_uniqueness: one weight per frequency");
+  if (!(step_px > 0) || !(max_px >= 0) || max_px / step_px > 1e7) throw std::invalid_argument("code_uniqueness: step and range");
+  CodeUniqueness u;
+  double wsum = 0;
+  for (std::size_t k = 0; k < f.size(); ++k) wsum += weights.empty() ? 1.0 : weights[k];
+  if (f.empty() || !(wsum > 0)) return u;
+  // rho at j * step from one rotating phasor per frequency, set exactly every 1024 steps so
+  // that rounding does not accumulate (a pattern file may hold thousands of frequencies).
+  const std::size_t K = f.size();
+  std::vector<double> c(K), s(K), rc(K), rs(K), w(K);
+  for (std::size_t k = 0; k < K; ++k) {
+    w[k] = (weights.empty() ? 1.0 : weights[k]) / wsum;
+    rc[k] = std::cos(kTwoPi * f[k] * step_px);
+    rs[k] = std::sin(kTwoPi * f[k] * step_px);
+  }
+  auto rho = [&](long j) {
+    double r = 0;
+    for (std::size_t k = 0; k < K; ++k) {
+      if (j % 1024 == 0) {
+        c[k] = std::cos(kTwoPi * f[k] * (double(j) * step_px));
+        s[k] = std::sin(kTwoPi * f[k] * (double(j) * step_px));
+      } else {
+        const double cn = c[k] * rc[k] - s[k] * rs[k];
+        s[k] = s[k] * rc[k] + c[k] * rs[k];
+        c[k] = cn;
+      }
+      r += w[k] * c[k];
+    }
+    return r;
+  };
+  const long n = long(std::floor(max_px / step_px));
+  double prev = rho(0);
+  long j = 1;
+  // The main lobe, as the search's lobes() defines it.
+  for (; j <= n; ++j) {
+    const double r = rho(j);
+    if (!(r > 0 && r <= prev)) {
+      prev = r;
+      break;
+    }
+    prev = r;
+  }
+  u.main_lobe_half_width_px = double(j) * step_px;
+  if (j > n) return u;  // a main lobe wider than the range: nothing beyond it to confuse
+  u.side_lobe = prev;
+  u.side_lobe_at_px = double(j) * step_px;
+  if (prev >= limit) u.unique_px = double(j) * step_px;
+  for (++j; j <= n; ++j) {
+    const double r = rho(j);
+    // Where rho first crosses the limit, between the two samples.
+    if (r >= limit && !std::isfinite(u.unique_px)) u.unique_px = (double(j - 1) + (limit - prev) / (r - prev)) * step_px;
+    if (r > u.side_lobe) {
+      u.side_lobe = r;
+      u.side_lobe_at_px = double(j) * step_px;
+    }
+    prev = r;
+  }
+  return u;
+}
+
 PatternSet evaluate_pattern_set(std::vector<double> f, const PatternSearchOptions& o) {
   std::sort(f.begin(), f.end(), std::greater<>());
   const int n = int(std::floor(o.window_px / o.step_px)) + 1;

@@ -17,12 +17,20 @@ struct RowArgs {
   int* best_d;
   float* col_s;        // col_s[r_off + xr], initialised to -2
   int* col_d;
+  // Gross-error detection (seg_px > 0, a multiple of 32): right pixels are split into segments
+  // [k seg_px, (k + 1) seg_px); second_s[x] receives the best score of left pixel x outside the
+  // segment of its best match and the two beside it. seg_acc and seg_arg: seg_count * LANES *
+  // LANES floats and ints of scratch (per segment, the row maxima and where they are).
+  int seg_px = 0, seg_count = 0;
+  float* seg_acc = nullptr;
+  int* seg_arg = nullptr;
+  float* second_s = nullptr;  // [w_pad]
 };
 
 // The per-pixel pass after the search of one row: score threshold, left-right check and the
 // scores at d-1, d, d+1 for the subpixel fit. Status codes per left pixel (kPost*) and the
 // three scores where the status is kPostOk; the caller counts and fits.
-enum : unsigned char { kPostInvalid, kPostNone, kPostLow, kPostLr, kPostEdge, kPostOk };
+enum : unsigned char { kPostInvalid, kPostNone, kPostLow, kPostAmbiguous, kPostLr, kPostEdge, kPostOk };
 struct PostArgs {
   const float* L;             // left row, pixel-major, stride NT
   const float* R;             // right row, pixel-major, stride NT
@@ -36,6 +44,10 @@ struct PostArgs {
   const int* col_d;
   unsigned char* status;      // [W]
   float* s3;                  // [3 W]: scores at d-1, d, d+1
+  // Gross-error detection (null: off): a match whose second peak (RowArgs::second_s) scores
+  // above best - margin is kPostAmbiguous.
+  const float* second_s = nullptr;
+  float margin = 0;
 };
 
 // Depth on one row of the raw left grid from the rectified disparity: per raw pixel its

@@ -39,7 +39,7 @@ MatchResult match_fast_raw(const RawRowsInput& in, int d_min, int d_max, const R
                            long& valid_left, long& valid_right, const RowDone& row_done);
 
 struct RowCounts {
-  long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
+  long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0, ambiguous = 0;
 };
 
 inline void add_counts(const std::vector<RowCounts>& rows, MatchResult& m) {
@@ -49,6 +49,7 @@ inline void add_counts(const std::vector<RowCounts>& rows, MatchResult& m) {
     m.lr_rejected += r.lr_rejected;
     m.low_score += r.low_score;
     m.edge += r.edge;
+    m.ambiguous += r.ambiguous;
   }
 }
 

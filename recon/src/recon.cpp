@@ -5,6 +5,7 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -16,6 +17,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "match_common.h"
+#include "sltwin/calib/pattern_search.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/io.h"
 #include "sltwin/core/limits.h"
@@ -84,6 +86,53 @@ void ReconOptions::check() const {
     bad("threads", "must be in [0, " + std::to_string(kMaxThreads) + "] (0: all hardware threads)");
   if (engine != "fast" && engine != "reference") bad("engine", "must be 'fast' or 'reference'");
   if (engine == "fast") parse_isa(isa);
+  for (double f : code_cycles_per_rad)
+    if (!(f >= 0 && f <= 1e7)) bad("code_cycles_per_rad", "frequencies must be in [0, 1e7] cycles/rad");
+  if (!(ambiguity_margin > 0 && ambiguity_margin <= 1)) bad("ambiguity_margin", "must be in (0, 1] (a ZNCC difference)");
+  if (ambiguity_segment_px != 0 && (ambiguity_segment_px < 32 || ambiguity_segment_px > 4096 || ambiguity_segment_px % 32))
+    bad("ambiguity_segment_px", "must be 0 (off) or a multiple of 32 in [32, 4096] px");
+}
+
+std::vector<double> frame_frequencies(const StackMeta& meta) {
+  std::vector<double> f;
+  for (const FrameInfo& fr : meta.frames) f.push_back(fr.projector.frequency_cycles_per_rad);
+  return f;
+}
+
+CodeWindow code_window(const std::vector<double>& frame_cycles_per_rad, double f_rect_px, double max_px) {
+  CodeWindow w;
+  // Distinct frequencies (to 1e-9 relative: one tilt gives one frequency) with their frames.
+  std::vector<double> f, n;
+  for (double x : frame_cycles_per_rad) {
+    if (!(x > 0) || !std::isfinite(x)) continue;
+    std::size_t k = 0;
+    while (k < f.size() && std::abs(f[k] - x) > 1e-9 * x) ++k;
+    if (k == f.size()) {
+      f.push_back(x);
+      n.push_back(0);
+    }
+    n[k] += 1;
+  }
+  if (f.empty() || !(f_rect_px > 0)) return w;
+  std::vector<std::size_t> order(f.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return f[a] > f[b]; });
+  for (std::size_t i : order) {
+    w.cycles_per_px.push_back(f[i] / f_rect_px);
+    w.frames.push_back(n[i]);
+  }
+  w.known = true;
+  const calib::CodeUniqueness u = calib::code_uniqueness(w.cycles_per_px, w.frames, std::max(0.0, max_px));
+  w.unique_px = u.unique_px;
+  w.main_lobe_half_width_px = u.main_lobe_half_width_px;
+  // The detection's segments: the best match's and its two neighbours exclude offsets below
+  // one segment and include every offset from two, so a segment must cover the main lobe, and
+  // two may reach 0.8 U (a slanted surface or the field's edge shortens the code's offsets a
+  // little). Wider segments are fewer to keep.
+  const double lobe = 32 * std::ceil((u.main_lobe_half_width_px + 1) / 32);
+  const double wide = std::isfinite(u.unique_px) ? 32 * std::floor(0.4 * u.unique_px / 32) : lobe;
+  w.segment_px = int(std::min(4096.0, std::max({32.0, lobe, wide})));
+  return w;
 }
 
 DisparitySpan disparity_span(const calib::StereoCalibration& c, const calib::Rectification& r, double z_near,
@@ -126,11 +175,11 @@ std::pair<double, double> margined(const DisparitySpan& s, int margin) {
 }
 
 bool fits(const calib::StereoCalibration& c, const calib::Rectification& r, const ReconOptions& opt, double z_near,
-          double z_far) {
+          double z_far, double max_span_px) {
   const DisparitySpan s = disparity_span(c, r, z_near, z_far);
   if (!s.ok) return false;
   const auto [a, b] = margined(s, opt.disparity_margin_px);
-  return window_problem(r.width, a, b, opt.engine).empty();
+  return window_problem(r.width, a, b, opt.engine).empty() && b - a <= max_span_px;
 }
 
 [[noreturn]] void fail_calibration(const std::string& file, const char* field, const std::string& m) {
@@ -165,23 +214,26 @@ std::string window_problem(int width, double d_min, double d_max, const std::str
 }
 
 std::optional<std::pair<double, double>> fitting_range(const calib::StereoCalibration& c,
-                                                       const calib::Rectification& r, const ReconOptions& opt) {
+                                                       const calib::Rectification& r, const ReconOptions& opt,
+                                                       double max_span_px) {
   const double far = opt.z_max_m;
-  if (!fits(c, r, opt, far, far)) return std::nullopt;
-  if (fits(c, r, opt, opt.z_min_m, far)) return std::pair{opt.z_min_m, far};
+  if (!fits(c, r, opt, far, far, max_span_px)) return std::nullopt;
+  if (fits(c, r, opt, opt.z_min_m, far, max_span_px)) return std::pair{opt.z_min_m, far};
   // The window only narrows as the near end recedes (each ray's disparity is a + b / z):
   // bisect for the nearest start that fits, in log distance.
   double bad = opt.z_min_m, good = far;
   for (int i = 0; i < 200 && good - bad > 1e-12 * good; ++i) {
     const double mid = std::sqrt(bad * good);
-    (fits(c, r, opt, mid, far) ? good : bad) = mid;
+    (fits(c, r, opt, mid, far, max_span_px) ? good : bad) = mid;
   }
   const double near = round_up3(good);
-  if (!(near < far) || !fits(c, r, opt, near, far)) return std::nullopt;
+  if (!(near < far) || !fits(c, r, opt, near, far, max_span_px)) return std::nullopt;
   return std::pair{near, far};
 }
 
-CheckedWindow check_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file) {
+namespace {
+// check_window without the code's window: the rectification and a window the engine takes.
+CheckedWindow engine_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file) {
   opt.check();
   const auto cal_fail = [&calib_file](const char* field, const std::string& m) { fail_calibration(calib_file, field, m); };
   const int out_w = int(std::lround(c.left.width * opt.rectify.size_scale));
@@ -273,15 +325,76 @@ CheckedWindow check_window(const calib::StereoCalibration& c, const ReconOptions
                            "of a stereo camera this size");
 }
 
-void check_scene_window(const calib::StereoCalibration& truth, double z_min_m, double z_max_m,
-                        const std::string& scene_file, const std::string& range_field) {
+std::string freq_list(const std::vector<double>& f) {
+  std::string t;
+  for (std::size_t i = 0; i < f.size() && i < 8; ++i) {
+    if (i) t += ' ';
+    t += fmt_num(f[i], "%.4g");
+  }
+  if (f.size() > 8) t += " ... (" + std::to_string(f.size()) + " in all)";
+  return t;
+}
+
+// Why the window [a, b] is too long for the code, with the range that fits (the far end kept)
+// and the other ways out.
+std::string code_problem(const calib::StereoCalibration& c, const calib::Rectification& r, const ReconOptions& opt,
+                         double a, double b, const CodeWindow& code) {
+  const bool cli = opt.range_field.rfind("--", 0) == 0;
+  std::string m = "the working range " + fmt_num(opt.z_min_m) + " to " + fmt_num(opt.z_max_m) + " m needs disparities " +
+                  fmt_num(a) + " to " + fmt_num(b) + " px with this calibration (baseline " + fmt_num(c.T.norm()) +
+                  " m, f " + fmt_num(r.fx(), "%.1f") + " px): a window spanning " + fmt_num(b - a) +
+                  " px, longer than the pattern code's unique window of " + fmt_num(std::floor(code.unique_px)) +
+                  " px (beyond it the code's ZNCC side lobes reach " + fmt_num(calib::kUniqueSideLobe) +
+                  ", and far pixels lock onto them: gross errors; frequencies " + freq_list(code.cycles_per_px) +
+                  " cycles/px; docs/limits.md, \"The pattern code's unique window\")";
+  std::vector<std::string> ways;
+  if (const auto fit = fitting_range(c, r, opt, code.unique_px))
+    ways.push_back("the nearest start that fits is " + fmt_num(fit->first) + " m: try " +
+                   (cli ? opt.range_field + " " + fmt_num(fit->first) + " " + fmt_num(fit->second)
+                        : opt.range_field + ": [" + fmt_num(fit->first) + ", " + fmt_num(fit->second) + "]"));
+  ways.push_back("project a code unique over " + fmt_num(b - a) +
+                 " px (sltwin study patterns finds one for a scene's rig and working range; name its patterns.json as "
+                 "projector.patterns)");
+  if (cli) ways.push_back("or give --allow-ambiguous to reconstruct anyway with gross-error detection");
+  ways[0][0] = char(std::toupper(static_cast<unsigned char>(ways[0][0])));
+  m += ". ";
+  for (std::size_t i = 0; i < ways.size(); ++i) {
+    if (i) m += "; ";
+    m += ways[i];
+  }
+  return m;
+}
+}  // namespace
+
+CodeCheck check_code_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file) {
+  CodeCheck k;
+  k.window = engine_window(c, opt, calib_file);
+  k.code = code_window(opt.code_cycles_per_rad, k.window.rect.fx(), k.window.rect.width);
+  k.exceeded = k.code.known && k.window.d_max - k.window.d_min > k.code.unique_px;
+  if (k.exceeded) k.problem = code_problem(c, k.window.rect, opt, k.window.d_min, k.window.d_max, k.code);
+  return k;
+}
+
+CheckedWindow check_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file) {
+  CodeCheck k = check_code_window(c, opt, calib_file);
+  if (k.exceeded && !opt.allow_ambiguous) throw_input(opt.range_file, opt.range_field, k.problem);
+  return std::move(k.window);
+}
+
+CodeCheck check_scene_window(const calib::StereoCalibration& truth, double z_min_m, double z_max_m,
+                        const std::string& scene_file, const std::string& range_field,
+                        const std::vector<double>& code_cycles_per_rad, bool allow_ambiguous) {
   ReconOptions opt;
   opt.z_min_m = z_min_m;
   opt.z_max_m = z_max_m;
   opt.range_file = scene_file;
   opt.range_field = range_field;
+  opt.code_cycles_per_rad = code_cycles_per_rad;
+  opt.allow_ambiguous = allow_ambiguous;
   try {
-    check_window(truth, opt, scene_file);
+    CodeCheck k = check_code_window(truth, opt, scene_file);
+    if (k.exceeded && !allow_ambiguous) throw_input(scene_file, range_field, k.problem);
+    return k;
   } catch (const InputError& e) {
     if (e.field() == range_field) throw;
     // The message without its "file: field 'X': " prefix.
@@ -535,6 +648,27 @@ Best search(const NormalizedStack& A, const NormalizedStack& B, int x, int y, in
 }
 }  // namespace
 
+namespace {
+int floor_div(int a, int d) { return a >= 0 ? a / d : -((-a + d - 1) / d); }
+
+// The second peak of left pixel x (best match b): the best score over the right pixels two or
+// more segments of `seg` px from the best match's (the fast kernel's definition, kernel_args.h).
+float second_peak(const NormalizedStack& L, const NormalizedStack& R, int x, int y, int d_min, int d_max, int seg,
+                  const Best& b) {
+  const int kb = floor_div(x - b.d, seg);
+  float s2 = -2.f;
+  const float* a = L.at(x, y);
+  for (int d = d_min; d <= d_max; ++d) {
+    const int xr = x - d;
+    if (xr < 0 || xr >= R.width || !R.ok(xr, y)) continue;
+    const int k = floor_div(xr, seg);
+    if (k >= kb - 1 && k <= kb + 1) continue;
+    s2 = std::max(s2, dot(a, R.at(xr, y), L.stride));
+  }
+  return s2;
+}
+}  // namespace
+
 MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, int d_min, int d_max,
                             const ReconOptions& opt) {
   const int W = L.width, H = L.height;
@@ -542,6 +676,7 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
   m.disparity = ImageF(W, H, kNaN);
   m.score = ImageF(W, H, kNaN);
   std::vector<detail::RowCounts> rc(H);
+  const int seg = opt.ambiguity_segment_px;
   tbb::parallel_for(0, H, [&](int y) {
     // Right-to-left integer matches for the whole row first.
     std::vector<int> dr(W, std::numeric_limits<int>::min());
@@ -557,6 +692,10 @@ MatchResult match_reference(const NormalizedStack& L, const NormalizedStack& R, 
       if (b.s <= -2.f) continue;
       if (b.s < opt.min_score) {
         ++rc[y].low_score;
+        continue;
+      }
+      if (seg > 0 && second_peak(L, R, x, y, d_min, d_max, seg, b) > b.s - float(opt.ambiguity_margin)) {
+        ++rc[y].ambiguous;
         continue;
       }
       const int xr = x - b.d;
@@ -641,6 +780,16 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
   const auto t0 = Clock::now();
   const calib::StereoCalibration& calib = plan.calib;
   check_stack_size(stack, calib);
+  // The code the Stack was captured with (else the options'), against the plan's window.
+  std::vector<double> frame_f = frame_frequencies(stack.meta);
+  if (std::none_of(frame_f.begin(), frame_f.end(), [](double f) { return f > 0; })) frame_f = opt.code_cycles_per_rad;
+  const CodeWindow code = code_window(frame_f, plan.rect.fx(), plan.rect.width);
+  const bool exceeded = code.known && plan.d_max - plan.d_min > code.unique_px;
+  if (exceeded && !opt.allow_ambiguous)
+    throw_input(opt.range_file, opt.range_field, code_problem(calib, plan.rect, opt, plan.d_min, plan.d_max, code));
+  ReconOptions eopt = opt;  // what the engines see
+  if (eopt.ambiguity_segment_px == 0 && opt.allow_ambiguous && (exceeded || !code.known))
+    eopt.ambiguity_segment_px = code.segment_px;
   tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
   ReconResult res;
   arena.execute([&] {
@@ -706,7 +855,7 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
       // Fused: each row task rectifies, normalises, searches, filters and reprojects its own row.
       const Isa isa = parse_isa(opt.isa);
       const detail::RawRowsInput in{&stack.left, &stack.right, &plan.lut_left, &plan.lut_right, max_dn, min_ss};
-      m = detail::match_fast_raw(in, dmin, dmax, opt, isa, valid_left, valid_right, finish_row);
+      m = detail::match_fast_raw(in, dmin, dmax, eopt, isa, valid_left, valid_right, finish_row);
       res.engine = std::string("fast-") + isa_name(isa) + "-fused";
       res.timings_ms["fused_rows"] = ms_since(t);
       res.timings_ms["rectify_normalize_cpu"] = m.rectify_cpu_ms;
@@ -725,11 +874,11 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
       valid_right = std::count(R.valid.begin(), R.valid.end(), 1);
       t = Clock::now();
       if (opt.engine == "reference") {
-        m = match_reference(L, R, dmin, dmax, opt);
+        m = match_reference(L, R, dmin, dmax, eopt);
         res.engine = "reference-scalar";
       } else {
         const Isa isa = parse_isa(opt.isa);
-        m = match_fast(L, R, dmin, dmax, opt, isa);
+        m = match_fast(L, R, dmin, dmax, eopt, isa);
         res.engine = std::string("fast-") + isa_name(isa);
         res.timings_ms["zncc_search_cpu"] = m.search_cpu_ms;
         res.timings_ms["subpixel_lr_cpu"] = m.post_cpu_ms;
@@ -766,6 +915,7 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
                   {"valid_right", valid_right},
                   {"candidates", m.candidates},
                   {"low_score", m.low_score},
+                  {"ambiguous", m.ambiguous},
                   {"lr_rejected", m.lr_rejected},
                   {"peak_on_edge", m.edge},
                   {"matched", m.matched},
@@ -773,8 +923,25 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
                   {"points", points},
                   {"n_disp", dmax - dmin + 1}};
   });
+  res.code = code;
+  res.code_exceeded = exceeded;
+  res.ambiguity_segment_px = eopt.ambiguity_segment_px;
   res.timings_ms["total"] = ms_since(t0);
   return res;
+}
+
+std::string ambiguity_note(const ReconResult& r) {
+  if (r.ambiguity_segment_px <= 0) return "";
+  const long cand = r.counts.value("candidates", 0L), amb = r.counts.value("ambiguous", 0L);
+  char b[400];
+  std::snprintf(b, sizeof b,
+                "the disparity window spans %d px, %s (--allow-ambiguous): %ld of %ld valid pixels (%.2f %%) rejected as "
+                "ambiguous, their second ZNCC peak within the margin of the first",
+                r.d_max - r.d_min,
+                r.code.known ? ("longer than the pattern code's unique window of " + fmt_num(std::floor(r.code.unique_px)) + " px").c_str()
+                             : "and the stack records no fringe frequencies to check it against",
+                amb, cand, cand ? 100.0 * double(amb) / double(cand) : 0.0);
+  return b;
 }
 
 void valid_points(const ReconResult& r, std::vector<Eigen::Vector3d>& points, std::vector<float>& scores) {
@@ -825,6 +992,36 @@ void write_recon_files(const std::filesystem::path& out, const ReconResult& r,
                         {"baseline_m", calib.baseline_m()},
                         {"file", "rectification.yaml"}};
   j["disparity_window"] = {{"min_px", r.d_min}, {"max_px", r.d_max}, {"n_disp", r.d_max - r.d_min + 1}};
+  {
+    // The projected code's unique window against the search window (docs/limits.md).
+    nlohmann::json cw = {{"known", r.code.known}, {"window_span_px", r.d_max - r.d_min}};
+    if (r.code.known) {
+      cw["cycles_per_px"] = r.code.cycles_per_px;
+      cw["frames_per_frequency"] = r.code.frames;
+      cw["side_lobe_limit"] = calib::kUniqueSideLobe;
+      cw["unique_px"] = std::isfinite(r.code.unique_px) ? nlohmann::json(r.code.unique_px) : nlohmann::json(nullptr);
+      // The highest side lobe the search window reaches.
+      const calib::CodeUniqueness in = calib::code_uniqueness(r.code.cycles_per_px, r.code.frames, r.d_max - r.d_min);
+      cw["side_lobe_in_window"] = in.side_lobe;
+      cw["side_lobe_in_window_at_px"] = in.side_lobe_at_px;
+      cw["main_lobe_half_width_px"] = r.code.main_lobe_half_width_px;
+      cw["exceeded"] = r.code_exceeded;
+    }
+    cw["allow_ambiguous"] = opt.allow_ambiguous;
+    nlohmann::json g = {{"enabled", r.ambiguity_segment_px > 0}};
+    if (r.ambiguity_segment_px > 0) {
+      const long cand = r.counts.value("candidates", 0L), amb = r.counts.value("ambiguous", 0L);
+      g["margin"] = opt.ambiguity_margin;
+      g["segment_px"] = r.ambiguity_segment_px;
+      g["rejected"] = amb;
+      g["rejected_fraction"] = cand ? double(amb) / double(cand) : 0.0;
+      g["rule"] = "a match is rejected when its second peak (the best score over right pixels two or more segments "
+                  "of segment_px from the best match's) exceeds the best score minus margin; the fraction is of the "
+                  "valid left pixels searched (counts.candidates)";
+    }
+    cw["gross_error_detection"] = g;
+    j["code_window"] = cw;
+  }
   j["options"] = {{"range_m", {opt.z_min_m, opt.z_max_m}},
                   {"disparity_margin_px", opt.disparity_margin_px},
                   {"min_modulation_dn", opt.min_modulation_dn},

@@ -74,8 +74,8 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
 // Per-thread planar buffers for one row.
 struct RowBuffers {
-  AlignedVector<float> Lbias, R, Rbias, best_s, col_s;
-  AlignedVector<int> best_d, col_d;
+  AlignedVector<float> Lbias, R, Rbias, best_s, col_s, seg_acc, second_s;
+  AlignedVector<int> best_d, col_d, seg_arg;
   std::vector<unsigned char> status;
   std::vector<float> s3;
   // Raw-frame rows (match_fast_raw): the normalised left and right rows and their validity;
@@ -171,6 +171,11 @@ MatchResult match_rows(const Source& src, int W, int H, int T, int nt, int d_min
   // planes in the same L1 set (4 KiB aliasing) and thrash it.
   const int rs = r_len <= 1040 ? 1040 : r_len <= 2064 ? 2064 : r_len <= 4112 ? 4112 : 0;
   if (!rs) throw std::runtime_error("the fast ZNCC engine supports rows plus disparity window up to 4096 px");
+  // Gross-error detection: segments of right pixels (kernel_args.h); enough of them for any
+  // block's reach, d_max - d_min + 5 LANES.
+  const int seg = opt.ambiguity_segment_px;
+  if (seg < 0 || seg % 32) throw std::logic_error("ambiguity_segment_px must be a multiple of 32");
+  const int seg_count = seg > 0 ? (d_max - d_min + 5 * 16) / seg + 3 : 0;
 
   MatchResult m;
   m.disparity = ImageF(W, H, kNaN);
@@ -187,6 +192,11 @@ MatchResult match_rows(const Source& src, int W, int H, int T, int nt, int d_min
     b.col_d.assign(rs, 0);
     b.status.assign(W, 0);
     b.s3.assign(3 * std::size_t(W), 0.f);
+    if (seg > 0) {
+      b.seg_acc.assign(std::size_t(seg_count) * LN * LN, -2.f);
+      b.seg_arg.assign(std::size_t(seg_count) * LN * LN, 0);
+      b.second_s.assign(w_pad, -2.f);
+    }
     return b;
   });
   std::vector<double> rect_ns(H, 0), search_ns(H, 0), post_ns(H, 0);
@@ -214,6 +224,13 @@ MatchResult match_rows(const Source& src, int W, int H, int T, int nt, int d_min
     std::fill(b.col_s.begin(), b.col_s.begin() + r_len, -2.f);
     kernel::RowArgs a{p.L, b.Lbias.data(), b.R.data(), r_off, b.Rbias.data(),
                       w_pad, d_min, d_max, b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data()};
+    if (seg > 0) {
+      a.seg_px = seg;
+      a.seg_count = seg_count;
+      a.seg_acc = b.seg_acc.data();
+      a.seg_arg = b.seg_arg.data();
+      a.second_s = b.second_s.data();
+    }
     fn(a, nt, rs);
     const auto t1 = std::chrono::steady_clock::now();
     search_ns[y] = std::chrono::duration<double, std::nano>(t1 - t0).count();
@@ -223,6 +240,10 @@ MatchResult match_rows(const Source& src, int W, int H, int T, int nt, int d_min
                         W, d_min, d_max, r_off, opt.lr_max_diff_px, float(opt.min_score),
                         b.best_s.data(), b.best_d.data(), b.col_s.data(), b.col_d.data(),
                         b.status.data(), b.s3.data()};
+    if (seg > 0) {
+      pa.second_s = b.second_s.data();
+      pa.margin = float(opt.ambiguity_margin);
+    }
     post(pa, nt);
     float* disp = m.disparity.row(y);
     float* score = m.score.row(y);
@@ -232,6 +253,7 @@ MatchResult match_rows(const Source& src, int W, int H, int T, int nt, int d_min
         case kernel::kPostInvalid: continue;
         case kernel::kPostNone: break;
         case kernel::kPostLow: ++c.low_score; break;
+        case kernel::kPostAmbiguous: ++c.ambiguous; break;
         case kernel::kPostLr: ++c.lr_rejected; break;
         case kernel::kPostEdge: ++c.edge; break;
         default: {

@@ -108,7 +108,25 @@ inline void reduce_rows(const float (&row_s)[LANES][LANES], const int (&row_x)[L
 //   - Row maxima (left->right) are kept per lane, elementwise, across the tiles of a block and
 //     reduced across lanes once per block.
 // The score matrix is never written: only LANES x LANES scores exist at a time, in registers.
-template <int LANES, int NT, int RS>
+// Floor division by a positive d.
+inline int floor_div(int a, int d) { return a >= 0 ? a / d : -((-a + d - 1) / d); }
+
+// Largest lane of a 4-, 8- or 16-lane vector.
+inline float hmax(Vec<4>::f v) {
+  const float a = v[0] > v[1] ? v[0] : v[1], b = v[2] > v[3] ? v[2] : v[3];
+  return a > b ? a : b;
+}
+inline float hmax(Vec<8>::f v) {
+  const Vec<4>::f lo = __builtin_shufflevector(v, v, 0, 1, 2, 3), hi = __builtin_shufflevector(v, v, 4, 5, 6, 7);
+  return hmax(Vec<4>::f(hi > lo ? hi : lo));
+}
+inline float hmax(Vec<16>::f v) {
+  const Vec<8>::f lo = __builtin_shufflevector(v, v, 0, 1, 2, 3, 4, 5, 6, 7),
+                  hi = __builtin_shufflevector(v, v, 8, 9, 10, 11, 12, 13, 14, 15);
+  return hmax(Vec<8>::f(hi > lo ? hi : lo));
+}
+
+template <int LANES, int NT, int RS, bool SEG>
 inline void zncc_row(const RowArgs& a) {
   typedef typename Vec<LANES>::f vf;
   typedef typename Vec<LANES>::i vi;
@@ -139,18 +157,50 @@ inline void zncc_row(const RowArgs& a) {
     __builtin_memcpy(col_s + r_off + xr, &cs, sizeof(vf));
     __builtin_memcpy(col_d + r_off + xr, &cd, sizeof(vi));
   };
+  const int G = a.seg_px;
+  // A tile start rounded down to a multiple of `to` (a power of two).
+  auto align_down = [](int v, int to) { return v >= 0 ? v / to * to : -((-v + to - 1) / to) * to; };
+  // Gross-error detection keeps the row maxima per segment of right pixels. Tiles then start at
+  // multiples of 2 LANES (one more masked tile at most), so that with G a multiple of 2 LANES
+  // each tile lies in one segment; a half block's tiles visit the segments in order, so the
+  // running row maxima are those of the current segment, stored when the next one begins.
+  constexpr int kAlign = SEG ? 2 * LANES : LANES;
   for (int x0 = 0; x0 < a.w_pad; x0 += LANES) {
     for (int i = 0; i < LANES; ++i) {
       const vf init = fzero - 2.0f;
       __builtin_memcpy(row_s[i], &init, sizeof(vf));
       __builtin_memcpy(row_x[i], &izero, sizeof(vi));
     }
+    // Segments this block's tiles reach: from the first tile of its first half to the end of
+    // the last tile of its second half.
+    // Each half stores the contiguous segments [seg_first[h], seg_last[h]] for its rows.
+    int k_lo = 0, seg_first[2] = {0, 0}, seg_last[2] = {-1, -1};
+    if constexpr (SEG) k_lo = floor_div(align_down(x0 - a.d_max, kAlign), G);
+    // Stores rows h * TL .. of the running maxima as segment k's and restarts them.
+    auto flush = [&](int h, int k) {
+      const vf init = fzero - 2.0f;
+      for (int i = h * TL; i < h * TL + TL; ++i) {
+        __builtin_memcpy(a.seg_acc + (k * LANES + i) * LANES, row_s[i], sizeof(vf));
+        __builtin_memcpy(a.seg_arg + (k * LANES + i) * LANES, row_x[i], sizeof(vi));
+        __builtin_memcpy(row_s[i], &init, sizeof(vf));
+        __builtin_memcpy(row_x[i], &izero, sizeof(vi));
+      }
+    };
     for (int h = 0; h < 2; ++h) {
       const int xl = x0 + h * TL;  // first left pixel of this half block
       // Right tiles meeting the band: xr in [xl - d_max, xl + TL-1 - d_min].
       const int lo = xl - d_max, hi = xl + TL - 1 - d_min;
-      int xr0 = lo >= 0 ? lo / LANES * LANES : -((-lo + LANES - 1) / LANES) * LANES;
+      int xr0 = align_down(lo, kAlign);
+      int k_cur = SEG ? floor_div(xr0, G) - k_lo : 0;
+      seg_first[h] = k_cur;
       for (; xr0 <= hi; xr0 += 2 * LANES) {
+        if constexpr (SEG) {
+          const int k = floor_div(xr0, G) - k_lo;
+          if (k != k_cur) {
+            flush(h, k_cur);
+            k_cur = k;
+          }
+        }
         const float* r = Rp + r_off + xr0;
         vf acc0[TL], acc1[TL];
         {
@@ -209,8 +259,47 @@ inline void zncc_row(const RowArgs& a) {
         merge_column(xr0, c0, i0);
         merge_column(xr0 + LANES, c1, i1);
       }
+      if constexpr (SEG) {
+        flush(h, k_cur);
+        seg_last[h] = k_cur;
+      }
+    }
+    if constexpr (SEG) {
+      // The row maxima from the segments' in tile order (the earlier wins a tie, as in the
+      // running maximum), then the best match as without segments.
+      for (int i = 0; i < LANES; ++i) {
+        const int h = i / TL;
+        vf rs;
+        vi rx;
+        __builtin_memcpy(&rs, a.seg_acc + (seg_first[h] * LANES + i) * LANES, sizeof(vf));
+        __builtin_memcpy(&rx, a.seg_arg + (seg_first[h] * LANES + i) * LANES, sizeof(vi));
+        for (int k = seg_first[h] + 1; k <= seg_last[h]; ++k) {
+          vf v;
+          vi vx;
+          __builtin_memcpy(&v, a.seg_acc + (k * LANES + i) * LANES, sizeof(vf));
+          __builtin_memcpy(&vx, a.seg_arg + (k * LANES + i) * LANES, sizeof(vi));
+          keep_max(rs, rx, v, vx);
+        }
+        __builtin_memcpy(row_s[i], &rs, sizeof(vf));
+        __builtin_memcpy(row_x[i], &rx, sizeof(vi));
+      }
     }
     reduce_rows<LANES>(row_s, row_x, x0, a.best_s, a.best_d);
+    if constexpr (SEG) {
+      // The second peak: the best over the segments two or more away from the best match's.
+      for (int i = 0; i < LANES; ++i) {
+        const int x = x0 + i;
+        const int kb = floor_div(x - a.best_d[x], G) - k_lo;
+        vf m = fzero - 2.0f;
+        for (int k = seg_first[i / TL]; k <= seg_last[i / TL]; ++k) {
+          if (k >= kb - 1 && k <= kb + 1) continue;
+          vf v;
+          __builtin_memcpy(&v, a.seg_acc + (k * LANES + i) * LANES, sizeof(vf));
+          m = v > m ? v : m;
+        }
+        a.second_s[x] = hmax(m);
+      }
+    }
   }
 }
 
@@ -434,6 +523,8 @@ inline void post_row(const PostArgs& a) {
         st = kPostNone;
       } else if (s < a.min_score) {
         st = kPostLow;
+      } else if (a.second_s && a.second_s[x] > s - a.margin) {
+        st = kPostAmbiguous;
       } else if (!(a.col_s[a.r_off + xr] > -2.f) || a.col_d[a.r_off + xr] - d > a.lr_max ||
                  d - a.col_d[a.r_off + xr] > a.lr_max) {
         st = kPostLr;
@@ -552,11 +643,16 @@ inline float fma_peak_loop(long iters, float seed) {
 
 #define SLTWIN_ZNCC_DEFINE(SUFFIX, LANES)                                                  \
   namespace sltwin::recon::kernel {                                                        \
+  template <int NT, bool SEG>                                                              \
+  static void row_seg_##SUFFIX(const RowArgs& a, int rs) {                                 \
+    if (rs == 1040) zncc_row<LANES, NT, 1040, SEG>(a);                                     \
+    else if (rs == 2064) zncc_row<LANES, NT, 2064, SEG>(a);                                \
+    else zncc_row<LANES, NT, 4112, SEG>(a);                                                \
+  }                                                                                        \
   template <int NT>                                                                        \
   static void row_nt_##SUFFIX(const RowArgs& a, int rs) {                                  \
-    if (rs == 1040) zncc_row<LANES, NT, 1040>(a);                                          \
-    else if (rs == 2064) zncc_row<LANES, NT, 2064>(a);                                     \
-    else zncc_row<LANES, NT, 4112>(a);                                                     \
+    if (a.seg_px > 0) row_seg_##SUFFIX<NT, true>(a, rs);                                   \
+    else row_seg_##SUFFIX<NT, false>(a, rs);                                               \
   }                                                                                        \
   void zncc_row_##SUFFIX(const RowArgs& a, int nt, int rs) {                               \
     if (nt == 8) row_nt_##SUFFIX<8>(a, rs);                                                \

@@ -455,3 +455,42 @@
     scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: {data}/scenes/models/torus.gltf, scale: 1e-300, material: white_plastic}]\n"
   command: render {dir}/scene.yaml --out {out}
   expect: ["objects[0].scale"]
+- name: values_gltf_normal_count
+  # a NORMAL accessor with fewer entries than POSITION: refused by name, not replaced
+  files:
+    m.gltf: "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"mesh\": 0}], \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0, \"NORMAL\": 1}}]}], \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 3, \"type\": \"VEC3\", \"min\": [0, 0, 0], \"max\": [1, 1, 0]}, {\"bufferView\": 1, \"componentType\": 5126, \"count\": 2, \"type\": \"VEC3\"}], \"bufferViews\": [{\"buffer\": 0, \"byteOffset\": 0, \"byteLength\": 36}, {\"buffer\": 0, \"byteOffset\": 36, \"byteLength\": 24}], \"buffers\": [{\"byteLength\": 60, \"uri\": \"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAAAAAAAAAAAAAAAIA/AAAAAAAAAAAAAIA/\"}]}"
+    scene.yaml: "seed: 1\nrig: {camera: {data}/calib/prototype.yaml}\nobjects: [{name: m, type: mesh, file: m.gltf, material: white_plastic}]\n"
+  command: render {dir}/scene.yaml --out {out}
+  names: m.gltf
+  expect: [NORMAL, one per position]
+# ---------------- the pattern code's unique window (recon: check_window, docs/limits.md)
+- name: window_range_past_code
+  # was exit 0 with 7 % gross errors on a plane at 1.3 m (a 420 px window; the code repeats at 390 px)
+  stack: true
+  command: reconstruct {dir}/stack --out {out} --range 0.35 1.5
+  names: "--range"
+  expect: ["pattern code's unique window", "spanning 420 px", "try --range 0.373 1.5", "--allow-ambiguous", "sltwin study patterns"]
+- name: window_range_past_code_reference
+  stack: true
+  command: reconstruct {dir}/stack --out {out} --range 0.35 1.5 --engine reference
+  names: "--range"
+  expect: ["pattern code's unique window", "try --range 0.373 1.5"]
+- name: window_live_range_past_code
+  stack: true
+  command: "live --source replay:{dir}/stack --range 0.3 1.5 --count 1"
+  names: "--range"
+  expect: ["pattern code's unique window", "try --range"]
+- name: window_margin_without_detection
+  stack: true
+  command: reconstruct {dir}/stack --out {out} --ambiguity-margin 0.2
+  names: "--ambiguity-margin"
+  expect: ["--allow-ambiguous"]
+- name: window_margin_zero
+  stack: true
+  command: reconstruct {dir}/stack --out {out} --allow-ambiguous --ambiguity-margin 0
+  names: "--ambiguity-margin"
+  expect: ["(0, 1]"]
+- name: window_study_range_past_code
+  files: {c.yaml: "overrides: {working_range_m: [0.3, 1.5]}\n"}
+  command: study precision {dir}/c.yaml --quick --no-plots --out {out}
+  expect: ["working_range_m", "pattern code's unique window", "try working_range_m: ["]

@@ -266,6 +266,11 @@ TEST_CASE("study patterns --quick: the search's set beats a naive one, its patte
   // The naive equal-step set repeats inside the window (beat period 1 / step < window).
   CHECK(s["side_lobe_naive"].get<double>() > 0.95);
   CHECK(s["optimized_beats_naive"] == true);
+  // The reconstruction's window fits the optimized set's unique window; the naive set's points
+  // run with gross-error detection, marked.
+  CHECK(s["unique_over_window_optimized"] == true);
+  CHECK(s["unique_over_window_naive"] == false);
+  CHECK(s["rows_beyond_code_window_naive"].get<long>() > 0);
   CHECK(s["coverage_dark_mean_optimized"].get<double>() > s["coverage_dark_mean_naive"].get<double>() + 0.1);
   CHECK(s["coverage_dark_mean_optimized"].get<double>() > 0.9);
   for (const char* png : {"zncc.png", "precision_by_set.png", "coverage_by_set.png"}) CHECK(is_png(out / png));
@@ -320,6 +325,13 @@ TEST_CASE("study sweep --quick: precision over the baseline follows sigma ~ 1 / 
   CHECK(is_png(out / "sweep_baseline-m_sigma_um_dark_at_0p6m.png"));
   CHECK(is_png(out / "sweep_baseline-m_plane_rms_um_dark_at_0p6m.png"));
   CHECK(slurp(out / "report.md").find("| 0.12 |") != std::string::npos);
+  // At 0.12 m the sunlit point's widened working range needs a window longer than the code:
+  // marked in data.csv and the report, left out of the metrics; 0.08 m fits.
+  CHECK(a["rows_beyond_code_window"] == 0);
+  CHECK(b["rows_beyond_code_window"].get<long>() >= 1);
+  CHECK(s["rows_beyond_code_window"] == b["rows_beyond_code_window"]);
+  CHECK(csv.find("code_window_exceeded") != std::string::npos);
+  CHECK(slurp(out / "report.md").find("rows beyond the code's unique window, not summarized") != std::string::npos);
 }
 
 TEST_CASE("study: bad input exits 2, names the file and field, and writes nothing") {

@@ -175,4 +175,34 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
       CHECK(worst_mm < 0.05);  // 1e-3 px of subpixel disagreement is ~0.02 mm at 1 m
     }
   }
+
+  // Gross-error detection: a window longer than the code's unique window, allowed. The second
+  // peaks, and so the matches rejected as ambiguous, agree across engines, ISAs and paths.
+  ReconOptions amb = opt;
+  amb.z_min_m = 0.3;  // the scene at 0.78 to 0.95 m then has its code's repeat inside the window
+  amb.z_max_m = 1.0;
+  amb.allow_ambiguous = true;
+  amb.code_cycles_per_rad = frame_frequencies(r.meta);
+  const CodeCheck cc = check_code_window(r.calib, amb, "calib.yaml");
+  REQUIRE(cc.exceeded);
+  const ReconPlan aplan = make_plan(r.calib, amb);
+  ReconOptions aref = amb;
+  aref.engine = "reference";
+  const ReconResult dref = reconstruct(stack, aplan, aref);
+  CHECK(dref.ambiguity_segment_px == cc.code.segment_px);
+  const long amb_ref = dref.counts["ambiguous"].get<long>(), cand = dref.counts["candidates"].get<long>();
+  CHECK(amb_ref > cand / 100);
+  for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+    if (!isa_supported(isa)) continue;
+    for (bool fuse : {true, false}) {
+      INFO("gross-error detection, isa " << isa_name(isa) << (fuse ? ", fused" : ", unfused"));
+      ReconOptions fo = amb;
+      fo.isa = isa_name(isa);
+      fo.fuse = fuse;
+      const ReconResult rf = reconstruct(stack, aplan, fo);
+      CHECK(rf.ambiguity_segment_px == dref.ambiguity_segment_px);
+      CHECK(std::abs(rf.counts["ambiguous"].get<long>() - amb_ref) <= cand / 1000);
+      CHECK(test::compare_disparities(dref.disparity_raw, rf.disparity_raw).same_fraction >= 0.999);
+    }
+  }
 }

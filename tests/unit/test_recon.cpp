@@ -11,6 +11,8 @@
 #include <Eigen/Geometry>
 
 #include "../../recon/src/match_common.h"
+#include "sltwin/calib/pattern_search.h"
+#include "sltwin/calib/rig.h"
 #include "sltwin/core/error.h"
 #include "sltwin/core/transform.h"
 #include "sltwin/recon/recon.h"
@@ -360,5 +362,150 @@ TEST_CASE("a scene whose rig and working range give a window reconstruct cannot 
   } catch (const InputError& e) {
     CHECK(e.field() == "rig.camera");
     CHECK_THAT(std::string(e.what()), Catch::Contains("(its T)"));
+  }
+}
+
+TEST_CASE("the code's unique window: closed forms for one and two frequencies") {
+  // One frequency: rho = cos(2 pi f d) falls to zero at 1 / (4 f) and comes back to the limit
+  // at (1 - acos(limit) / (2 pi)) / f.
+  const double L = calib::kUniqueSideLobe;
+  for (double f : {0.01, 0.037, 0.2}) {
+    INFO("f " << f);
+    const calib::CodeUniqueness u = calib::code_uniqueness({f}, {}, 10 / f);
+    CHECK(u.main_lobe_half_width_px == Approx(0.25 / f).margin(0.25));
+    CHECK(u.unique_px == Approx((1 - std::acos(L) / (2 * M_PI)) / f).margin(0.03));  // linear between 0.25 px samples
+    CHECK(u.side_lobe == Approx(1.0).margin(1e-6));  // it repeats at 1 / f
+  }
+  // Two frequencies with frame weights: rho at U is the limit, and below it beyond the main lobe.
+  const std::vector<double> f = {0.041, 0.013}, w = {6, 3};
+  auto rho = [&](double d) { return (6 * std::cos(2 * M_PI * f[0] * d) + 3 * std::cos(2 * M_PI * f[1] * d)) / 9; };
+  const calib::CodeUniqueness u = calib::code_uniqueness(f, w, 2000);
+  REQUIRE(std::isfinite(u.unique_px));
+  CHECK(rho(u.unique_px) == Approx(L).margin(2e-3));
+  for (double d = u.main_lobe_half_width_px; d < u.unique_px - 0.25; d += 0.25) CHECK(rho(d) < L);
+  // Without frequencies nothing is known and nothing repeats.
+  CHECK(!std::isfinite(calib::code_uniqueness({}, {}, 100).unique_px));
+  CHECK(!code_window({0, 0, 0}, 1000, 500).known);
+}
+
+namespace {
+calib::StereoCalibration prototype_truth(std::vector<double>* code) {
+  const calib::RigDefinition rig = calib::load_rig(std::string(SLTWIN_DATA_DIR) + "/calib/prototype.yaml");
+  code->clear();
+  for (const calib::PatternStep& s : rig.projector.patterns) code->push_back(rig.projector.frequency_cycles_per_rad(s.tilt_rad));
+  return calib::calibration_from_rig(rig);
+}
+}  // namespace
+
+TEST_CASE("a window longer than the code is refused with a range that fits, and accepted when allowed") {
+  std::vector<double> code;
+  const calib::StereoCalibration c = prototype_truth(&code);
+  ReconOptions opt;
+  opt.range_field = "--range";
+  opt.code_cycles_per_rad = code;
+  // The default working range fits the prototype's code.
+  const CodeCheck ok = check_code_window(c, opt, "calib.yaml");
+  REQUIRE(ok.code.known);
+  CHECK(!ok.exceeded);
+  CHECK(ok.window.d_max - ok.window.d_min < ok.code.unique_px);
+  CHECK(ok.code.cycles_per_px.size() == 5);
+  CHECK(ok.code.frames == std::vector<double>(5, 3.0));
+  // A nearer start widens it past the code: refused, naming the window, the limit and a start.
+  opt.z_min_m = 0.35;
+  std::string m;
+  try {
+    check_window(c, opt, "calib.yaml");
+  } catch (const InputError& e) {
+    CHECK(e.field() == "--range");
+    m = e.what();
+  }
+  REQUIRE(!m.empty());
+  const CodeCheck long_one = check_code_window(c, opt, "calib.yaml");
+  CHECK(long_one.exceeded);
+  CHECK(long_one.problem == m.substr(m.find("the working range")));
+  CHECK_THAT(m, Catch::Contains("unique window of " + std::to_string(int(std::floor(long_one.code.unique_px))) + " px"));
+  CHECK_THAT(m, Catch::Contains("spanning " + std::to_string(long_one.window.d_max - long_one.window.d_min) + " px"));
+  CHECK_THAT(m, Catch::Contains("--allow-ambiguous"));
+  const auto [n, f] = suggested(m);
+  CHECK(f == Approx(1.5));
+  ReconOptions fixed = opt;
+  fixed.z_min_m = n;
+  const CodeCheck fits = check_code_window(c, fixed, "calib.yaml");
+  CHECK(!fits.exceeded);
+  fixed.z_min_m = n * 0.99;  // the nearest start, to its 3 significant digits
+  CHECK(check_code_window(c, fixed, "calib.yaml").exceeded);
+  // Allowed: the same window, accepted.
+  opt.allow_ambiguous = true;
+  const CheckedWindow w = check_window(c, opt, "calib.yaml");
+  CHECK(w.d_max - w.d_min == long_one.window.d_max - long_one.window.d_min);
+  // An unknown code is not checked.
+  opt.allow_ambiguous = false;
+  opt.code_cycles_per_rad.clear();
+  CHECK_NOTHROW(check_window(c, opt, "calib.yaml"));
+  // A scene names its working range; its suggestion fits.
+  try {
+    check_scene_window(c, 0.35, 1.5, "scene.yaml", "working_range_m", code);
+    FAIL("accepted");
+  } catch (const InputError& e) {
+    CHECK(e.field() == "working_range_m");
+    const std::string sm = e.what();
+    CHECK(sm.find("--allow-ambiguous") == std::string::npos);
+    const auto at = sm.find("try working_range_m: [");
+    REQUIRE(at != std::string::npos);
+    CHECK_NOTHROW(check_scene_window(c, std::stod(sm.substr(at + 22)), 1.5, "scene.yaml", "working_range_m", code));
+  }
+  CHECK_NOTHROW(check_scene_window(c, 0.35, 1.5, "scene.yaml", "working_range_m", code, true));
+}
+
+TEST_CASE("gross-error detection rejects the matches a repeating code makes ambiguous, equally on both engines") {
+  // The synthetic code repeats every 400 px; the window spans 420 px, so pixels whose alias
+  // lands in the right image have two equal peaks. Noise on the frames makes some alias win in
+  // both directions: gross errors of 400 px that the left-right check keeps.
+  const int W = 900, H = 3;
+  const double d0 = 12.0;
+  NormalizedStack L = synthetic(W, H, 0.0);
+  NormalizedStack R = synthetic(W, H, d0);
+  std::mt19937 gen(3);
+  std::normal_distribution<float> N01;
+  for (NormalizedStack* s : {&L, &R})
+    for (std::size_t p = 0; p < std::size_t(W) * H; ++p) {
+      float* v = s->data.data() + p * 16;
+      float mean = 0, ss = 0;
+      for (int t = 0; t < 15; ++t) mean += (v[t] += 0.02f * N01(gen)) / 15;
+      for (int t = 0; t < 15; ++t) ss += (v[t] - mean) * (v[t] - mean);
+      for (int t = 0; t < 15; ++t) v[t] = (v[t] - mean) / std::sqrt(ss);
+    }
+  const double fr[5] = {0.04, 0.0325, 0.015, 0.0125, 0.01};
+  std::vector<double> per_rad;
+  for (double f : fr)
+    for (int k = 0; k < 3; ++k) per_rad.push_back(f * 1000);
+  const CodeWindow code = code_window(per_rad, 1000, W);
+  REQUIRE(code.unique_px < 400);
+  REQUIRE(code.unique_px > 300);
+  const int d_min = 0, d_max = 420;
+  auto gross = [&](const MatchResult& m) {
+    long n = 0;
+    for (float d : m.disparity.data) n += std::isfinite(d) && std::abs(d - d0) > 1;
+    return n;
+  };
+  ReconOptions opt;
+  const MatchResult plain = match_reference(L, R, d_min, d_max, opt);
+  CHECK(gross(plain) > 50);
+  opt.ambiguity_segment_px = code.segment_px;
+  const MatchResult ref = match_reference(L, R, d_min, d_max, opt);
+  CHECK(gross(ref) == 0);
+  CHECK(ref.ambiguous > 1000);
+  // Pixels whose alias falls outside the right image keep their match.
+  CHECK(ref.matched > 500);
+  for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+    if (!isa_supported(isa)) continue;
+    INFO(isa_name(isa));
+    const MatchResult fm = match_fast(L, R, d_min, d_max, opt, isa);
+    CHECK(gross(fm) == 0);
+    CHECK(std::abs(fm.ambiguous - ref.ambiguous) <= ref.candidates / 1000);
+    CHECK(test::compare_disparities(ref.disparity, fm.disparity).same_fraction >= 0.999);
+    // The detection leaves the best matches as they were.
+    const MatchResult fp = match_fast(L, R, d_min, d_max, ReconOptions{}, isa);
+    CHECK(test::compare_disparities(plain.disparity, fp.disparity).same_fraction >= 0.999);
   }
 }

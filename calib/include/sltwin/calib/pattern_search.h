@@ -10,6 +10,7 @@
 // its first minimum or zero; the side lobe is the largest rho beyond, up to the window. The main lobe's
 // height is 1, so the ratio is 1 / side lobe.
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -46,6 +47,27 @@ struct PatternSet {
 // rho(d) and its lobes for one set.
 PatternSet evaluate_pattern_set(std::vector<double> cycles_per_px, const PatternSearchOptions& o);
 double code_zncc(const std::vector<double>& cycles_per_px, double d_px);
+
+// The code's unique window. Beyond its main lobe, rho(d) stays below kUniqueSideLobe up to an
+// offset U, where a side lobe reaches it: a disparity window spanning more than U px lets a
+// pixel lock onto that lobe. At 0.9 a noise-free alias scores within 0.1 of the true match, the
+// reconstruction's default ambiguity margin. Measured on a plane at 1.3 m (rectified pixels):
+// the prototype's code (side lobe 0.35 out to 382 px, a repeat at 390 px) reconstructs windows
+// of 300 and 359 px without a gross error and 420 px with 7 to 17 %; a two-frequency code with
+// side lobes of 0.85 reconstructs a 196 px window without one, and 224 px, which holds its
+// repeat, with 41 %.
+inline constexpr double kUniqueSideLobe = 0.9;
+struct CodeUniqueness {
+  double unique_px = INFINITY;         // U (interpolated between samples); infinity: none up to max_px
+  double main_lobe_half_width_px = 0;  // rho's first minimum or zero
+  double side_lobe = 0;                // the largest rho beyond the main lobe, out to max_px
+  double side_lobe_at_px = 0;
+};
+// weights: frames per frequency (with N >= 3 equally spaced phases each, frequency k carries
+// N_k of the code's energy, so rho = sum N_k cos(2 pi f_k d) / sum N_k); empty: equal.
+// Sampled every step_px out to max_px.
+CodeUniqueness code_uniqueness(const std::vector<double>& cycles_per_px, const std::vector<double>& weights,
+                               double max_px, double limit = kUniqueSideLobe, double step_px = 0.25);
 
 struct PatternSearchResult {
   PatternSet best;

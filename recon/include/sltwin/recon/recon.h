@@ -3,6 +3,7 @@
 // check -> 1D median -> reprojection with Q -> points in the left-camera frame.
 #pragma once
 #include <filesystem>
+#include <limits>
 #include <new>
 #include <optional>
 #include <string>
@@ -70,8 +71,41 @@ struct ReconOptions {
   // (check_window): the CLI names --range and the calibration file, a scene its working_range_m.
   std::string range_file = "<options>", range_field = "range";
   std::string calib_file = "<calibration>";
+  // The projected code, one frequency per frame in cycles per radian (stack.json's
+  // projector.frequency_cycles_per_rad). A Stack's own frames take precedence in reconstruct();
+  // check_window() uses these. Empty (or all zero): the code is unknown and its window is not
+  // checked.
+  std::vector<double> code_cycles_per_rad;
+  // A window longer than the code's unique window (CodeWindow) is refused unless this is set
+  // (--allow-ambiguous); then gross-error detection runs: a match whose second peak, outside
+  // the segment of right pixels around its best match and the two beside it, scores above
+  // best - ambiguity_margin is rejected as ambiguous.
+  bool allow_ambiguous = false;
+  double ambiguity_margin = 0.1;
+  // The engines' switch for that detection: 0 off, else the segment width in px (a multiple
+  // of 32, up to 4096). reconstruct() sets it from the code when the detection runs.
+  int ambiguity_segment_px = 0;
   void check() const;             // throws InputError naming the bad option
 };
+
+// The projected code's unique window on a rectified grid (docs/limits.md, "The pattern code's
+// unique window"): the frequencies of the frames in cycles per rectified pixel (cycles per
+// radian over the rectified focal length, the image centre's value) and U, the offset at which
+// the code's ZNCC rho(d) first reaches calib::kUniqueSideLobe beyond its main lobe. A search
+// window spanning d_max - d_min > U px is ambiguous.
+struct CodeWindow {
+  bool known = false;                 // false: no frame records a fringe frequency
+  std::vector<double> cycles_per_px;  // distinct, highest first
+  std::vector<double> frames;         // frames per frequency
+  double unique_px = std::numeric_limits<double>::infinity();
+  double main_lobe_half_width_px = 0;
+  // The detection's segment width: a multiple of 32 that covers the main lobe, about 0.4 U.
+  int segment_px = 64;
+};
+// max_px: how far rho is followed (the rectified width: no window is longer).
+CodeWindow code_window(const std::vector<double>& frame_cycles_per_rad, double f_rect_px, double max_px);
+// The per-frame fringe frequencies a Stack records (cycles per radian; 0 where none).
+std::vector<double> frame_frequencies(const StackMeta& meta);
 
 // Threads a command may ask for (0: all hardware threads); TBB arenas far beyond the cores
 // are not safe (a 100000-slot arena crashed a worker thread).
@@ -88,6 +122,9 @@ struct ReconResult {
   ImageF X, Y, Z;                 // rectified grid, points in the left-camera frame; NaN invalid
   ImageF depth;                   // raw left grid, z in the left-camera frame; 0 invalid
   std::string engine;             // engine and ISA actually used
+  CodeWindow code;                // the Stack's code (or the options')
+  bool code_exceeded = false;     // d_max - d_min > code.unique_px
+  int ambiguity_segment_px = 0;   // > 0: gross-error detection ran (counts["ambiguous"])
   nlohmann::json counts = nlohmann::json::object();
   nlohmann::json timings_ms = nlohmann::json::object();
 };
@@ -128,22 +165,43 @@ struct CheckedWindow {
 };
 // The rectification and the disparity window of a calibration under the options, checked
 // before anything is allocated: every rectification output finite, the baseline within 45 deg
-// of the rectified x axis, every raw image corner in front of its rectified camera, and a
-// window the engine can take. Throws InputError naming opt.range_file / opt.range_field with
-// the range that would fit (the nearest near distance for the far one), or naming the
+// of the rectified x axis, every raw image corner in front of its rectified camera, a window
+// the engine can take and, with opt.code_cycles_per_rad and unless opt.allow_ambiguous, one the
+// code is unique over (CodeWindow). Throws InputError naming opt.range_file / opt.range_field
+// with the range that would fit (the nearest near distance for the far one), or naming the
 // calibration field (T, D1, ...) of `calib_file` when no range could fit.
 CheckedWindow check_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file);
 // Before a renderer writes a Stack: the rig's true calibration over the scene's working range
 // must give a window that `sltwin reconstruct` takes (fast engine, default options), or the
 // renderer would write a stack its own reconstruction refuses. Range errors name
 // `range_field` of `scene_file`; calibration errors name the scene's rig.camera.
-void check_scene_window(const calib::StereoCalibration& truth, double z_min_m, double z_max_m,
-                        const std::string& scene_file, const std::string& range_field = "working_range_m");
+// With the scene's code (its projector's per-frame frequencies, cycles per radian), a window
+// longer than the code's unique window is refused too, unless allow_ambiguous; the check's
+// findings are returned.
+struct CodeCheck {
+  CheckedWindow window;
+  CodeWindow code;
+  bool exceeded = false;  // window.d_max - window.d_min > code.unique_px
+  std::string problem;    // then, the message check_window gives
+};
+CodeCheck check_scene_window(const calib::StereoCalibration& truth, double z_min_m, double z_max_m,
+                             const std::string& scene_file, const std::string& range_field = "working_range_m",
+                             const std::vector<double>& code_cycles_per_rad = {}, bool allow_ambiguous = false);
+// The window of a calibration under the options and the code of opt.code_cycles_per_rad,
+// checked as check_window does, except that a window longer than the code is reported, not
+// refused.
+CodeCheck check_code_window(const calib::StereoCalibration& c, const ReconOptions& opt, const std::string& calib_file);
+// A line for stderr when gross-error detection ran ("" otherwise): the window, the code's
+// limit and the fraction rejected.
+std::string ambiguity_note(const ReconResult& r);
 // The range [near, far] the engine takes that keeps opt's far end and starts as near as
 // possible (near rounded up to 3 significant digits), or nothing when no near distance fits
 // with that far end.
+// max_span_px: the window may also span at most this (the code's unique window, when it
+// applies).
 std::optional<std::pair<double, double>> fitting_range(const calib::StereoCalibration& c,
-                                                       const calib::Rectification& r, const ReconOptions& opt);
+                                                       const calib::Rectification& r, const ReconOptions& opt,
+                                                       double max_span_px = std::numeric_limits<double>::infinity());
 
 // Bilinear rectification look-up table of one camera: for each rectified pixel, the raw
 // top-left source index (-1 when the 2x2 support leaves the raw image) and its four weights.
@@ -201,6 +259,7 @@ struct MatchResult {
   ImageF disparity;  // subpixel, NaN invalid (rectified left grid)
   ImageF score;
   long candidates = 0, matched = 0, lr_rejected = 0, low_score = 0, edge = 0;
+  long ambiguous = 0;  // rejected by gross-error detection (ReconOptions::ambiguity_segment_px)
   // Fast engine: CPU time (summed over threads) of the search proper and of the per-pixel
   // score threshold, LR check and subpixel pass, which run fused row by row.
   double search_cpu_ms = 0, post_cpu_ms = 0;
