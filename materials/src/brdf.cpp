@@ -422,6 +422,14 @@ namespace {
 
 constexpr int kWrinkleWaves = 32;
 
+// sin(kx u + ky v + phase) of every wave, built for AVX-512, AVX2 and the x86-64 baseline and
+// picked at load time (4, 8 and 16 iterations of the phase kernel; a call per wave before).
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+void wave_sines(const double* __restrict kx, const double* __restrict ky, const double* __restrict phase, double u,
+                double v, double* __restrict s) {
+  for (int j = 0; j < kWrinkleWaves; ++j) s[j] = sincos_phase(kx[j] * u + ky[j] * v + phase[j]).s;
+}
+
 // Height-field gradient (dh/du, dh/dv) of the wrinkle field: h = a sum_j cos(k_j . x + phi_j)
 // with k_j drawn from the 2D Gaussian spectrum of exp(-r^2 / L^2) (per-component standard
 // deviation sqrt(2) / L, magnitude Rayleigh-distributed), phi_j uniform (spectral synthesis,
@@ -457,14 +465,18 @@ Eigen::Vector2d wrinkle_gradient(const WrinkleField& w, std::uint64_t seed,
     wv.slope_rms_deg = w.slope_rms_deg;
   }
   if (!(wv.a > 0)) return Eigen::Vector2d::Zero();
+  // The waves' sines in one vectorised loop, then summed in wave order (the same sums on every
+  // ISA: this file is compiled with -ffp-contract=off).
+  double s[kWrinkleWaves];
+  wave_sines(wv.kx, wv.ky, wv.phase, uv.x(), uv.y(), s);
   const double a = wv.a;
-  const double *kx = wv.kx, *ky = wv.ky, *phase = wv.phase;
-  Eigen::Vector2d g = Eigen::Vector2d::Zero();
+  double gx = 0, gy = 0;
   for (int j = 0; j < kWrinkleWaves; ++j) {
-    const double s = sincos_phase(kx[j] * uv.x() + ky[j] * uv.y() + phase[j]).s;
-    g -= a * s * Eigen::Vector2d(kx[j], ky[j]);
+    const double as = a * s[j];
+    gx -= as * wv.kx[j];
+    gy -= as * wv.ky[j];
   }
-  return g;
+  return {gx, gy};
 }
 
 // Length of [0, v] covered by lines of width w centred at multiples of the pitch p.

@@ -223,31 +223,23 @@ void set_lane(RTCRay16& r, int i, const Eigen::Vector3f& o, const Eigen::Vector3
   r.flags[i] = 0;
 }
 
-}  // namespace
-
-void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s,
-                              Hit* out) const {
+// n closest-hit queries in 16-ray packets: lane(ray, i, k) sets lane i to query k.
+template <class Lane>
+void intersect_packets(RTCScene scene, int n, Hit* out, Lane&& lane) {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-  const float time = ray_time(time_s);
-  if (log_) {
-    log_->count(RayLog::camera, n);
-    if (log_->keep_batch())
-      for (int k = 0; k < n; ++k) log_->add(RayLog::camera, {o, d[k], 0.f, 1e30f, time});
-  }
   alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[16];
   for (int base = 0; base < n; base += 16) {
     const int m = std::min(16, n - base);
     for (int i = 0; i < 16; ++i) {
-      const int k = base + std::min(i, m - 1);
       valid[i] = i < m ? -1 : 0;
-      set_lane(rh.ray, i, o, d[k], 0.f, 1e30f, time);
+      lane(rh.ray, i, base + std::min(i, m - 1));
       rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
     }
-    rtcIntersect16(valid, impl_->scene, &ctx, &rh);
+    rtcIntersect16(valid, scene, &ctx, &rh);
     for (int i = 0; i < m; ++i) {
       Hit& h = out[base + i];
       h = Hit{};
@@ -260,6 +252,32 @@ void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d
       h.v = rh.hit.v[i];
     }
   }
+}
+
+}  // namespace
+
+void RayScene::intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s,
+                              Hit* out) const {
+  const float time = ray_time(time_s);
+  if (log_) {
+    log_->count(RayLog::camera, n);
+    if (log_->keep_batch())
+      for (int k = 0; k < n; ++k) log_->add(RayLog::camera, {o, d[k], 0.f, 1e30f, time});
+  }
+  intersect_packets(impl_->scene, n, out, [&](RTCRay16& r, int i, int k) { set_lane(r, i, o, d[k], 0.f, 1e30f, time); });
+}
+
+void RayScene::intersect_rays(const ShadowRay* rays, int n, double time_s, Hit* out) const {
+  const float time = ray_time(time_s);
+  if (log_) {
+    log_->count(RayLog::single_intersect, n);
+    if (log_->keep_batch())
+      for (int k = 0; k < n; ++k)
+        log_->add(RayLog::single_intersect, {rays[k].o, rays[k].d, rays[k].tnear, rays[k].tfar, time});
+  }
+  intersect_packets(impl_->scene, n, out, [&](RTCRay16& r, int i, int k) {
+    set_lane(r, i, rays[k].o, rays[k].d, rays[k].tnear, rays[k].tfar, time);
+  });
 }
 
 void RayScene::occluded_many(const ShadowRay* rays, int n, double time_s, std::uint8_t* out) const {

@@ -297,12 +297,28 @@ class StackRenderer {
   // the purity mask), without sunlight, interreflection chains or speckle fields.
   void trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth, long& count,
              bool shade_samples = true);
-  // Follows specular and glossy chains from a camera hit; appends the projector- and sun-lit
-  // vertices' light to the row's indirect list and the sun grid.
-  void interreflect(const RayScene& rays, const PoseSet& ps, double t, int c, int x, int y, int sub,
-                    const Eigen::Vector3d& X0, const Eigen::Vector3d& n0, const materials::SurfacePoint& sp0,
-                    const Eigen::Vector3d& wo0, double path0, double cos4, Rng& rng,
-                    std::vector<IndirectSample>& out, float* sun_cell, long& count) const;
+  // One specular or glossy chain from a camera hit, as it goes (interreflect_row).
+  struct Chain {
+    int x, sub;
+    Eigen::Vector3d X, nrm, wo;
+    materials::SurfacePoint sp;
+    double thr, path, cos4;
+    Rng rng;
+    float* sun_cell;  // the supersample's sunlight cell, or null without sun
+    Eigen::Vector3d wi;
+    double e = 0;     // the projector's unshadowed irradiance at the vertex
+    int sun_ray = -1, proj_ray = -1;
+    int mesh = -1;    // the mesh of the vertex
+  };
+  // True when a surface starts or continues a chain: one with a specular or glossy lobe.
+  static bool chains(const materials::Bsdf& b);
+  // Follows the chains of row y from their camera hits, depth by depth: each depth's rays, then
+  // its shadow rays toward the sun and the projector, are traced together in 16-ray packets.
+  // Appends the projector-lit vertices' light to the row's indirect list, chain by chain and
+  // vertex by vertex (the order of one chain after the other), and the sun-lit ones' to the sun
+  // grid. The chains are consumed.
+  void interreflect_row(const RayScene& rays, const PoseSet& ps, double t, int c, int y, std::vector<Chain>& chains,
+                        std::vector<IndirectSample>& out, long& count) const;
   void shade(const Instant inst[2], const std::vector<int>& frames, std::vector<ImageF> out[2]);
   // Camera-frame unit directions of row y's supersample rays, W * nss of them, x-major.
   void row_ray_dirs(int c, int y, Eigen::Vector3d* out) const;
@@ -778,58 +794,105 @@ std::complex<float> StackRenderer::surface_field(int object, const PoseSet& ps, 
   return {float(a * e.c), float(a * e.s)};
 }
 
-void StackRenderer::interreflect(const RayScene& rays, const PoseSet& ps, double t, int c, int x, int y, int sub,
-                                 const Eigen::Vector3d& X0, const Eigen::Vector3d& n0,
-                                 const materials::SurfacePoint& sp0, const Eigen::Vector3d& wo0, double path0,
-                                 double cos4, Rng& rng, std::vector<IndirectSample>& out, float* sun_cell,
-                                 long& count) const {
+bool StackRenderer::chains(const materials::Bsdf& b) {
+  // Diffuse-only surfaces (Lambertian, Oren-Nayar) end a chain: their multi-bounce light is left out.
+  return !std::holds_alternative<materials::Lambertian>(b) && !std::holds_alternative<materials::OrenNayar>(b);
+}
+
+void StackRenderer::interreflect_row(const RayScene& rays, const PoseSet& ps, double t, int c, int y,
+                                     std::vector<Chain>& chain, std::vector<IndirectSample>& out, long& count) const {
   const int depth = scene_.render.interreflection_depth;
-  // Only surfaces with a specular or glossy lobe start or continue a chain; diffuse-only ones
-  // (Lambertian, Oren-Nayar) end it, and their multi-bounce light is left out.
-  auto chains = [](const materials::Bsdf& b) {
-    return !std::holds_alternative<materials::Lambertian>(b) && !std::holds_alternative<materials::OrenNayar>(b);
-  };
-  if (depth <= 0 || !chains(sp0.bsdf)) return;
   const Eigen::Vector3d& to_sun = scene_.sun.direction_to_sun;
-  // One BSDF sample per vertex: it picks a delta lobe (MLI film, cover glass, mirror) or the
-  // glossy part with their probabilities and weights the choice, so a chain never branches.
-  Eigen::Vector3d X = X0, nrm = n0, wo = wo0;
-  materials::SurfacePoint sp = sp0;
-  double thr = 1.0, path = path0;
-  for (int d = 0; d < depth && chains(sp.bsdf); ++d) {
-    const Eigen::Vector3d u = rng.uniform3();
-    const materials::BsdfSample bs = materials::sample(sp.bsdf, sp.frame, wo, u.x(), u.y(), u.z());
-    thr *= bs.weight;
-    if (!(thr > 1e-4)) return;
-    const Eigen::Vector3d wi = bs.wi;
-    const float eps = 1e-5f * float(1.0 + X.norm());
-    ++count;
-    const Hit h = rays.intersect(X.cast<float>(), wi.cast<float>(), eps, 1e30f, t);
-    if (!h.valid) return;
-    X = X + double(h.t) * wi;
-    nrm = rays.shading_normal(h, t).cast<double>();
-    if (nrm.dot(wi) > 0) nrm = -nrm;
-    sp = surface_point(ps, h.mesh, X, nrm, 0.0);
-    const Eigen::Vector3d& sn = sp.frame.n;
-    wo = -wi;
-    path += double(h.t);
-    if (sun_cell && sn.dot(to_sun) > 0 && nrm.dot(to_sun) > 0) {
-      ++count;
-      const float e2 = 1e-5f * float(1.0 + X.norm());
-      if (!rays.occluded(X.cast<float>(), to_sun.cast<float>(), e2, 1e30f, t))
-        *sun_cell += float(thr * materials::eval(sp.bsdf, sp.frame, to_sun, wo) * sn.dot(to_sun) *
-                           sun_in_band(chief_[c](x, y)) * sun_e_per_radiance_ * cos4);
+  // Chains alive at this depth (indices into `chain`, in row order), the rays of the depth, the
+  // shadow rays, and the lit vertices' samples keyed by (chain, depth) to be put in chain order.
+  std::vector<int> live(chain.size());
+  for (std::size_t i = 0; i < chain.size(); ++i) live[i] = int(i);
+  std::vector<ShadowRay> ray, sun_rays, proj_rays;
+  std::vector<Hit> hit;
+  std::vector<std::uint8_t> sun_blocked, proj_blocked;
+  std::vector<std::pair<std::uint64_t, IndirectSample>> lit;
+  for (int d = 0; d < depth && !live.empty(); ++d) {
+    // One BSDF sample per vertex: it picks a delta lobe (MLI film, cover glass, mirror) or the
+    // glossy part with their probabilities and weights the choice, so a chain never branches.
+    std::size_t m = 0;
+    ray.clear();
+    for (int i : live) {
+      Chain& ch = chain[std::size_t(i)];
+      const Eigen::Vector3d u = ch.rng.uniform3();
+      const materials::BsdfSample bs = materials::sample(ch.sp.bsdf, ch.sp.frame, ch.wo, u.x(), u.y(), u.z());
+      ch.thr *= bs.weight;
+      if (!(ch.thr > 1e-4)) continue;
+      ch.wi = bs.wi;
+      const float eps = 1e-5f * float(1.0 + ch.X.norm());
+      ray.push_back({ch.X.cast<float>(), ch.wi.cast<float>(), eps, 1e30f});
+      live[m++] = i;
     }
-    const double e = sn.dot(ps.projector_center - X) > 0 ? projector_irradiance(rays, ps, X, sn, t, count) : 0.0;
-    if (e <= 0) continue;
-    const Eigen::Vector3d wl = (ps.projector_center - X).normalized();
-    const double rate = thr * materials::eval(sp.bsdf, sp.frame, wl, wo) * e * e_per_radiance_ * cos4 *
-                        laser_filter_[c](x, y);
-    if (!(rate > 0)) continue;
-    IndirectSample is{std::uint32_t(x * nss_ + sub), {(ps.projector_from_world * X).cast<float>(), float(rate), {0.f, 0.f}}};
-    if (speckle_.enabled) is.s.field = surface_field(scene_.objects[h.mesh].id, ps, h.mesh, X, nrm, wl, wo, path, rate);
-    out.push_back(is);
+    live.resize(m);
+    hit.resize(ray.size());
+    rays.intersect_rays(ray.data(), int(ray.size()), t, hit.data());
+    count += long(ray.size());
+    m = 0;
+    sun_rays.clear();
+    proj_rays.clear();
+    for (std::size_t r = 0; r < live.size(); ++r) {
+      Chain& ch = chain[std::size_t(live[r])];
+      const Hit& h = hit[r];
+      if (!h.valid) continue;
+      ch.X = ch.X + double(h.t) * ch.wi;
+      ch.nrm = rays.shading_normal(h, t).cast<double>();
+      if (ch.nrm.dot(ch.wi) > 0) ch.nrm = -ch.nrm;
+      ch.sp = surface_point(ps, h.mesh, ch.X, ch.nrm, 0.0);
+      const Eigen::Vector3d& sn = ch.sp.frame.n;
+      ch.wo = -ch.wi;
+      ch.path += double(h.t);
+      ch.sun_ray = ch.proj_ray = -1;
+      if (ch.sun_cell && sn.dot(to_sun) > 0 && ch.nrm.dot(to_sun) > 0) {
+        ch.sun_ray = int(sun_rays.size());
+        sun_rays.push_back({ch.X.cast<float>(), to_sun.cast<float>(), 1e-5f * float(1.0 + ch.X.norm()), 1e30f});
+      }
+      ch.e = sn.dot(ps.projector_center - ch.X) > 0 ? projector_unshadowed(ps, ch.X, sn) : 0.0;
+      if (ch.e > 0) {
+        ch.proj_ray = int(proj_rays.size());
+        proj_rays.push_back(projector_shadow_ray(ps, ch.X));
+      }
+      ch.mesh = h.mesh;
+      live[m++] = live[r];
+    }
+    live.resize(m);
+    sun_blocked.resize(sun_rays.size());
+    proj_blocked.resize(proj_rays.size());
+    rays.occluded_many(sun_rays.data(), int(sun_rays.size()), t, sun_blocked.data());
+    rays.occluded_many(proj_rays.data(), int(proj_rays.size()), t, proj_blocked.data());
+    count += long(sun_rays.size() + proj_rays.size());
+    m = 0;
+    for (int i : live) {
+      Chain& ch = chain[std::size_t(i)];
+      const Eigen::Vector3d& sn = ch.sp.frame.n;
+      if (ch.sun_ray >= 0 && !sun_blocked[std::size_t(ch.sun_ray)])
+        *ch.sun_cell += float(ch.thr * materials::eval(ch.sp.bsdf, ch.sp.frame, to_sun, ch.wo) * sn.dot(to_sun) *
+                              sun_in_band(chief_[c](ch.x, y)) * sun_e_per_radiance_ * ch.cos4);
+      const double e = ch.proj_ray >= 0 && !proj_blocked[std::size_t(ch.proj_ray)] ? ch.e : 0.0;
+      if (e > 0) {
+        const Eigen::Vector3d wl = (ps.projector_center - ch.X).normalized();
+        const double rate = ch.thr * materials::eval(ch.sp.bsdf, ch.sp.frame, wl, ch.wo) * e * e_per_radiance_ * ch.cos4 *
+                            laser_filter_[c](ch.x, y);
+        if (rate > 0) {
+          IndirectSample is{std::uint32_t(ch.x * nss_ + ch.sub),
+                            {(ps.projector_from_world * ch.X).cast<float>(), float(rate), {0.f, 0.f}}};
+          if (speckle_.enabled)
+            is.s.field = surface_field(scene_.objects[std::size_t(ch.mesh)].id, ps, ch.mesh, ch.X, ch.nrm, wl, ch.wo,
+                                       ch.path, rate);
+          lit.push_back({std::uint64_t(i) * std::uint64_t(depth) + std::uint64_t(d), is});
+        }
+      }
+      // A diffuse vertex ends its chain.
+      if (chains(ch.sp.bsdf)) live[m++] = i;
+    }
+    live.resize(m);
   }
+  std::sort(lit.begin(), lit.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (auto& [key, is] : lit) out.push_back(is);
+  chain.clear();
 }
 
 void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, Instant& out, CameraTruth* truth,
@@ -876,6 +939,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
     std::vector<double> albedo;
     std::vector<ShadowRay> sun_rays, proj_rays;
     std::vector<std::uint8_t> sun_blocked, proj_blocked;
+    std::vector<Chain> chains;
   };
   tbb::enumerable_thread_specific<RowScratch> row_scratch;
   arena_.execute([&] {
@@ -914,6 +978,8 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
       std::vector<double>& row_albedo = scratch.albedo;  // per row_sp entry: its directional albedo (ambient on)
       std::vector<ShadowRay>& sun_rays = scratch.sun_rays;
       std::vector<ShadowRay>& proj_rays = scratch.proj_rays;
+      std::vector<Chain>& row_chains = scratch.chains;
+      row_chains.clear();
       row_sp.clear();
       row_albedo.clear();
       sun_rays.clear();
@@ -1108,9 +1174,12 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
             if (shade_samples && scene_.render.interreflection_depth > 0) {
               // The chain's samples are fixed per supersample (not drawn per capture or instant),
               // so a static scene renders the same estimate every time, as the light is.
-              Rng rng(hash_coords({0x1e7e'4f1ecull, std::uint64_t(c), std::uint64_t(y), std::uint64_t(x), std::uint64_t(sub)}));
-              interreflect(rays, ps, t, c, x, y, sub, X, nrm, sp, -dw, double(h.t), cos4, rng, out.indirect[y],
-                           sun_cell, rc);
+              // Traced with the row's other chains once the row is shaded (interreflect_row).
+              if (chains(sp.bsdf))
+                row_chains.push_back(Chain{x, sub, X, nrm, -dw, sp, 1.0, double(h.t), cos4,
+                                           Rng(hash_coords({0x1e7e'4f1ecull, std::uint64_t(c), std::uint64_t(y),
+                                                            std::uint64_t(x), std::uint64_t(sub)})),
+                                           sun_cell, Eigen::Vector3d::Zero()});
             }
             // Every hit's place, lit or not: speckle deposits from lit neighbours reach it.
             s.xp = (ps.projector_from_world * X).cast<float>();
@@ -1164,6 +1233,7 @@ void StackRenderer::trace(const RayScene& rays, int c, const RowTime& row_time, 
         }
         tr.valid(x, y) = ok ? 255 : 0;
       }
+      if (!row_chains.empty()) interreflect_row(rays, ps, t, c, y, row_chains, out.indirect[y], rc);
       row_count[y] = rc;
       if (progress_) progress_->add();
     });

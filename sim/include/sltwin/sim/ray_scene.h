@@ -84,6 +84,10 @@ class RayScene {
   // n rays from one origin at one time (a camera row), t in (0, inf): the closest hit of each,
   // traced in packets of 16. Same hits as intersect() up to the packet kernels' rounding.
   void intersect_many(const Eigen::Vector3f& o, const Eigen::Vector3f* d, int n, double time_s, Hit* out) const;
+  // n closest-hit queries with their own origins and intervals at one time, traced in packets
+  // of 16 (give neighbouring queries neighbouring rays: one row's chain rays at one depth).
+  // Same hits as intersect() up to the packet kernels' rounding.
+  void intersect_rays(const ShadowRay* rays, int n, double time_s, Hit* out) const;
   // n occlusion queries at one time, traced in packets of 16 (give neighbouring queries
   // neighbouring places: shadow rays of one row toward one source): out[i] = 1 where ray i is
   // blocked. Same answers as occluded() up to the packet kernels' rounding.
