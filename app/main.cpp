@@ -81,6 +81,10 @@ void add_recon_options(CLI::App* c, ReconArgs& a) {
   c->add_option("--rectify-alpha", a.opt.rectify.alpha, "cv::stereoRectify free scaling (0..1; -1: OpenCV's default)")
       ->capture_default_str()
       ->check(app::cli::rectify_alpha());
+  c->add_option("--normalize", a.opt.normalize,
+                "temporal normalisation per pixel: stack (one mean and norm over all frames) or group (per commanded "
+                "fringe frequency, each group on its own; docs/limits.md)")
+      ->capture_default_str();
   c->add_flag("--allow-ambiguous", a.opt.allow_ambiguous,
               "accept a disparity window longer than the pattern code's unique window, rejecting matches whose second "
               "ZNCC peak comes within --ambiguity-margin of the first (docs/limits.md)");
@@ -110,6 +114,7 @@ void finish_recon_options(ReconArgs& a) {
   a.opt.range_file = "<options>";
   a.opt.range_field = "--range";
   a.opt.calib_file = !a.calib.empty() ? a.calib : !a.stack.empty() ? (fs::path(a.stack) / "calib.yaml").string() : "calib.yaml";
+  if (!a.stack.empty()) a.opt.stack_file = (fs::path(a.stack) / "stack.json").string();
   a.opt.threads = a.threads;
   a.opt.subpixel = recon::parse_subpixel(a.subpixel);
   if (a.margin_opt && *a.margin_opt && !a.opt.allow_ambiguous)

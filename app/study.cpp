@@ -148,6 +148,12 @@ void Study::full_sizes() {
 
 void Study::configure(const YamlReader& cfg, bool quick, bool full) {
   if (quick && full) throw InputError("<options>", "full", "--quick and --full exclude each other");
+  if (reads_normalize()) {
+    cfg.opt("normalize", normalize_);
+    if (normalize_ != "stack" && normalize_ != "group")
+      cfg.fail("normalize", "must be 'stack' (one temporal mean and norm per pixel) or 'group' (per commanded fringe "
+                            "frequency)");
+  }
   read(cfg);
   if (full) full_sizes();
   validate(cfg);
@@ -193,7 +199,11 @@ namespace {
 // Set by AmbiguousWindowAllowed: the points computed on this thread take a window longer than
 // their code.
 thread_local bool t_allow_ambiguous = false;
+thread_local std::string t_normalize = "stack";
 }  // namespace
+
+ReconNormalization::ReconNormalization(const std::string& mode) : before_(t_normalize) { t_normalize = mode; }
+ReconNormalization::~ReconNormalization() { t_normalize = before_; }
 
 AmbiguousWindowAllowed::AmbiguousWindowAllowed(bool allow) : before_(t_allow_ambiguous) { t_allow_ambiguous = allow; }
 AmbiguousWindowAllowed::~AmbiguousWindowAllowed() { t_allow_ambiguous = before_; }
@@ -225,6 +235,7 @@ recon::ReconOptions recon_options(const scenes::Scene& scene, int threads) {
   opt.range_field = "working_range_m";
   opt.code_cycles_per_rad = scene_code(scene);
   opt.allow_ambiguous = t_allow_ambiguous;
+  opt.normalize = t_normalize;
   return opt;
 }
 
@@ -373,6 +384,7 @@ std::string point_hash(const Study& s, const StudyPoint& p, const std::string& r
   h = fnv1a(p.params.dump(), h);
   h = fnv1a(p.scene_text, h);
   h = fnv1a(resolved, h);
+  if (s.normalize() != "stack") h = fnv1a("normalize " + s.normalize(), h);  // earlier plans' points stay valid
   h = fnv1a(std::to_string(kPointFormat) + " " + SLTWIN_PROJECT_VERSION + " " + SLTWIN_BUILD_ID, h);
   return hex64(h);
 }
@@ -704,7 +716,7 @@ Prepared prepare(const StudyArgs& args, long only = -1) {
   p.resolved = {{"study", p.study->name()}, {"version", SLTWIN_PROJECT_VERSION}, {"seed", seed},
                 {"quick", a.quick}, {"full", a.full}, {"config", fs::absolute(a.config).string()},
                 {"scene", scene_path}, {"overrides", overrides},
-                {"parameters", p.study->resolved()}, {"points", p.points.size()}};
+                {"parameters", p.study->resolved()}, {"normalize", p.study->normalize()}, {"points", p.points.size()}};
   return p;
 }
 
@@ -727,6 +739,7 @@ json compute_point(const Prepared& p, std::size_t k, const fs::path& out, int th
     const auto t0 = std::chrono::steady_clock::now();
     // Through JSON text, as a reused point comes back (NaN becomes null): a resumed run and
     // an uninterrupted one then write the same data.csv.
+    const ReconNormalization norm(p.study->normalize());
     json rows = json::parse(p.study->compute(q, p.base, threads).dump());
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (seconds) *seconds = s;

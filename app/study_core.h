@@ -128,8 +128,15 @@ class Study {
   // gross-error detection (AmbiguousWindowAllowed) and marks its rows (the sweep, the patterns
   // study's comparison).
   virtual bool marks_code_window() const { return false; }
+  // The reconstruction's temporal normalisation for every point (recon::ReconOptions::normalize):
+  // the config's `normalize: stack | group` (default stack). A study that runs another (sweep,
+  // patterns) has it in that study's settings and returns that one's.
+  virtual std::string normalize() const { return normalize_; }
 
  protected:
+  // True where the config's top level takes `normalize` (false for sweep and patterns).
+  virtual bool reads_normalize() const { return true; }
+  std::string normalize_ = "stack";
   virtual void read(const YamlReader& cfg) = 0;      // the keys present
   virtual void validate(const YamlReader& cfg) = 0;  // fails naming cfg's file and the key
   virtual void quick_sizes() = 0;                    // the built-in --quick size
@@ -185,6 +192,18 @@ void warn_speckle_grid(const scenes::Scene& scene);
 // The options carry the scene's code (its projector's per-frame frequencies), and allow a
 // window longer than it while an AmbiguousWindowAllowed lives on this thread.
 recon::ReconOptions recon_options(const scenes::Scene& scene, int threads);
+// While one lives (on this thread), recon_options gives points this temporal normalisation
+// (the study's normalize()); the study driver sets it around each point's compute.
+class ReconNormalization {
+ public:
+  explicit ReconNormalization(const std::string& mode);
+  ~ReconNormalization();
+  ReconNormalization(const ReconNormalization&) = delete;
+  ReconNormalization& operator=(const ReconNormalization&) = delete;
+
+ private:
+  std::string before_;
+};
 // The scene's pattern code: one fringe frequency per frame, cycles per radian.
 std::vector<double> scene_code(const scenes::Scene& scene);
 // The scene's disparity window (its rig's true calibration over its working range) against its

@@ -37,10 +37,12 @@ json set_json(const calib::PatternSet& s) {
 
 class PatternsStudy final : public Study {
  public:
+  bool reads_normalize() const override { return false; }  // in the settings of the study it runs
   std::string name() const override { return "patterns"; }
   std::string title() const override { return "frequency-set selection for the fringe code (paper Sec. III.A)"; }
   std::string default_scene() const override { return "plane_600mm.yaml"; }
 
+  std::string normalize() const override { return precision_ ? precision_->normalize() : normalize_; }
   void configure(const YamlReader& cfg, bool quick, bool full) override {
     Study::configure(cfg, quick, full);
     precision_ = make_precision_study();

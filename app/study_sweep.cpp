@@ -38,12 +38,14 @@ std::string last_component(const std::string& dotted) {
 
 class SweepStudy final : public Study {
  public:
+  bool reads_normalize() const override { return false; }  // in the settings of the study it runs
   std::string name() const override { return "sweep"; }
   std::string title() const override {
     return (inner_ ? "the " + inner_->name() + " study" : std::string("a study")) + " over " + keys_text();
   }
   std::string default_scene() const override { return inner_ ? inner_->default_scene() : "plane_600mm.yaml"; }
 
+  std::string normalize() const override { return inner_ ? inner_->normalize() : normalize_; }
   void configure(const YamlReader& cfg, bool quick, bool full) override {
     Study::configure(cfg, quick, full);
     if (inner_name_.empty()) cfg.fail("study", "a sweep needs the study it runs at each setting ('study: precision')");

@@ -17,7 +17,7 @@ namespace sltwin::recon::detail {
 // Rectifies and normalises rectified row y of one camera (9 to 16 frames) straight from the
 // planar frames with the ISA's kernel: width * 16 floats and width validity flags.
 void remap_normalize_row(Isa isa, const std::vector<ImageU16>& frames, const RemapLut& lut, int y, int max_dn,
-                         float min_ss, float* out, unsigned char* valid);
+                         float min_ss, float* out, unsigned char* valid, const FrameGroups* groups = nullptr);
 
 // Depth on one raw row (see kernel::depth_row), with the ISA's kernel.
 void depth_row(Isa isa, const kernel::DepthRowArgs& a);
@@ -32,6 +32,7 @@ struct RawRowsInput {
   const RemapLut* lut_right;
   int max_dn;
   float min_ss;
+  const FrameGroups* groups = nullptr;  // --normalize group
 };
 // row_done(y, disparity_row) runs in the row's task once its subpixel disparities are final.
 using RowDone = std::function<void(int, const float*)>;

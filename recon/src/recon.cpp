@@ -89,6 +89,7 @@ void ReconOptions::check() const {
   for (double f : code_cycles_per_rad)
     if (!(f >= 0 && f <= 1e7)) bad("code_cycles_per_rad", "frequencies must be in [0, 1e7] cycles/rad");
   if (!(ambiguity_margin > 0 && ambiguity_margin <= 1)) bad("ambiguity_margin", "must be in (0, 1] (a ZNCC difference)");
+  if (normalize != "stack" && normalize != "group") bad("normalize", "must be 'stack' or 'group'");
   if (ambiguity_segment_px != 0 && (ambiguity_segment_px < 32 || ambiguity_segment_px > 4096 || ambiguity_segment_px % 32))
     bad("ambiguity_segment_px", "must be 0 (off) or a multiple of 32 in [32, 4096] px");
 }
@@ -486,14 +487,62 @@ NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_d
 }
 
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                                  double min_modulation_dn, bool simd, const std::string& isa) {
+                                  double min_modulation_dn, bool simd, const std::string& isa, const FrameGroups* groups) {
   NormalizedStack ns;
-  rectify_normalize_into(frames, max_dn, lut, min_modulation_dn, simd, isa, ns);
+  rectify_normalize_into(frames, max_dn, lut, min_modulation_dn, simd, isa, ns, groups);
   return ns;
 }
 
+FrameGroups frame_groups(const StackMeta& meta, const std::string& file) {
+  FrameGroups g;
+  for (std::size_t t = 0; t < meta.frames.size(); ++t) {
+    const double f = meta.frames[t].projector.frequency_cycles_per_rad;
+    if (!(f > 0) || !std::isfinite(f))
+      throw_input(file, "frames[" + std::to_string(t) + "].projector.frequency_cycles_per_rad",
+                  "--normalize group needs every frame's commanded fringe frequency, and this frame records none");
+    std::size_t k = 0;
+    while (k < g.cycles_per_rad.size() && std::abs(g.cycles_per_rad[k] - f) > 1e-9 * f) ++k;
+    if (k == g.cycles_per_rad.size()) {
+      g.cycles_per_rad.push_back(f);
+      g.size.push_back(0);
+    }
+    g.of.push_back(int(k));
+    ++g.size[k];
+  }
+  for (int k = 0; k < g.count(); ++k)
+    if (g.size[std::size_t(k)] < 3)
+      throw_input(file, "frames",
+                  "--normalize group needs at least 3 frames per commanded fringe frequency (phase steps), and " +
+                      fmt_num(g.cycles_per_rad[std::size_t(k)], "%.6g") + " cycles/rad has " +
+                      std::to_string(g.size[std::size_t(k)]) + "; use --normalize stack");
+  return g;
+}
+
+bool regroup(float* v, const FrameGroups& g) {
+  const int G = g.count(), N = int(g.of.size());
+  float mean[32] = {}, ss[32] = {};
+  for (int t = 0; t < N; ++t) mean[g.of[t]] += v[t];
+  for (int k = 0; k < G; ++k) mean[k] /= float(g.size[k]);
+  for (int t = 0; t < N; ++t) {
+    v[t] -= mean[g.of[t]];
+    ss[g.of[t]] += v[t] * v[t];
+  }
+  // The vector had unit norm: a group's share of it is ss[k] (its frames' share, size / N).
+  float scale[32];
+  bool ok = true;
+  for (int k = 0; k < G; ++k) {
+    ok = ok && ss[k] >= float(kMinGroupShare) * float(g.size[k]) / float(N) && ss[k] > 0;
+    scale[k] = ok ? 1.0f / std::sqrt(ss[k] * float(G)) : 0.f;
+  }
+  for (int t = 0; t < N; ++t) v[t] = ok ? v[t] * scale[g.of[t]] : 0.f;
+  return ok;
+}
+
 void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                            double min_modulation_dn, bool simd, const std::string& isa_name, NormalizedStack& ns) {
+                            double min_modulation_dn, bool simd, const std::string& isa_name, NormalizedStack& ns,
+                            const FrameGroups* groups) {
+  if (groups && (groups->of.size() != frames.size() || groups->count() > 32))
+    throw std::logic_error("rectify_normalize: frame groups do not match the frames");
   const int N = int(frames.size());
   const int sw = lut.src_width, sh = lut.src_height;
   ns.width = lut.width;
@@ -518,7 +567,7 @@ void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, con
     tbb::parallel_for(0, ns.height, [&](int y) {
       const std::size_t i = std::size_t(y) * ns.width;
       detail::remap_normalize_row(isa, frames, lut, y, max_dn, min_ss, ns.data.data() + i * ns.stride,
-                                  ns.valid.data() + i);
+                                  ns.valid.data() + i, groups);
     });
     return;
   }
@@ -565,7 +614,7 @@ void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, con
       const float inv = 1.0f / std::sqrt(ss);
       float* out = ns.data.data() + i * ts;
       for (int t = 0; t < N; ++t) out[t] = v[t] * inv;
-      ns.valid[i] = 1;
+      ns.valid[i] = groups ? regroup(out, *groups) : 1;
     }
   });
 }
@@ -790,6 +839,9 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
   ReconOptions eopt = opt;  // what the engines see
   if (eopt.ambiguity_segment_px == 0 && opt.allow_ambiguous && (exceeded || !code.known))
     eopt.ambiguity_segment_px = code.segment_px;
+  std::optional<FrameGroups> group_norm;
+  if (opt.normalize == "group") group_norm = frame_groups(stack.meta, opt.stack_file);
+  const FrameGroups* groups = group_norm ? &*group_norm : nullptr;
   tbb::task_arena arena(opt.threads > 0 ? opt.threads : tbb::task_arena::automatic);
   ReconResult res;
   arena.execute([&] {
@@ -854,7 +906,7 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
     if (opt.engine == "fast" && opt.fuse && N >= 9 && N <= 16) {
       // Fused: each row task rectifies, normalises, searches, filters and reprojects its own row.
       const Isa isa = parse_isa(opt.isa);
-      const detail::RawRowsInput in{&stack.left, &stack.right, &plan.lut_left, &plan.lut_right, max_dn, min_ss};
+      const detail::RawRowsInput in{&stack.left, &stack.right, &plan.lut_left, &plan.lut_right, max_dn, min_ss, groups};
       m = detail::match_fast_raw(in, dmin, dmax, eopt, isa, valid_left, valid_right, finish_row);
       res.engine = std::string("fast-") + isa_name(isa) + "-fused";
       res.timings_ms["fused_rows"] = ms_since(t);
@@ -867,8 +919,8 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
       NormalizedStack& L = work.left;
       NormalizedStack& R = work.right;
       tbb::parallel_invoke(
-          [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, opt.isa, L); },
-          [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, opt.isa, R); });
+          [&] { rectify_normalize_into(stack.left, max_dn, plan.lut_left, opt.min_modulation_dn, true, opt.isa, L, groups); },
+          [&] { rectify_normalize_into(stack.right, max_dn, plan.lut_right, opt.min_modulation_dn, true, opt.isa, R, groups); });
       res.timings_ms["rectify_normalize"] = ms_since(t);
       valid_left = std::count(L.valid.begin(), L.valid.end(), 1);
       valid_right = std::count(R.valid.begin(), R.valid.end(), 1);
@@ -925,6 +977,7 @@ ReconResult reconstruct(const Stack& stack, const ReconPlan& plan, const ReconOp
   });
   res.code = code;
   res.code_exceeded = exceeded;
+  if (group_norm) res.groups = *group_norm;
   res.ambiguity_segment_px = eopt.ambiguity_segment_px;
   res.timings_ms["total"] = ms_since(t0);
   return res;
@@ -1022,7 +1075,23 @@ void write_recon_files(const std::filesystem::path& out, const ReconResult& r,
     cw["gross_error_detection"] = g;
     j["code_window"] = cw;
   }
+  {
+    nlohmann::json nj = {{"mode", opt.normalize}};
+    if (opt.normalize == "group") {
+      nj["groups"] = r.groups.count();
+      nj["frames_per_group"] = r.groups.size;
+      nj["group_of_frame"] = r.groups.of;
+      nj["cycles_per_rad"] = r.groups.cycles_per_rad;
+      nj["min_group_share"] = kMinGroupShare;
+      nj["rule"] = "frames sharing a commanded fringe frequency form a group; each group of a pixel's vector is centred "
+                   "and scaled to norm 1/sqrt(groups), so a pixel's ZNCC is the mean of its groups' ZNCCs";
+    } else {
+      nj["rule"] = "one temporal mean and norm per pixel over all frames";
+    }
+    j["normalization"] = nj;
+  }
   j["options"] = {{"range_m", {opt.z_min_m, opt.z_max_m}},
+                  {"normalize", opt.normalize},
                   {"disparity_margin_px", opt.disparity_margin_px},
                   {"min_modulation_dn", opt.min_modulation_dn},
                   {"min_score", opt.min_score},

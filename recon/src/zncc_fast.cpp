@@ -87,7 +87,7 @@ struct RowBuffers {
 }  // namespace
 
 void detail::remap_normalize_row(Isa isa, const std::vector<ImageU16>& frames, const RemapLut& lut, int y,
-                                 int max_dn, float min_ss, float* out, unsigned char* valid) {
+                                 int max_dn, float min_ss, float* out, unsigned char* valid, const FrameGroups* groups) {
   auto fn = isa == Isa::Avx512 ? kernel::remap_normalize_avx512
             : isa == Isa::Avx2 ? kernel::remap_normalize_avx2
                                : kernel::remap_normalize_portable;
@@ -99,6 +99,9 @@ void detail::remap_normalize_row(Isa isa, const std::vector<ImageU16>& frames, c
   const std::size_t g = std::size_t(y) * lut.groups_per_row();
   fn(planes, n_frames, lut.src_width, lut.index.data() + i, lut.w(0) + i, lut.w(1) + i, lut.w(2) + i, lut.w(3) + i,
      lut.group_base.data() + g, lut.group_perm.data() + 32 * g, lut.width, max_dn, min_ss, out, valid);
+  if (groups)
+    for (int x = 0; x < lut.width; ++x)
+      if (valid[x] && !regroup(out + 16 * std::size_t(x), *groups)) valid[x] = 0;
 }
 
 void detail::depth_row(Isa isa, const kernel::DepthRowArgs& a) {
@@ -139,8 +142,10 @@ struct RawRows {
       b.lok.assign(W, 0);
       b.rok.assign(W, 0);
     }
-    detail::remap_normalize_row(isa, *in.left, *in.lut_left, y, in.max_dn, in.min_ss, b.Lrow.data(), b.lok.data());
-    detail::remap_normalize_row(isa, *in.right, *in.lut_right, y, in.max_dn, in.min_ss, b.Rrow.data(), b.rok.data());
+    detail::remap_normalize_row(isa, *in.left, *in.lut_left, y, in.max_dn, in.min_ss, b.Lrow.data(), b.lok.data(),
+                                in.groups);
+    detail::remap_normalize_row(isa, *in.right, *in.lut_right, y, in.max_dn, in.min_ss, b.Rrow.data(), b.rok.data(),
+                                in.groups);
     long n = 0;
     for (int x = 0; x < W; ++x) n += b.lok[x] + (long(b.rok[x]) << 32);
     b.valid_lr += n;

@@ -494,3 +494,18 @@
   files: {c.yaml: "overrides: {working_range_m: [0.3, 1.5]}\n"}
   command: study precision {dir}/c.yaml --quick --no-plots --out {out}
   expect: ["working_range_m", "pattern code's unique window", "try working_range_m: ["]
+- name: values_normalize_unknown
+  stack: true
+  command: reconstruct {dir}/stack --out {out} --normalize phase
+  names: normalize
+  expect: ["'stack' or 'group'"]
+- name: values_study_normalize_unknown
+  files: {c.yaml: "normalize: bogus\n"}
+  command: study precision {dir}/c.yaml --quick --no-plots --out {out}
+  names: normalize
+  expect: ["'stack' (one temporal mean"]
+- name: values_sweep_normalize_top_level
+  # a sweep takes it in the settings of the study it runs
+  files: {c.yaml: "study: precision\nnormalize: group\nkeys: [{key: rig.camera_overrides.geometry.baseline_m, values: [0.08, 0.1]}]\nmetrics: [sigma_um_dark_at_0p6m]\n"}
+  command: study sweep {dir}/c.yaml --quick --no-plots --out {out}
+  names: normalize

@@ -176,6 +176,53 @@ TEST_CASE("fast ZNCC equals the reference on every ISA path") {
     }
   }
 
+  // --normalize group: the same groups' normalisation on the plain loop and every vector path,
+  // and the whole pipeline on every ISA, fused and unfused, against the reference engine.
+  {
+    const FrameGroups groups = frame_groups(r.meta, "stack.json");
+    REQUIRE(groups.count() >= 2);
+    const NormalizedStack gp = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, false, "auto", &groups);
+    long kept = 0;
+    for (std::size_t i = 0; i < gp.valid.size(); ++i) kept += gp.valid[i];
+    CHECK(kept > long(gp.valid.size()) / 2);
+    for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+      if (!isa_supported(isa)) continue;
+      INFO("group normalisation, isa " << isa_name(isa));
+      const NormalizedStack a = rectify_normalize(r.left, max_dn, lut, opt.min_modulation_dn, true, isa_name(isa), &groups);
+      long differ = 0;
+      for (std::size_t i = 0; i < a.valid.size(); ++i) differ += a.valid[i] != gp.valid[i];
+      CHECK(differ <= long(a.valid.size() / 100000));
+      double worst = 0;
+      for (std::size_t i = 0; i < a.data.size(); ++i)
+        if (a.valid[i / a.stride] && gp.valid[i / gp.stride]) worst = std::max(worst, double(std::abs(a.data[i] - gp.data[i])));
+      CHECK(worst < 1e-5);
+    }
+    ReconOptions go = opt;
+    go.normalize = "group";
+    ReconOptions gref = go;
+    gref.engine = "reference";
+    const ReconResult g0 = reconstruct(stack, plan, gref);
+    CHECK(g0.groups.count() == groups.count());
+    CHECK(g0.counts["matched"].get<long>() > 100000);
+    // Not the stack normalisation under another name.
+    CHECK(test::compare_disparities(rref.disparity_raw, g0.disparity_raw).worst_subpixel > 1e-4);
+    for (Isa isa : {Isa::Portable, Isa::Avx2, Isa::Avx512}) {
+      if (!isa_supported(isa)) continue;
+      for (bool fuse : {true, false}) {
+        INFO("group normalisation pipeline, isa " << isa_name(isa) << (fuse ? ", fused" : ", unfused"));
+        ReconOptions fo = go;
+        fo.isa = isa_name(isa);
+        fo.fuse = fuse;
+        const ReconResult rf = reconstruct(stack, plan, fo);
+        CHECK(rf.counts["valid_left"] == g0.counts["valid_left"]);
+        CHECK(rf.counts["candidates"] == g0.counts["candidates"]);
+        const auto raw = test::compare_disparities(g0.disparity_raw, rf.disparity_raw);
+        CHECK(raw.same_fraction >= 0.999);
+        CHECK(raw.worst_subpixel <= 1e-3);
+      }
+    }
+  }
+
   // Gross-error detection: a window longer than the code's unique window, allowed. The second
   // peaks, and so the matches rejected as ambiguous, agree across engines, ISAs and paths.
   ReconOptions amb = opt;

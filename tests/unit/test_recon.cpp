@@ -509,3 +509,112 @@ TEST_CASE("gross-error detection rejects the matches a repeating code makes ambi
     CHECK(test::compare_disparities(plain.disparity, fp.disparity).same_fraction >= 0.999);
   }
 }
+
+namespace {
+// Stack-normalises v in place (zero mean, unit norm), as every engine's first step does.
+void stack_normalize(std::vector<float>& v) {
+  double m = 0, ss = 0;
+  for (float x : v) m += x;
+  m /= double(v.size());
+  for (float& x : v) {
+    x = float(x - m);
+    ss += double(x) * x;
+  }
+  for (float& x : v) x = float(x / std::sqrt(ss));
+}
+double dot(const std::vector<float>& a, const std::vector<float>& b) {
+  double s = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
+  return s;
+}
+StackMeta meta_with(const std::vector<double>& f) {
+  StackMeta m;
+  for (std::size_t t = 0; t < f.size(); ++t) {
+    FrameInfo fi;
+    fi.index = int(t);
+    fi.projector.frequency_cycles_per_rad = f[t];
+    m.frames.push_back(fi);
+  }
+  return m;
+}
+}  // namespace
+
+TEST_CASE("group normalisation: frames grouped by commanded frequency, each group's gain and offset removed") {
+  // Five frequencies of three phase steps, as the prototype's pattern set.
+  std::vector<double> f;
+  for (double c : {30.0, 25.0, 20.0, 12.0, 6.0})
+    for (int p = 0; p < 3; ++p) f.push_back(c);
+  const FrameGroups g = frame_groups(meta_with(f), "s/stack.json");
+  REQUIRE(g.count() == 5);
+  CHECK(g.size == std::vector<int>{3, 3, 3, 3, 3});
+  CHECK(g.of[0] == 0);
+  CHECK(g.of[14] == 4);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0, 2 * M_PI), gain(0.3, 1.7), offset(-50, 50);
+  for (int trial = 0; trial < 50; ++trial) {
+    // A pixel's code, and the same code with its own gain and offset per group (speckle that
+    // changes between the frequencies, a drifting source).
+    std::vector<float> clean(15), drifted(15);
+    std::vector<double> phi(5), a(5), b(5);
+    for (int k = 0; k < 5; ++k) {
+      phi[k] = u(rng);
+      a[k] = gain(rng);
+      b[k] = offset(rng);
+    }
+    for (int t = 0; t < 15; ++t) {
+      const int k = t / 3;
+      const double c = 100 + 40 * std::cos(phi[k] + 2 * M_PI * (t % 3) / 3.0);
+      clean[t] = float(c);
+      drifted[t] = float(a[k] * c + b[k]);
+    }
+    stack_normalize(clean);
+    stack_normalize(drifted);
+    const double stack_zncc = dot(clean, drifted);
+    REQUIRE(regroup(clean.data(), g));
+    REQUIRE(regroup(drifted.data(), g));
+    double norm = dot(clean, clean);
+    CHECK(norm == Approx(1.0).margin(1e-5));
+    // Each group has norm 1/sqrt(5) and zero mean.
+    for (int k = 0; k < 5; ++k) {
+      double m = 0, ss = 0;
+      for (int t = 3 * k; t < 3 * k + 3; ++t) {
+        m += clean[t];
+        ss += double(clean[t]) * clean[t];
+      }
+      CHECK(std::abs(m) < 1e-6);
+      CHECK(ss == Approx(0.2).margin(1e-6));
+    }
+    CHECK(dot(clean, drifted) == Approx(1.0).margin(1e-5));
+    if (trial == 0) CHECK(stack_zncc < 0.99);
+  }
+  // An unmodulated group would be amplified to full weight: the pixel is invalid (zeroed).
+  std::vector<float> v(15);
+  for (int t = 0; t < 15; ++t) v[t] = t < 3 ? 100.f : float(100 + 40 * std::cos(2 * M_PI * (t % 3) / 3.0 + t));
+  stack_normalize(v);
+  CHECK_FALSE(regroup(v.data(), g));
+  CHECK(std::all_of(v.begin(), v.end(), [](float x) { return x == 0.f; }));
+}
+
+TEST_CASE("group normalisation refuses a stack whose groups cannot be normalised, naming stack.json") {
+  auto message = [](const std::vector<double>& f) {
+    try {
+      (void)frame_groups(meta_with(f), "s/stack.json");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  // Two frames of one frequency: too few phase steps.
+  const std::string two = message({30, 30, 30, 20, 20});
+  CHECK(two.find("s/stack.json") != std::string::npos);
+  CHECK(two.find("at least 3 frames") != std::string::npos);
+  CHECK(two.find("has 2") != std::string::npos);
+  // A frame without its commanded frequency.
+  const std::string none = message({30, 30, 30, 0, 20, 20, 20});
+  CHECK(none.find("frames[3].projector.frequency_cycles_per_rad") != std::string::npos);
+  ReconOptions o;
+  o.normalize = "phase";
+  CHECK_THROWS_AS(o.check(), InputError);
+  o.normalize = "group";
+  CHECK_NOTHROW(o.check());
+}

@@ -71,6 +71,11 @@ struct ReconOptions {
   // (check_window): the CLI names --range and the calibration file, a scene its working_range_m.
   std::string range_file = "<options>", range_field = "range";
   std::string calib_file = "<calibration>";
+  // Temporal normalisation: "stack" (the default; the paper's Sec. III.B step 2, "performed per
+  // pixel": one mean and one norm over all frames) or "group" (frames that share a commanded
+  // fringe frequency, each group centred and scaled on its own; FrameGroups).
+  std::string normalize = "stack";
+  std::string stack_file = "stack.json";  // named by --normalize group's errors
   // The projected code, one frequency per frame in cycles per radian (stack.json's
   // projector.frequency_cycles_per_rad). A Stack's own frames take precedence in reconstruct();
   // check_window() uses these. Empty (or all zero): the code is unknown and its window is not
@@ -87,6 +92,29 @@ struct ReconOptions {
   int ambiguity_segment_px = 0;
   void check() const;             // throws InputError naming the bad option
 };
+
+// --normalize group: the frames that share a commanded fringe frequency (stack.json's
+// projector.frequency_cycles_per_rad, equal to 1e-9 relative) form a group, numbered in order of
+// their first frame. Each group of a pixel's vector is centred on its own mean and scaled to
+// norm 1/sqrt(G) (G groups), so that the ZNCC of two such vectors is the mean of the groups'
+// ZNCCs: a gain or offset that changes from one group to the next (speckle that decorrelates
+// under motion, a drifting source) does not enter the score. A group whose centred energy is
+// below kMinGroupShare of its frames' share of the pixel's (an unmodulated group, which the
+// scaling would amplify to full weight) makes the pixel invalid, counted as low modulation.
+inline constexpr double kMinGroupShare = 1e-3;
+struct FrameGroups {
+  std::vector<int> of;    // group of each frame
+  std::vector<int> size;  // frames per group
+  std::vector<double> cycles_per_rad;  // each group's frequency
+  int count() const { return int(size.size()); }
+};
+// Throws InputError naming `file` (stack.json) and `frames` when a frame records no frequency
+// or a group holds fewer than 3 frames (three phase steps determine a fringe's offset,
+// amplitude and phase; fewer cannot be centred and scaled without losing the code).
+FrameGroups frame_groups(const StackMeta& meta, const std::string& file);
+// In place, on one pixel's stack-normalised vector v (frames entries, zero mean, unit norm):
+// the group normalisation above. False (v zeroed) when a group falls below kMinGroupShare.
+bool regroup(float* v, const FrameGroups& g);
 
 // The projected code's unique window on a rectified grid (docs/limits.md, "The pattern code's
 // unique window"): the frequencies of the frames in cycles per rectified pixel (cycles per
@@ -125,6 +153,7 @@ struct ReconResult {
   CodeWindow code;                // the Stack's code (or the options')
   bool code_exceeded = false;     // d_max - d_min > code.unique_px
   int ambiguity_segment_px = 0;   // > 0: gross-error detection ran (counts["ambiguous"])
+  FrameGroups groups;             // --normalize group: the groups used (empty otherwise)
   nlohmann::json counts = nlohmann::json::object();
   nlohmann::json timings_ms = nlohmann::json::object();
 };
@@ -229,10 +258,13 @@ RemapLut make_remap_lut(const calib::CameraIntrinsics& K, const Eigen::Matrix3d&
 // frames) the work runs on vectors of the ISA named by `isa` (auto, avx512, avx2, portable),
 // gathering straight from the planar frames; otherwise a plain loop.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                                  double min_modulation_dn, bool simd = true, const std::string& isa = "auto");
+                                  double min_modulation_dn, bool simd = true, const std::string& isa = "auto",
+                                  const FrameGroups* groups = nullptr);
 // The same into existing storage (capacity is reused: no allocation for a stack of the same size).
+// groups (non-null): the group normalisation (regroup) after the stack's, on every path.
 void rectify_normalize_into(const std::vector<ImageU16>& frames, int max_dn, const RemapLut& lut,
-                            double min_modulation_dn, bool simd, const std::string& isa, NormalizedStack& out);
+                            double min_modulation_dn, bool simd, const std::string& isa, NormalizedStack& out,
+                            const FrameGroups* groups = nullptr);
 // The same, building the table first.
 NormalizedStack rectify_normalize(const std::vector<ImageU16>& frames, int max_dn,
                                   const calib::CameraIntrinsics& K, const Eigen::Matrix3d& R,
