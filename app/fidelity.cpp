@@ -44,7 +44,9 @@ json run_fidelity(const FidelityArgs& a) {
       const json c = read_json(cfg);
       if (c.contains("seed") && c["seed"].is_number_unsigned()) seed = c["seed"].get<std::uint64_t>();
     }
-    const std::string name = s["study"].get<std::string>();
+    // A study reconstructed with group normalisation is its own row set, named so.
+    const std::string mode = s.contains("normalize") && s["normalize"].is_string() ? s["normalize"].get<std::string>() : "stack";
+    const std::string name = s["study"].get<std::string>() + (mode == "stack" ? "" : " (--normalize " + mode + ")");
     fs::path dir_path = fs::absolute(d).lexically_normal();
     if (!dir_path.has_filename()) dir_path = dir_path.parent_path();  // "results/precision/"
     std::string where = dir_path.string();

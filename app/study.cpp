@@ -785,6 +785,7 @@ json merge(const Prepared& p, const StudyArgs& a, const fs::path& out, bool allo
   summary["study"] = p.study->name();
   summary["quick"] = a.quick;
   summary["full"] = a.full;
+  summary["normalize"] = p.study->normalize();  // the reconstruction's temporal normalisation
   summary["keys"] = sum.doc;
   // The paper-against-twin rows, for `sltwin fidelity`.
   json paper = json::array();

@@ -116,6 +116,23 @@ TEST_CASE("study motion --quick: deviation grows with velocity") {
   check_reference(s, "motion_quick_summary.json", "deviation_um_at_8cm_s", 0.10);
 }
 
+TEST_CASE("study motion --quick with group normalisation: recorded, and less deviation under motion") {
+  // Runs after the case above (declaration order), against its stack-normalised summary.
+  const fs::path out = kTmp / "motion_group";
+  fs::remove_all(out);
+  const sltwin::test::Run r = study("motion " + kStudies + "motion_group.yaml --quick --no-plots --out " + out.string());
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const json g = summary(out), s = summary(kTmp / "motion");
+  CHECK(g["normalize"] == "group");
+  CHECK(s["normalize"] == "stack");
+  CHECK(json::parse(slurp(out / "config_resolved.json"))["normalize"] == "group");
+  // At rest the two agree; at 8 cm/s the speckle that changes from one frequency's frames to
+  // the next no longer enters the score (docs/studies.md: 0.82 against 5.8 mm plane-fit RMS).
+  CHECK(g["deviation_um_at_0"].get<double>() == Approx(s["deviation_um_at_0"].get<double>()).epsilon(0.1));
+  CHECK(g["deviation_um_at_8cm_s"].get<double>() < 0.7 * s["deviation_um_at_8cm_s"].get<double>());
+}
+
 TEST_CASE("study plan, points and merge: the same bytes as one run, a process pool too; partial merges refused") {
   // The motion study of the case above (2 points) is the single-process reference.
   const fs::path ref = kTmp / "motion";
@@ -392,7 +409,7 @@ TEST_CASE("fidelity: one row per paper figure from the studies above, bad input 
   fs::remove_all(out);
   std::string dirs;
   int expected = 0;
-  for (const char* n : {"precision", "motion", "materials", "trajectory", "mockup", "patterns"}) {
+  for (const char* n : {"precision", "motion", "motion_group", "materials", "trajectory", "mockup", "patterns"}) {
     if (!fs::exists(kTmp / n / "summary.json")) continue;
     dirs += ' ';
     dirs += (kTmp / n).string();
@@ -414,6 +431,10 @@ TEST_CASE("fidelity: one row per paper figure from the studies above, bad input 
       CHECK(row["ratio"].get<double>() == Approx(p["sigma_um_dark_at_0p6m"].get<double>() / 100).epsilon(1e-9));
     }
   CHECK(found);
+  // The group-normalised motion study: its own rows, named.
+  long group_rows = 0;
+  for (const json& row : f["rows"]) group_rows += row["study"] == "motion (--normalize group)";
+  CHECK(group_rows == long(summary(kTmp / "motion_group")["paper"].size()));
   CHECK(count(slurp(out / "fidelity.csv"), "\n") == std::size_t(expected + 1));
   CHECK(is_png(out / "ratios.png"));
   CHECK(slurp(out / "report.html").find("data:image/png;base64,") != std::string::npos);
