@@ -14,6 +14,7 @@
 
 #include "sltwin/eval/eval.h"
 #include "support/cli_run.h"
+#include "support/text.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -78,15 +79,6 @@ Recon reconstruct(const fs::path& stack, const std::string& name, const std::str
   return r;
 }
 
-// NEAR FAR out of "try --range NEAR FAR".
-std::pair<double, double> suggested(const std::string& m) {
-  const auto at = m.find("try --range ");
-  REQUIRE(at != std::string::npos);
-  std::istringstream in(m.substr(at + 12));
-  double n = 0, f = 0;
-  in >> n >> f;
-  return {n, f};
-}
 }  // namespace
 
 TEST_CASE("the issue's table: windows past the code are refused, or reconstructed without gross errors when allowed") {
@@ -117,7 +109,7 @@ TEST_CASE("the issue's table: windows past the code are refused, or reconstructe
     CHECK(m.find("'--range'") != std::string::npos);
     CHECK(m.find("unique window of " + std::to_string(int(std::floor(cw["unique_px"].get<double>()))) + " px") != std::string::npos);
     CHECK(m.find("--allow-ambiguous") != std::string::npos);
-    const auto [n, f] = suggested(m);
+    const auto [n, f] = sltwin::test::suggested_range(m);
     const Recon fitted = reconstruct(stack, row.name + "_fitted", "--range " + std::to_string(n) + " " + std::to_string(f));
     INFO(fitted.run.err);
     CHECK(fitted.run.code == 0);

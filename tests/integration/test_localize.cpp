@@ -23,6 +23,7 @@
 #include "sltwin/scenes/scene.h"
 #include "sltwin/sim/expose.h"
 #include "sltwin/sim/render.h"
+#include "support/text.h"
 
 using namespace sltwin;
 
@@ -135,17 +136,7 @@ pose::Vector6d error_xi(const Pose& estimate, const Pose& truth) {
 double rot_err(const Pose& a, const Pose& b) { return Eigen::AngleAxisd((a.inverse() * b).linear()).angle(); }
 double trans_err(const Pose& a, const Pose& b) { return (a.translation() - b.translation()).norm(); }
 
-std::string base64(const std::string& bytes) {
-  static const char* abc = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  for (std::size_t i = 0; i < bytes.size(); i += 3) {
-    const std::size_t n = std::min<std::size_t>(3, bytes.size() - i);
-    std::uint32_t v = 0;
-    for (std::size_t k = 0; k < 3; ++k) v = (v << 8) | (k < n ? std::uint8_t(bytes[i + k]) : 0u);
-    for (std::size_t k = 0; k < 4; ++k) out += k <= n ? abc[(v >> (18 - 6 * k)) & 63] : '=';
-  }
-  return out;
-}
+using sltwin::test::base64;
 
 // The kEdge cube as CAD tools often export it: make_box's 12 triangles (same order and
 // winding) on 8 shared corners, in a .gltf with an embedded buffer. With `corner_normals` it

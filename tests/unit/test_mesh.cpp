@@ -12,6 +12,7 @@
 #include "sltwin/core/limits.h"
 #include "sltwin/mesh/mesh.h"
 #include "sltwin/scenes/scene.h"
+#include "support/text.h"
 
 using namespace sltwin;
 namespace fs = std::filesystem;
@@ -113,17 +114,7 @@ TEST_CASE("glTF buffers are read by the bounded reader; directories name their k
 }
 
 namespace {
-std::string base64(const std::string& bytes) {
-  static const char* abc = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  for (std::size_t i = 0; i < bytes.size(); i += 3) {
-    const std::size_t n = std::min<std::size_t>(3, bytes.size() - i);
-    std::uint32_t v = 0;
-    for (std::size_t k = 0; k < 3; ++k) v = (v << 8) | (k < n ? std::uint8_t(bytes[i + k]) : 0u);
-    for (std::size_t k = 0; k < 4; ++k) out += k <= n ? abc[(v >> (18 - 6 * k)) & 63] : '=';
-  }
-  return out;
-}
+using sltwin::test::base64;
 
 template <class T>
 void append_bytes(std::string& buf, const T* data, std::size_t count) {

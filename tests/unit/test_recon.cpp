@@ -18,6 +18,7 @@
 #include "sltwin/recon/recon.h"
 #include "sltwin/recon/zncc.h"
 #include "support/match_compare.h"
+#include "support/text.h"
 
 using namespace sltwin;
 using namespace sltwin::recon;
@@ -188,15 +189,6 @@ calib::StereoCalibration random_rig(std::mt19937& gen) {
   return c;
 }
 
-// "try --range NEAR FAR" out of a window message.
-std::pair<double, double> suggested(const std::string& m) {
-  const auto at = m.find("try --range ");
-  REQUIRE(at != std::string::npos);
-  std::istringstream in(m.substr(at + 12));
-  double n = 0, f = 0;
-  in >> n >> f;
-  return {n, f};
-}
 }  // namespace
 
 TEST_CASE("the window check accepts a range that fits and suggests one that fits for one that does not") {
@@ -228,7 +220,7 @@ TEST_CASE("the window check accepts a range that fits and suggests one that fits
       }
       REQUIRE(!message.empty());
       ++refused;
-      const auto [n, f] = suggested(message);
+      const auto [n, f] = sltwin::test::suggested_range(message);
       CHECK(f == Approx(opt.z_max_m).epsilon(1e-5));
       CHECK(n > opt.z_min_m);
       // The suggestion is taken as printed ...
@@ -426,7 +418,7 @@ TEST_CASE("a window longer than the code is refused with a range that fits, and 
   CHECK_THAT(m, Catch::Contains("unique window of " + std::to_string(int(std::floor(long_one.code.unique_px))) + " px"));
   CHECK_THAT(m, Catch::Contains("spanning " + std::to_string(long_one.window.d_max - long_one.window.d_min) + " px"));
   CHECK_THAT(m, Catch::Contains("--allow-ambiguous"));
-  const auto [n, f] = suggested(m);
+  const auto [n, f] = sltwin::test::suggested_range(m);
   CHECK(f == Approx(1.5));
   ReconOptions fixed = opt;
   fixed.z_min_m = n;
